@@ -1,0 +1,79 @@
+"""``hems-vibration`` command line: one dispatcher, one module per subcommand.
+
+Each subcommand lives in :mod:`hems_vibration.commands.<module>` and exposes
+``HELP: str``, ``add_arguments(parser)`` and ``run(args) -> int``. Modules are
+imported only when their subcommand runs, so ``hems-vibration rate`` never pays
+for rclpy or matplotlib it does not use.
+
+Exit codes: 0 success, 2 bad input (the message names file, field and value),
+1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from hems_vibration.errors import InputError
+
+# subcommand -> module under hems_vibration.commands
+SUBCOMMANDS: dict[str, str] = {
+    "rate": "rate",
+    "weightings": "weightings",
+    "import": "import_bag",
+    "synth-flight": "synth_flight",
+    "rank": "rank",
+    "replay": "replay",
+    "graph": "graph",
+    "monitor": "monitor",
+}
+
+
+def _load(module: str):
+    return importlib.import_module(f"hems_vibration.commands.{module}")
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hems-vibration",
+        description="Cabin vibration rating and layout optimisation for HEMS helicopters.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module in SUBCOMMANDS.items():
+        if only is not None and name != only:
+            sub.add_parser(name, help="(see hems-vibration %s --help)" % name)
+            continue
+        try:
+            mod = _load(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != f"hems_vibration.commands.{module}":
+                raise
+            continue  # subcommand not built yet
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_module=mod)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    first = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(only=first if first in SUBCOMMANDS else None)
+    args = parser.parse_args(argv)
+    mod = getattr(args, "_module", None)
+    if mod is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(mod.run(args) or 0)
+    except InputError as exc:
+        print(f"hems-vibration {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,43 @@
+"""ament_python package hems_vibration (ROS 2 Jazzy)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "hems_vibration"
+
+# Node executables: reachable as `ros2 run hems_vibration <name>` (installed to
+# lib/hems_vibration by setup.cfg) and as console scripts on PATH.
+NODES = {
+    "vehicle_node": "hems_vibration.nodes.vehicle:main",
+    "subject_node": "hems_vibration.nodes.subject:main",
+    "rater_node": "hems_vibration.nodes.rater:main",
+    "layout_advisor_node": "hems_vibration.nodes.layout_advisor:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(f for f in glob("config/**/*.yaml", recursive=True))),
+        (f"share/{PACKAGE}/bags", sorted(glob("bags/*"))),
+        (f"share/{PACKAGE}/msg_defs/msg", sorted(glob("msg_defs/msg/*.msg"))),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="hems_vibration developers",
+    maintainer_email="hems-vibration@example.invalid",
+    description="Cabin vibration rating and layout optimisation for HEMS helicopters (ISO 2631-1).",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "hems-vibration = hems_vibration.cli:main",
+            *(f"{name} = {target}" for name, target in NODES.items()),
+        ],
+    },
+)
