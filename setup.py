@@ -33,7 +33,6 @@ setup(
     maintainer_email="hems-vibration@example.invalid",
     description="Cabin vibration rating and layout optimisation for HEMS helicopters (ISO 2631-1).",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "hems-vibration = hems_vibration.cli:main",
