@@ -38,11 +38,11 @@ $(STAMPS)/deps: $(STAMPS)/venv requirements.txt constraints.txt
 
 $(STAMPS)/msgs: $(STAMPS)/deps $(MSG_SRC)
 	@command -v cmake >/dev/null || { echo "cmake missing: apt-get install cmake" >&2; exit 1; }
-	rm -rf build/msgs
+	rm -rf build/msgs && mkdir -p build
 	AMENT_PREFIX_PATH=$(abspath $(VENV)) cmake -S msg_defs -B build/msgs -Wno-dev \
 	  -DCMAKE_PREFIX_PATH=$(abspath $(VENV)) -DCMAKE_INSTALL_PREFIX=$(abspath $(VENV)) \
 	  -DPython3_EXECUTABLE=$(abspath $(VPY)) -DBUILD_TESTING=OFF > build/msgs.log 2>&1 \
-	  || { mkdir -p build; cat build/msgs.log >&2; exit 1; }
+	  || { cat build/msgs.log >&2; exit 1; }
 	AMENT_PREFIX_PATH=$(abspath $(VENV)) cmake --build build/msgs -j2 >> build/msgs.log 2>&1 \
 	  || { tail -50 build/msgs.log >&2; exit 1; }
 	cmake --install build/msgs >> build/msgs.log 2>&1 || { tail -20 build/msgs.log >&2; exit 1; }
