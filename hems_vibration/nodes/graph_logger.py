@@ -1,0 +1,219 @@
+"""GraphLogger: record every topic of the ROS graph (or a chosen list) into MCAP bags.
+
+Public API (used by the layout_advisor node and runnable standalone)::
+
+    logger = GraphLogger(node, output_dir, topics=None, split_bytes=None, split_seconds=None,
+                         bag_name=None, exclude=DEFAULT_EXCLUDE, discovery_period_s=0.5)
+    logger.callback_group   # MutuallyExclusiveCallbackGroup of all its subscriptions + timer
+    logger.counts           # {topic: messages recorded}
+    logger.bag_paths        # bag directories (final names), in order
+    logger.close()          # flush: finish the bag(s); idempotent; -> list of bag paths
+
+* ``topics=None``: every topic of the graph, discovered by a periodic
+  ``node.get_topic_names_and_types()`` (hidden topics and ``exclude`` left
+  out); else an iterable of topic names (types discovered) or a mapping
+  name -> ``pkg/msg/Type``. A topic is subscribed once a publisher of it is seen.
+* Subscriptions are raw (``raw=True``: CDR bytes go to the bag untouched),
+  KEEP_ALL, RELIABLE unless a publisher offers only BEST_EFFORT, and
+  TRANSIENT_LOCAL when every publisher offers it (``/hems/active_layout``,
+  ``/hems/layout_ranking``), so a late-joining logger still gets the latched
+  message. QoS is chosen from the publishers present at first discovery.
+* All its callbacks are in one :class:`MutuallyExclusiveCallbackGroup` of its
+  own; spin the host node with a ``MultiThreadedExecutor`` and ranking work in
+  other groups never blocks logging.
+* Bag timestamps are the node clock at reception (ROS time: data time when the
+  node uses ``use_sim_time`` with a replay's ``/clock``), as ``ros2 bag record`` does.
+* Closing: the host node must call :meth:`GraphLogger.close` on the way out (a
+  ``finally`` around spinning); the logger also closes itself on rclpy context
+  shutdown. rclpy's default signal handlers turn SIGINT and SIGTERM into a
+  context shutdown (``ExternalShutdownException`` out of ``spin``), so both
+  leave complete bags. SIGKILL cannot be handled: see :mod:`hems_vibration.recorder`.
+
+Standalone: ``python -m hems_vibration.nodes.graph_logger --output-dir DIR
+[--topics T ...] [--split-bytes N] [--split-seconds S] [--bag-name NAME]``;
+prints ``READY`` when spinning, ``STATUS <json counts>`` every
+``--status-period`` s, and ``RECORDED <json {"counts":..., "bags":...}>`` after closing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+import threading
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hems_vibration.errors import InputError
+from hems_vibration.recorder import Recorder, RecorderError, TopicQos
+
+DEFAULT_EXCLUDE: tuple[str, ...] = ("/parameter_events",)
+
+
+def default_bag_name() -> str:
+    return "hems_graph_" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+
+
+def message_class(msgtype: str) -> Any:
+    """rclpy message class of ``pkg/msg/Name``."""
+    pkg, kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _is_hidden(topic: str) -> bool:
+    return any(part.startswith("_") for part in topic.split("/"))
+
+
+class GraphLogger:
+    """Records topics of ``node``'s graph into MCAP bags under ``output_dir`` (see module doc)."""
+
+    def __init__(self, node: Node, output_dir: str | Path, topics: Iterable[str] | Mapping[str, str] | None = None,
+                 split_bytes: int | None = None, split_seconds: float | None = None, *,
+                 bag_name: str | None = None, exclude: Sequence[str] = DEFAULT_EXCLUDE,
+                 discovery_period_s: float = 0.5) -> None:
+        self.node = node
+        self.output_dir = Path(output_dir)
+        self.recorder = Recorder(self.output_dir / (bag_name or default_bag_name()),
+                                 split_bytes=split_bytes, split_seconds=split_seconds)
+        self.callback_group = MutuallyExclusiveCallbackGroup()
+        self._wanted: dict[str, str | None] | None
+        if topics is None:
+            self._wanted = None
+        elif isinstance(topics, Mapping):
+            self._wanted = {str(k): str(v) for k, v in topics.items()}
+        else:
+            self._wanted = {str(t): None for t in topics}
+        self._exclude = set(exclude)
+        self._subs: dict[str, Any] = {}
+        self._skipped: set[str] = set()
+        self._lock = threading.Lock()
+        self._closed = False
+        self.ignored_after_close = 0
+        self._discover()
+        self._timer = node.create_timer(discovery_period_s, self._discover, callback_group=self.callback_group)
+        node.context.on_shutdown(self.close)
+
+    # --- discovery -----------------------------------------------------------------
+    def _discover(self) -> None:
+        if self._closed:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self._subs or topic in self._skipped:
+                continue
+            if self._wanted is None:
+                if topic in self._exclude or _is_hidden(topic):
+                    continue
+                msgtype = types[0]
+            elif topic in self._wanted:
+                msgtype = self._wanted[topic] or types[0]
+            else:
+                continue
+            if len(types) > 1:
+                self.node.get_logger().warning(f"graph logger: {topic} has several types {types}; recording {msgtype}")
+            self._subscribe(topic, msgtype)
+
+    def _publisher_qos(self, topic: str) -> TopicQos | None:
+        infos = self.node.get_publishers_info_by_topic(topic)
+        if not infos:
+            return None
+        profiles = [i.qos_profile for i in infos]
+        return TopicQos(
+            reliable=all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles),
+            transient_local=all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles))
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        qos = self._publisher_qos(topic)
+        if qos is None:
+            return  # no publisher yet (subscribers only): try again at the next discovery
+        try:
+            cls = message_class(msgtype)
+            self.recorder.add_topic(topic, msgtype, qos)
+        except (ImportError, AttributeError, ValueError, InputError) as exc:
+            self._skipped.add(topic)
+            self.node.get_logger().warning(f"graph logger: not recording {topic} ({msgtype}): {exc}")
+            return
+        except RecorderError:
+            return  # closed meanwhile
+        profile = QoSProfile(
+            history=HistoryPolicy.KEEP_ALL, depth=1,
+            reliability=ReliabilityPolicy.RELIABLE if qos.reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local else DurabilityPolicy.VOLATILE)
+        self._subs[topic] = self.node.create_subscription(
+            cls, topic, lambda raw, t=topic: self._on_message(t, raw), profile,
+            callback_group=self.callback_group, raw=True)
+        self.node.get_logger().debug(f"graph logger: recording {topic} ({msgtype}, {qos})")
+
+    def _on_message(self, topic: str, raw: bytes) -> None:
+        stamp = self.node.get_clock().now().nanoseconds
+        try:
+            self.recorder.write(topic, raw, stamp)
+        except RecorderError:
+            self.ignored_after_close += 1
+
+    # --- results ---------------------------------------------------------------------
+    @property
+    def topics(self) -> list[str]:
+        """Topics subscribed so far."""
+        return sorted(self._subs)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return self.recorder.counts
+
+    @property
+    def bag_paths(self) -> list[Path]:
+        return self.recorder.bag_paths
+
+    def close(self) -> list[Path]:
+        """Finish the bag(s) so they are complete and readable; idempotent."""
+        with self._lock:
+            self._closed = True
+            return self.recorder.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Standalone logger node (tests, ad-hoc recording); see the module doc."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+    parser = argparse.ArgumentParser(prog="graph_logger", description="Record ROS topics to MCAP bags.")
+    parser.add_argument("--output-dir", required=True, type=Path)
+    parser.add_argument("--topics", nargs="*", default=None, help="topic names (default: every topic)")
+    parser.add_argument("--split-bytes", type=int, default=None)
+    parser.add_argument("--split-seconds", type=float, default=None)
+    parser.add_argument("--bag-name", default=None)
+    parser.add_argument("--status-period", type=float, default=0.0, help="print STATUS every S s (0: never)")
+    args, ros_args = parser.parse_known_args(argv)
+
+    rclpy.init(args=ros_args)
+    logger: GraphLogger | None = None
+    try:
+        node = rclpy.create_node("graph_logger")
+        logger = GraphLogger(node, args.output_dir, topics=args.topics, split_bytes=args.split_bytes,
+                             split_seconds=args.split_seconds, bag_name=args.bag_name)
+        if args.status_period > 0:
+            lg = logger
+            node.create_timer(args.status_period, lambda: print("STATUS " + json.dumps(lg.counts), flush=True))
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        print("READY", flush=True)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if logger is not None:
+            bags = logger.close()
+            print("RECORDED " + json.dumps({"counts": logger.counts, "bags": [str(b) for b in bags]}), flush=True)
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

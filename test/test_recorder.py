@@ -1,0 +1,247 @@
+"""MCAP graph log: recorder core (no ROS) and the GraphLogger node in its own process.
+
+Every bag is read back twice, with rosbags ``AnyReader`` and with the ``mcap``
+reader + ``mcap_ros2`` decoder (the decoders Foxglove-like tools use), and the
+message count per topic is compared with what the publisher process published.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from hems_vibration import bagio
+from hems_vibration.errors import InputError
+from hems_vibration.recorder import Recorder, RecorderError, TopicQos
+from hems_vibration.signal_block import Block, from_msg, to_bag_msg
+
+PROCS = Path(__file__).parent / "procs"
+LOGGER = ["-m", "hems_vibration.nodes.graph_logger"]
+VI = "hems_vibration_msgs/msg/VibrationIndex"
+
+
+def read_rosbags(bag: Path) -> tuple[Counter, dict[str, list]]:
+    """Counts per topic from messages actually read, metadata counts checked equal; messages."""
+    counts: Counter = Counter()
+    msgs: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=bagio.typestore()) as reader:
+        meta = {c.topic: c.msgcount for c in reader.connections}
+        for conn, _t, raw in reader.messages():
+            counts[conn.topic] += 1
+            msgs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    assert {t: n for t, n in meta.items() if n} == dict(counts)
+    return counts, msgs
+
+
+def read_mcap(bag: Path) -> tuple[Counter, dict[str, list]]:
+    (mcap_file,) = bag.glob("*.mcap")
+    counts: Counter = Counter()
+    msgs: dict[str, list] = {}
+    with open(mcap_file, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None, f"{mcap_file}: no summary (incomplete file)"
+        for _schema, channel, _msg, decoded in reader.iter_decoded_messages():
+            counts[channel.topic] += 1
+            msgs.setdefault(channel.topic, []).append(decoded)
+    return counts, msgs
+
+
+def bag_sequences_rosbags(bag: Path, topic: str = "/hems/floor_accel") -> list[int]:
+    return [from_msg(m).sequence for m in read_rosbags(bag)[1].get(topic, [])]
+
+
+def wait_counts(proc, expected: dict[str, int], timeout: float = 30.0) -> None:
+    """Wait until a ``STATUS`` line of the logger shows at least ``expected`` per topic."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for line in list(proc.lines):
+            if line.startswith("STATUS "):
+                counts = json.loads(line[len("STATUS "):])
+                if all(counts.get(t, 0) >= n for t, n in expected.items()):
+                    return
+        time.sleep(0.1)
+    raise AssertionError(f"logger never reported {expected}:\n{proc.output()}")
+
+
+def logger_result(proc) -> dict:
+    return json.loads(proc.wait_for(r"^RECORDED (.*)$", 30).group(1))
+
+
+# --- recorder core, in process ----------------------------------------------------------
+
+def _vi_raw(i: int) -> bytes:
+    st = bagio.typestore()
+    T = st.types
+    msg = T[VI](header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=i, nanosec=0),
+                                                 frame_id=""),
+                layout_id="L1", cost_id="equal", vi=float(i), subject_ids=["a"], aw=np.array([0.5]),
+                cost=np.array([1.0]))
+    return bytes(st.serialize_cdr(msg, VI))
+
+
+def _block_raw(seq: int, samples: int = 100) -> bytes:
+    st = bagio.typestore()
+    b = Block(np.full((samples, 2), float(seq)), ("1L.z", "3L.z"), ("m/s^2",) * 2, 1000.0,
+              first_sample_index=seq * samples, sequence=seq)
+    return bytes(st.serialize_cdr(to_bag_msg(b, st), bagio.SIGNAL_BLOCK))
+
+
+def test_recorder_writes_raw_cdr_readable_by_both_readers(tmp_path: Path) -> None:
+    with Recorder(tmp_path / "log") as rec:
+        rec.add_topic("/hems/vi", VI)
+        rec.add_topic("/hems/floor_accel", bagio.SIGNAL_BLOCK)
+        rec.add_topic("/hems/active_layout", "hems_vibration_msgs/msg/CabinLayout", TopicQos(transient_local=True))
+        rec.add_topic("/hems/vi", VI)  # same topic and type again: no-op
+        for i in range(7):
+            rec.write("/hems/vi", _vi_raw(i), (i + 1) * 10**9)
+        for i in range(5):
+            rec.write("/hems/floor_accel", _block_raw(i), (i + 1) * 10**9)
+        assert not (tmp_path / "log").exists()  # still being written: only log.partial
+        assert (tmp_path / "log.partial").is_dir()
+    assert rec.counts == {"/hems/vi": 7, "/hems/floor_accel": 5, "/hems/active_layout": 0}
+    bag = tmp_path / "log"
+    assert rec.bag_paths == [bag] and not (tmp_path / "log.partial").exists()
+    c1, m1 = read_rosbags(bag)
+    c2, m2 = read_mcap(bag)
+    assert c1 == c2 == Counter({"/hems/vi": 7, "/hems/floor_accel": 5})
+    assert [m.vi for m in m1["/hems/vi"]] == [m.vi for m in m2["/hems/vi"]] == [float(i) for i in range(7)]
+    assert [int(m.data[0]) for m in m2["/hems/floor_accel"]] == list(range(5))
+    meta = (bag / "metadata.yaml").read_text()
+    assert "transient_local" in meta  # offered QoS kept for ros2 bag play
+    with AnyReader([bag], default_typestore=bagio.typestore()) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections}["/hems/active_layout"] == \
+            "hems_vibration_msgs/msg/CabinLayout"
+
+
+def test_recorder_rejects_misuse(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path / "log")
+    with pytest.raises(InputError, match="unknown"):
+        rec.add_topic("/x", "no_pkg/msg/Nothing")
+    rec.add_topic("/x", VI)
+    with pytest.raises(InputError, match="already recorded"):
+        rec.add_topic("/x", bagio.SIGNAL_BLOCK)
+    with pytest.raises(RecorderError, match="not added"):
+        rec.write("/y", b"", 0)
+    rec.close()
+    assert rec.close() == [tmp_path / "log"]  # idempotent
+    with pytest.raises(RecorderError, match="closed"):
+        rec.write("/x", _vi_raw(0), 0)
+    with pytest.raises(InputError, match="split_bytes"):
+        Recorder(tmp_path / "other", split_bytes=0)
+
+
+def test_recorder_split_by_size_and_time(tmp_path: Path) -> None:
+    one = len(_block_raw(0))
+    with Recorder(tmp_path / "size", split_bytes=3 * one) as rec:
+        rec.add_topic("/b", bagio.SIGNAL_BLOCK)
+        for i in range(10):
+            rec.write("/b", _block_raw(i), i * 10**8)
+    bags = rec.bag_paths
+    assert [b.name for b in bags] == ["size_000", "size_001", "size_002", "size_003"]
+    seqs = [bag_sequences_rosbags(b, "/b") for b in bags]
+    assert seqs == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9]]
+    for b in bags:
+        assert read_mcap(b)[0] == read_rosbags(b)[0]
+
+    with Recorder(tmp_path / "time", split_seconds=2.0) as rec:
+        rec.add_topic("/vi", VI)
+        for i in range(5):  # stamps 0, 1, ..., 4 s -> [0, 1], [2, 3], [4]
+            rec.write("/vi", _vi_raw(i), i * 10**9)
+    assert [[m.vi for m in read_rosbags(b)[1]["/vi"]] for b in rec.bag_paths] == [[0, 1], [2, 3], [4]]
+
+
+def test_recorder_is_thread_safe(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path / "log", split_bytes=50 * len(_block_raw(0)))
+    for t in range(4):
+        rec.add_topic(f"/t{t}", bagio.SIGNAL_BLOCK)
+    raw = [_block_raw(i) for i in range(100)]
+
+    def work(t: int) -> None:
+        for i in range(100):
+            rec.write(f"/t{t}", raw[i], i * 10**6)
+
+    threads = [threading.Thread(target=work, args=(t,)) for t in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    bags = rec.close()
+    assert len(bags) == 8
+    total: Counter = Counter()
+    per_topic: dict[str, list[int]] = {}
+    for b in bags:
+        c, msgs = read_rosbags(b)
+        total += c
+        for topic, ms in msgs.items():
+            per_topic.setdefault(topic, []).extend(from_msg(m).sequence for m in ms)
+    assert total == Counter({f"/t{t}": 100 for t in range(4)})
+    assert all(seqs == list(range(100)) for seqs in per_topic.values())
+
+
+# --- GraphLogger node + publisher process -------------------------------------------------
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_graph_log_holds_every_topic_with_published_counts(ros_procs, tmp_path: Path, sig: int) -> None:
+    logger = ros_procs.python("logger", *LOGGER, "--output-dir", str(tmp_path), "--bag-name", "graph",
+                              "--status-period", "0.2", ready="READY")
+    pub = ros_procs.python("pub", PROCS / "rec_pub.py", "finite", "40", "25", "12", ready="READY")
+    expected = json.loads(pub.wait_for(r"^DONE (.*)$", 60).group(1))
+    # every message acknowledged by the logger's reader; wait until the callbacks wrote them
+    wait_counts(logger, expected)
+    assert logger.stop(20, sig=sig) == 0
+    result = logger_result(logger)
+    bag = tmp_path / "graph"
+    assert result["bags"] == [str(bag)]
+    c_rosbags, msgs = read_rosbags(bag)
+    c_mcap, mmsgs = read_mcap(bag)
+    for counts in (c_rosbags, c_mcap, Counter(result["counts"])):
+        assert {t: counts[t] for t in expected} == expected
+    assert [from_msg(m).sequence for m in msgs["/hems/floor_accel"]] == list(range(40))
+    assert [m.header.stamp.sec for m in mmsgs["/hems/vi"]] == list(range(25))
+    assert mmsgs["/hems/active_layout"][0].locations == ["1L", "3L-3R"]  # latched, received late
+    assert mmsgs["/diagnostics"][-1].status[0].hardware_id == "pilot1"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_graph_log_stopped_midstream_is_complete_to_last_block(ros_procs, tmp_path: Path, sig: int) -> None:
+    split = 8 * len(_block_raw(0, samples=50))  # rec_pub blocks: 50 samples x 3 channels, ~same size
+    logger = ros_procs.python("logger", *LOGGER, "--output-dir", str(tmp_path), "--bag-name", "live",
+                              "--topics", "/hems/floor_accel", "--split-bytes", str(split),
+                              "--status-period", "0.1", ready="READY")
+    ros_procs.python("pub", PROCS / "rec_pub.py", "stream", "0", "0", "0", ready="READY")
+    logger.wait_for(r'^STATUS \{"/hems/floor_accel": (\d{2,})\}', 60)
+    assert logger.stop(20, sig=sig) == 0  # the publisher keeps publishing while the logger stops
+    result = logger_result(logger)
+    n = result["counts"]["/hems/floor_accel"]
+    bags = [Path(b) for b in result["bags"]]
+    assert n >= 10 and len(bags) >= 2
+    seqs: list[int] = []
+    for b in bags:
+        assert b.is_dir() and not Path(str(b) + ".partial").exists()
+        seqs += bag_sequences_rosbags(b)
+        assert read_mcap(b)[0] == read_rosbags(b)[0]
+    assert seqs == list(range(n))  # every block written is in a readable bag, none missing
+
+
+def test_graph_log_after_sigkill_leaves_nothing_that_looks_valid(ros_procs, tmp_path: Path) -> None:
+    logger = ros_procs.python("logger", *LOGGER, "--output-dir", str(tmp_path), "--bag-name", "killed",
+                              "--topics", "/hems/floor_accel", "--status-period", "0.1", ready="READY")
+    ros_procs.python("pub", PROCS / "rec_pub.py", "stream", "0", "0", "0", ready="READY")
+    logger.wait_for(r'^STATUS \{"/hems/floor_accel": [1-9]', 60)
+    logger.stop(5, sig=signal.SIGKILL)
+    assert not (tmp_path / "killed").exists()
+    partial = tmp_path / "killed.partial"
+    assert partial.is_dir() and not (partial / "metadata.yaml").exists()
+    with pytest.raises(InputError):
+        bagio.topics(partial)
