@@ -1,0 +1,332 @@
+"""Streaming ISO 2631-1 rating of many channels fed in blocks of any length.
+
+:class:`StreamingRater` weights each channel with the digital filter of its
+weighting (:func:`hems_vibration.weighting.digital_sos`), applies its factor
+``k`` and carries every filter state and running integral across blocks, so
+the results do not depend on where the block boundaries fall (the filters,
+the exponential running rms and the cumulative sums behind the linear running
+rms and a_w run sample by sample in a fixed order; only the VDV total adds
+per-block partial sums, ~1e-16 relative).
+
+Conventions:
+
+- A block is ``[samples x channels]`` in m/s^2. A block holding NaN/Inf is
+  rejected as a whole (:class:`InputError` naming channel and sample) and
+  leaves the rater exactly as it was.
+- ``gap(n)`` records that ``n`` samples were lost. Nothing is filled in: the
+  metrics are those of the received samples joined end to end, and
+  ``exposure_s`` counts received samples only.
+- The filters start in the steady state of the first sample (``initial=
+  "steady"``), so an offset such as the 1 g of an accelerometer produces no
+  start-up transient; ``settle_s`` seconds at the start can further be run
+  through the filters but left out of every metric and of the exposure.
+- Sample rates at which the digital weighting is more than ``max_error``
+  (5 %) off the analog one in its band are refused, naming the minimum rate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from hems_vibration import iso2631
+from hems_vibration.errors import InputError
+from hems_vibration.weighting import (DEFAULT_MAX_ERROR, Weighting, check_sample_rate, digital_sos,
+                                      get_weighting, steady_state_zi)
+
+# Linear running sums are cumulative from an epoch start that moves every
+# _EPOCH_WINDOWS windows (at fixed sample indices, so still block-independent):
+# this bounds the cancellation in S[i] - S[i-W] on day-long streams.
+_EPOCH_WINDOWS = 64
+
+
+@dataclass(frozen=True)
+class Gap:
+    """``n_samples`` lost after ``at_sample`` received samples."""
+
+    at_sample: int
+    n_samples: int
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class ChannelRating:
+    """Current ISO 2631-1 rating of one channel (weighted, times ``k``; SI units).
+
+    ``running_rms`` / ``running_rms_exp``: value at the last sample (linear /
+    exponential, tau = 1 s); ``mtvv`` / ``mtvv_exp``: their maxima; ``vdv`` in
+    m/s^1.75; ``msdv`` (Wf, k = 1, m/s^1.5) or None when not requested;
+    ``a8`` assumes the exposure of the day equals ``exposure_s``.
+    """
+
+    channel: str
+    weighting: str
+    k: float
+    sample_rate_hz: float
+    exposure_s: float
+    aw: float
+    running_rms: float
+    running_rms_exp: float
+    mtvv: float
+    mtvv_exp: float
+    vdv: float
+    peak: float
+    crest_factor: float
+    msdv: float | None
+    a8: float
+    comfort: tuple[str, ...]
+    flags: iso2631.ValidityFlags
+    gaps: tuple[Gap, ...]
+    gap_s: float
+
+
+@dataclass(frozen=True)
+class _Group:
+    """Channels sharing one weighting: their column indices and the filter."""
+
+    weighting: Weighting
+    columns: np.ndarray
+    sos: np.ndarray
+
+
+class StreamingRater:
+    """Stateful multi-channel ISO 2631-1 rater.
+
+    ``channels``: names; ``weightings``: one name/:class:`Weighting` for all or
+    one per channel; ``k``: scalar or one per channel; ``msdv``: also run Wf on
+    every channel for the motion sickness dose value.
+    """
+
+    def __init__(self, channels: Sequence[str], sample_rate_hz: float,
+                 weightings: str | Weighting | Sequence[str | Weighting] = "Wk",
+                 k: float | Sequence[float] = 1.0, *, tau_s: float = iso2631.TAU_S,
+                 msdv: bool = False, settle_s: float = 0.0, initial: str = "steady",
+                 max_error: float = DEFAULT_MAX_ERROR, design: str = "optimized") -> None:
+        self._channels = tuple(str(c) for c in channels)
+        n_ch = len(self._channels)
+        if n_ch == 0 or len(set(self._channels)) != n_ch:
+            raise InputError(f"channels must be unique and non-empty, got {self._channels!r}")
+        fs = float(sample_rate_hz)
+        if not (math.isfinite(fs) and fs > 0):
+            raise InputError(f"sample rate must be a positive number, got {sample_rate_hz!r}")
+        if isinstance(weightings, (str, Weighting)):
+            weightings = [weightings] * n_ch
+        wlist = [get_weighting(w) for w in weightings]
+        kk = np.broadcast_to(np.asarray(k, dtype=float), (n_ch,)).copy() if np.ndim(k) == 0 else np.asarray(k, float)
+        if len(wlist) != n_ch or kk.shape != (n_ch,):
+            raise InputError(f"need one weighting and one k per channel ({n_ch}), got {len(wlist)} and {kk.shape}")
+        if not np.all(np.isfinite(kk)) or np.any(kk <= 0):
+            raise InputError(f"k factors must be positive, got {kk.tolist()}")
+        if initial not in ("steady", "zero"):
+            raise ValueError(f"initial must be 'steady' or 'zero', got {initial!r}")
+        used = list(dict.fromkeys(wlist)) + ([get_weighting("Wf")] if msdv else [])
+        for w in used:
+            check_sample_rate(w, fs, max_error, design)
+        self._fs = fs
+        self._weightings = tuple(wlist)
+        self._k = kk
+        self._scale = None if np.all(kk == 1.0) else kk
+        self._groups = tuple(
+            _Group(w, np.array([i for i, wi in enumerate(wlist) if wi == w]), digital_sos(w, fs, design))
+            for w in dict.fromkeys(wlist))
+        self._wf_sos = digital_sos("Wf", fs, design) if msdv else None
+        self._initial = initial
+        self._settle_n = int(round(settle_s * fs))
+        self._W = iso2631.window_samples(fs, tau_s)
+        self._epoch = _EPOCH_WINDOWS * self._W
+        alpha = iso2631.exponential_coefficient(fs, tau_s)
+        self._exp_b = np.array([1.0 - alpha])
+        self._exp_a = np.array([1.0, -alpha])
+        # --- state ---
+        self._zi: list[np.ndarray] | None = None  # per group (n_sections, 2, n_group)
+        self._wf_zi: np.ndarray | None = None
+        self._received = 0  # samples received (incl. settling)
+        self._n = 0  # samples rated
+        self._ring = np.zeros((self._W, n_ch))  # S of the last W rated samples, at index i % W
+        self._S = np.zeros(n_ch)  # cumulative sum of squares since the epoch start
+        self._sumsq_epochs = np.zeros(n_ch)
+        self._win_last = np.zeros(n_ch)
+        self._win_max = np.zeros(n_ch)
+        self._exp_zi = np.zeros((1, n_ch))
+        self._exp_last = np.zeros(n_ch)
+        self._exp_max = np.zeros(n_ch)
+        self._sum4 = np.zeros(n_ch)
+        self._peak = np.zeros(n_ch)
+        self._wf_sumsq = np.zeros(n_ch)
+        self._gaps: list[Gap] = []
+
+    # --- properties ---
+    @property
+    def channels(self) -> tuple[str, ...]:
+        return self._channels
+
+    @property
+    def sample_rate_hz(self) -> float:
+        return self._fs
+
+    @property
+    def exposure_s(self) -> float:
+        """Rated time: received samples after settling, gaps excluded (s)."""
+        return self._n / self._fs
+
+    @property
+    def received_samples(self) -> int:
+        return self._received
+
+    @property
+    def gaps(self) -> tuple[Gap, ...]:
+        return tuple(self._gaps)
+
+    # --- input ---
+    def _checked(self, block: np.ndarray) -> np.ndarray:
+        x = np.asarray(block, dtype=float)
+        n_ch = len(self._channels)
+        if x.ndim == 1 and n_ch == 1:
+            x = x[:, None]
+        if x.ndim != 2 or x.shape[1] != n_ch:
+            raise InputError(f"block shape {x.shape}: expected [samples x {n_ch} channels] "
+                             f"({', '.join(self._channels)})")
+        finite = np.isfinite(x)
+        if not finite.all():
+            i, j = np.argwhere(~finite)[0]
+            raise InputError(
+                f"block rejected, rater state unchanged: channel {self._channels[j]!r} sample {i} of the block "
+                f"(stream sample {self._received + i}) is {x[i, j]!r}")
+        return np.ascontiguousarray(x)
+
+    def update(self, block: np.ndarray) -> None:
+        """Feed ``[samples x channels]`` m/s^2 (1-D allowed for one channel). Empty blocks are no-ops."""
+        x = self._checked(block)
+        if len(x) == 0:
+            return
+        if self._zi is None:
+            self._init_filters(x[0])
+        if len(self._groups) == 1 and len(self._groups[0].columns) == x.shape[1]:
+            y, self._zi[0] = signal.sosfilt(self._groups[0].sos, x, axis=0, zi=self._zi[0])
+        else:
+            y = np.empty_like(x)
+            for g_i, g in enumerate(self._groups):
+                y[:, g.columns], self._zi[g_i] = signal.sosfilt(g.sos, x[:, g.columns], axis=0, zi=self._zi[g_i])
+        skip = min(len(x), max(0, self._settle_n - self._received))
+        if self._wf_sos is not None:
+            ywf, self._wf_zi = signal.sosfilt(self._wf_sos, x, axis=0, zi=self._wf_zi)
+            self._wf_sumsq += np.einsum("ij,ij->j", ywf[skip:], ywf[skip:])
+        self._received += len(x)
+        if skip < len(x):
+            y = y[skip:]
+            if self._scale is not None:
+                y *= self._scale
+            self._rate(y)
+
+    def gap(self, n_samples: int) -> None:
+        """Record that ``n_samples`` were lost here; they are not filled and not counted as exposure."""
+        n = int(n_samples)
+        if n != n_samples or n < 0:
+            raise InputError(f"gap length must be a non-negative whole number of samples, got {n_samples!r}")
+        if n:
+            self._gaps.append(Gap(self._received, n, n / self._fs))
+
+    def _init_filters(self, x0: np.ndarray) -> None:
+        def zi(sos: np.ndarray, cols: np.ndarray | slice) -> np.ndarray:
+            if self._initial == "steady":
+                return steady_state_zi(sos, x0[cols])
+            return np.zeros((len(sos), 2, len(x0[cols])))
+
+        self._zi = [zi(g.sos, g.columns) for g in self._groups]
+        if self._wf_sos is not None:
+            self._wf_zi = zi(self._wf_sos, slice(None))
+
+    def _rate(self, y: np.ndarray) -> None:
+        """Accumulate the metrics of rated weighted samples ``y`` [m x channels]."""
+        self._peak = np.maximum(self._peak, np.maximum(np.max(y, axis=0), -np.min(y, axis=0)))
+        x2 = y * y
+        self._sum4 += np.einsum("ij,ij->j", x2, x2)
+        e, self._exp_zi = signal.lfilter(self._exp_b, self._exp_a, x2, axis=0, zi=self._exp_zi)
+        self._exp_max = np.maximum(self._exp_max, np.max(e, axis=0))
+        self._exp_last = e[-1].copy()
+        start, m = 0, len(x2)
+        while start < m:
+            n_abs = self._n + start
+            stop = min(m, start + self._epoch - n_abs % self._epoch)
+            seg = x2[start:stop]
+            seg[0] += self._S  # continue the sequential sum exactly where it stopped
+            np.cumsum(seg, axis=0, out=seg)
+            win = self._window_sums(seg, n_abs)
+            self._win_max = np.maximum(self._win_max, np.max(win, axis=0))
+            self._win_last = win[-1].copy()
+            self._S = seg[-1].copy()
+            if (n_abs + len(seg)) % self._epoch == 0:
+                self._ring -= self._S
+                self._sumsq_epochs += self._S
+                self._S[:] = 0.0
+            start = stop
+        self._n += m
+
+    def _window_sums(self, S: np.ndarray, n_abs: int) -> np.ndarray:
+        """``S[i] - S[i-W]`` for rated samples ``n_abs ..``; updates the ring of past S."""
+        W, ring, m = self._W, self._ring, len(S)
+        if m >= W:
+            prev = np.empty_like(S)
+            prev[:W] = ring[(n_abs + np.arange(W)) % W]
+            prev[W:] = S[:-W]
+            ring[(n_abs + m - W + np.arange(W)) % W] = S[m - W:]
+        else:
+            pos = (n_abs + np.arange(m)) % W
+            prev = ring[pos]
+            ring[pos] = S
+        return np.subtract(S, prev, out=prev)
+
+    # --- output ---
+    def result(self, channel: str) -> ChannelRating:
+        """Current rating of one channel."""
+        try:
+            j = self._channels.index(channel)
+        except ValueError:
+            raise InputError(f"unknown channel {channel!r}; rater has {', '.join(self._channels)}") from None
+        return self._result(j)
+
+    def results(self) -> tuple[ChannelRating, ...]:
+        """Current ratings of all channels, in channel order."""
+        return tuple(self._result(j) for j in range(len(self._channels)))
+
+    def _result(self, j: int) -> ChannelRating:
+        n, fs, W = self._n, self._fs, self._W
+        t = n / fs
+        gaps = tuple(self._gaps)
+        gap_s = float(sum(g.duration_s for g in gaps))
+        wf = None if self._wf_sos is None else math.sqrt(self._wf_sumsq[j] / fs)
+        if n == 0:
+            flags = iso2631.ValidityFlags(False, False, False)
+            return ChannelRating(self._channels[j], self._weightings[j].name, float(self._k[j]), fs, 0.0,
+                                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, wf, 0.0, (), flags, gaps, gap_s)
+        aw = math.sqrt((self._sumsq_epochs[j] + self._S[j]) / n)
+        mtvv = math.sqrt(max(self._win_max[j], 0.0) / W)
+        vdv = float((self._sum4[j] / fs) ** 0.25)
+        peak = float(self._peak[j])
+        crest = peak / aw if aw > 0 else math.nan
+        return ChannelRating(
+            channel=self._channels[j], weighting=self._weightings[j].name, k=float(self._k[j]),
+            sample_rate_hz=fs, exposure_s=t, aw=aw,
+            running_rms=math.sqrt(max(self._win_last[j], 0.0) / W),
+            running_rms_exp=math.sqrt(max(self._exp_last[j], 0.0)),
+            mtvv=mtvv, mtvv_exp=math.sqrt(max(self._exp_max[j], 0.0)), vdv=vdv, peak=peak,
+            crest_factor=crest, msdv=wf, a8=float(iso2631.a8(aw, t)),
+            comfort=iso2631.comfort_labels(aw),
+            flags=iso2631.validity_flags(aw, crest, mtvv, vdv, t), gaps=gaps, gap_s=gap_s)
+
+
+def rate_record(acc: np.ndarray, sample_rate_hz: float, channels: Sequence[str] | None = None,
+                weightings: str | Weighting | Sequence[str | Weighting] = "Wk",
+                k: float | Sequence[float] = 1.0, **options) -> tuple[ChannelRating, ...]:
+    """Rate a whole record ``[samples x channels]`` (m/s^2) in one block; options as :class:`StreamingRater`."""
+    x = np.asarray(acc, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    names = channels if channels is not None else [f"ch{i}" for i in range(x.shape[1])]
+    rater = StreamingRater(names, sample_rate_hz, weightings, k, **options)
+    rater.update(x)
+    return rater.results()
