@@ -1,0 +1,158 @@
+"""Health statuses of the rating graph, as plain data, and their ``/diagnostics`` message.
+
+Levels are those of ``diagnostic_msgs/DiagnosticStatus``: OK 0, WARN 1,
+ERROR 2, STALE 3. Statuses:
+
+* subject (``subject_status``): projected daily exposure A(8) against EU
+  Directive 2002/44/EC — above the action value 0.5 m/s^2 WARN, above the limit
+  value 1.15 m/s^2 ERROR (strictly above, as "exceeds" in the directive and in
+  :func:`hems_vibration.iso2631.eu_assessment`, whose constants are used);
+  ISO 2631-1 Annex C comfort labels of a_w (:func:`hems_vibration.iso2631.comfort_labels`)
+  as a value; lost samples (gaps in ``first_sample_index``) raise WARN and are
+  reported in samples and seconds (the rater leaves them out of the exposure).
+* input (``input_status`` / :class:`InputWatch`): STALE when no message arrived
+  on an input for more than ``max_age_s`` of *wall* time (never received
+  counts as stale), OK otherwise.
+
+:func:`to_diagnostic_array` converts to ``diagnostic_msgs/DiagnosticArray``
+(imported inside the function: this module does not need ROS).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from hems_vibration import iso2631
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES: Mapping[int, str] = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
+
+
+@dataclass(frozen=True)
+class Status:
+    """One diagnostic status: ``name`` (e.g. ``hems/subjects/pilot1``), level, message, key/values."""
+
+    name: str
+    level: int
+    message: str
+    hardware_id: str = ""
+    values: tuple[tuple[str, str], ...] = field(default=())
+
+    def value(self, key: str) -> str:
+        return dict(self.values)[key]
+
+
+def exposure_level(a8_m_s2: float) -> int:
+    """OK / WARN (A(8) > EU action value 0.5 m/s^2) / ERROR (A(8) > EU limit value 1.15 m/s^2)."""
+    eu = iso2631.eu_assessment(a8_value=float(a8_m_s2))
+    return ERROR if eu.exceeds_limit else WARN if eu.exceeds_action else OK
+
+
+def subject_status(subject_id: str, *, aw: float, a8: float, exposure_s: float, role: str = "",
+                   location: str = "", comfort: str | Iterable[str] | None = None,
+                   lost_samples: int = 0, lost_s: float = 0.0, vdv: float | None = None) -> Status:
+    """Status of one subject from its current rating.
+
+    aw: weighted rms acceleration (m/s^2); a8: projected daily exposure A(8)
+    (m/s^2); exposure_s: rated exposure (s, gaps excluded); comfort: Annex C
+    labels (string joined with "; " as in SubjectRating, or a sequence;
+    None: derived from aw); lost_samples / lost_s: samples lost so far.
+    """
+    name = f"hems/subjects/{subject_id}"
+    if not (math.isfinite(aw) and math.isfinite(a8)):
+        return Status(name, ERROR, f"rating not finite (aw={aw}, A(8)={a8})", subject_id)
+    if comfort is None:
+        labels = "; ".join(iso2631.comfort_labels(aw))
+    else:
+        labels = comfort if isinstance(comfort, str) else "; ".join(comfort)
+    level = exposure_level(a8)
+    parts = []
+    if level == ERROR:
+        parts.append(f"A(8) {a8:.3f} m/s^2 above the EU limit value {iso2631.EU_LIMIT_A8} m/s^2")
+    elif level == WARN:
+        parts.append(f"A(8) {a8:.3f} m/s^2 above the EU action value {iso2631.EU_ACTION_A8} m/s^2")
+    else:
+        parts.append(f"A(8) {a8:.3f} m/s^2 below the EU action value")
+    if lost_samples > 0:
+        level = max(level, WARN)
+        parts.append(f"{lost_samples} samples lost ({lost_s:.3f} s, excluded from exposure)")
+    parts.append(labels)
+    values = [("aw", f"{aw:.6g}"), ("a8", f"{a8:.6g}"), ("exposure_s", f"{exposure_s:.6g}"),
+              ("comfort", labels), ("lost_samples", str(int(lost_samples))), ("lost_s", f"{lost_s:.6g}")]
+    if vdv is not None:
+        values.append(("vdv", f"{vdv:.6g}"))
+    if role:
+        values.append(("role", role))
+    if location:
+        values.append(("location", location))
+    return Status(name, level, "; ".join(parts), subject_id, tuple(values))
+
+
+def subject_status_from_rating(rating: Any, lost_samples: int = 0, lost_s: float = 0.0) -> Status:
+    """:func:`subject_status` of a ``SubjectRating`` (rclpy or rosbags message; duck-typed)."""
+    return subject_status(rating.subject_id, aw=float(rating.aw), a8=float(rating.a8),
+                          exposure_s=float(rating.exposure_s), role=rating.role, location=rating.location,
+                          comfort=rating.comfort or None, lost_samples=lost_samples, lost_s=lost_s,
+                          vdv=float(rating.vdv))
+
+
+def input_status(name: str, last_wall_s: float | None, now_wall_s: float, max_age_s: float) -> Status:
+    """STALE when nothing arrived on input ``name`` for more than ``max_age_s`` s of wall time."""
+    sname = f"hems/inputs/{name.strip('/')}"
+    if last_wall_s is None:
+        return Status(sname, STALE, f"no data received on {name}", name)
+    age = now_wall_s - last_wall_s
+    vals = (("age_s", f"{age:.3f}"), ("max_age_s", f"{max_age_s:g}"))
+    if age > max_age_s:
+        return Status(sname, STALE, f"no data on {name} for {age:.1f} s (> {max_age_s:g} s)", name, vals)
+    return Status(sname, OK, f"receiving {name}", name, vals)
+
+
+class InputWatch:
+    """Wall time of the last message per input; ``statuses(now)`` gives :func:`input_status` of each.
+
+    Inputs named in ``expected`` are stale until their first message.
+    """
+
+    def __init__(self, max_age_s: float, expected: Iterable[str] = ()) -> None:
+        if not max_age_s > 0:
+            raise ValueError(f"max_age_s must be > 0 s, got {max_age_s!r}")
+        self.max_age_s = float(max_age_s)
+        self._last: dict[str, float | None] = {n: None for n in expected}
+
+    def seen(self, name: str, wall_s: float) -> None:
+        self._last[name] = float(wall_s)
+
+    def forget(self, name: str) -> None:
+        self._last.pop(name, None)
+
+    def statuses(self, now_wall_s: float) -> list[Status]:
+        return [input_status(n, t, now_wall_s, self.max_age_s) for n, t in sorted(self._last.items())]
+
+
+def summary_level(statuses: Iterable[Status]) -> int:
+    """Worst level (STALE counts above ERROR, as in diagnostic aggregators); OK when empty."""
+    return max((s.level for s in statuses), default=OK)
+
+
+def to_diagnostic_array(statuses: Iterable[Status], stamp_ns: int) -> Any:
+    """``diagnostic_msgs/msg/DiagnosticArray`` (rclpy class) of ``statuses`` stamped ``stamp_ns``."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    msg.status = [
+        DiagnosticStatus(level=bytes([s.level]), name=s.name, message=s.message, hardware_id=s.hardware_id,
+                         values=[KeyValue(key=k, value=v) for k, v in s.values])
+        for s in statuses]
+    return msg
+
+
+def from_diagnostic_status(msg: Any) -> Status:
+    """Inverse of one element of :func:`to_diagnostic_array` (rclpy message; level as bytes or int)."""
+    level = msg.level[0] if isinstance(msg.level, (bytes, bytearray)) else int(msg.level)
+    return Status(msg.name, level, msg.message, msg.hardware_id,
+                  tuple((kv.key, kv.value) for kv in msg.values))
