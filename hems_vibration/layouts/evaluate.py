@@ -1,0 +1,406 @@
+"""Harmonic evaluation of every layout: coupled floor motion -> rating points -> a_w.
+
+Fast path (paper Eq. 6 restricted to the occupied DOFs). For a plant (vehicle
+plus its always-attached elements, e.g. strut absorbers) the compliance at the
+cabin attachment DOFs ``K(jw)`` [n_att x n_att] (m/N) and the floor
+displacement with no cabin subject ``u0(jw)`` [n_att x n_case] are computed
+once per excitation harmonic. A layout occupies DOFs ``S`` with block-diagonal
+subject impedance ``Z_S`` (N/m, force the floor applies to the subjects), so
+
+    (I + K_SS Z_S) u_S = u0_S,      a_S = -w^2 u_S,
+
+one small complex solve per layout and harmonic, batched over all layouts
+with ``numpy.linalg.solve``. Each subject's rating-point accelerations are its
+transmissibility times its floor accelerations; ISO weighting and posture
+factor are folded into the tabulated transmissibility, and
+``a_w = sqrt(sum_n |W k T a|^2 / 2)`` over the harmonics (DESIGN.md section 6).
+
+Everything the fast path needs is plain numpy in :class:`PlantCompliance` and
+:class:`SubjectTable` (cheap to pickle for process pools and Dask).
+:func:`closed_loop_aw` is the independent reference: the closed-loop state
+space of :func:`hems_vibration.coupling.couple` and its frequency response.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hems_vibration.errors import InputError
+from hems_vibration.iso2631 import harmonic_aw
+from hems_vibration.layouts.cabin import Cabin, SubjectSpec
+from hems_vibration.layouts.enumerate import Layout, LayoutSet
+from hems_vibration.statespace import StateSpace
+from hems_vibration.subjects.base import FeedbackElement, impedance, transmissibility
+from hems_vibration.weighting import frequency_response
+
+__all__ = [
+    "Excitation",
+    "Plant",
+    "PlantCompliance",
+    "SubjectTable",
+    "RatingColumn",
+    "ElementBuilder",
+    "plant_compliance",
+    "subject_tables",
+    "rating_columns",
+    "evaluate_choice",
+    "layout_elements",
+    "closed_loop_aw",
+    "closed_loop_floor_acc",
+]
+
+#: builds the feedback element of a subject placed on some points
+ElementBuilder = Callable[[Cabin, SubjectSpec, tuple[str, ...]], FeedbackElement]
+
+
+@dataclass(frozen=True, eq=False)
+class Excitation:
+    """Harmonic loads of one flight condition.
+
+    ``freqs_hz`` [n_h] distinct harmonic frequencies; ``inputs``: vehicle input
+    names (``hub.fx`` ...); ``amplitudes`` [n_case x n_h x n_in] complex peak
+    amplitudes (N, N m). Case 0 is the nominal load (phases as configured);
+    further cases are e.g. sampled phases (:func:`with_sampled_phases`).
+    """
+
+    condition_id: str
+    freqs_hz: np.ndarray
+    inputs: tuple[str, ...]
+    amplitudes: np.ndarray
+
+    def __post_init__(self) -> None:
+        f = np.atleast_1d(np.asarray(self.freqs_hz, dtype=float))
+        a = np.asarray(self.amplitudes, dtype=complex)
+        if a.ndim == 2:
+            a = a[None]
+        if f.ndim != 1 or a.ndim != 3 or a.shape[1:] != (f.size, len(self.inputs)):
+            raise InputError(
+                f"excitation {self.condition_id!r}: amplitudes {a.shape} do not match "
+                f"{f.size} harmonics x {len(self.inputs)} inputs"
+            )
+        if np.unique(f).size != f.size or np.any(f <= 0) or not np.all(np.isfinite(f)):
+            raise InputError(f"excitation {self.condition_id!r}: harmonics {f} must be distinct, finite, > 0 Hz")
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"excitation {self.condition_id!r}: non-finite load amplitude")
+        object.__setattr__(self, "freqs_hz", f)
+        object.__setattr__(self, "amplitudes", a)
+        object.__setattr__(self, "inputs", tuple(self.inputs))
+
+    @property
+    def n_cases(self) -> int:
+        return int(self.amplitudes.shape[0])
+
+    def nominal(self) -> Excitation:
+        return Excitation(self.condition_id, self.freqs_hz, self.inputs, self.amplitudes[:1])
+
+    def with_sampled_phases(self, n_samples: int, seed: int, reference: str | None = None) -> Excitation:
+        """Append ``n_samples`` cases whose load phases are drawn uniformly in
+        [0, 2 pi), independently per input and harmonic; the ``reference``
+        input (default: the largest nominal load) keeps its phase, since only
+        phases relative to it matter (the paper set them all to zero because
+        they were unknown)."""
+        nom = self.amplitudes[0]
+        ref = (
+            int(np.argmax(np.abs(nom).sum(axis=0)))
+            if reference is None
+            else self.inputs.index(reference)
+        )
+        rng = np.random.default_rng(seed)
+        phase = rng.uniform(0.0, 2.0 * np.pi, size=(n_samples,) + nom.shape)
+        phase[:, :, ref] = 0.0
+        cases = np.abs(nom)[None] * np.exp(1j * (np.angle(nom[:, ref])[None, :, None] + phase))
+        cases[:, :, ref] = nom[:, ref]
+        return Excitation(self.condition_id, self.freqs_hz, self.inputs,
+                          np.concatenate([self.amplitudes, cases], axis=0))
+
+
+@dataclass(frozen=True, eq=False)
+class Plant:
+    """A vehicle model plus feedback elements that are always attached
+    (the modified plant: one tuned absorber per gearbox strut). The vehicle
+    model itself is never edited."""
+
+    plant_id: str
+    vehicle: StateSpace
+    elements: tuple[FeedbackElement, ...] = ()
+    label: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class PlantCompliance:
+    """Plant response at the attachment DOFs for one excitation (numpy only).
+
+    ``K`` [n_h x n_att x n_att] complex compliance (m/N) with the plant's own
+    elements coupled; ``u0`` [n_h x n_att x n_case] floor displacement (m) with
+    no cabin subject; ``omega`` [n_h] rad/s.
+    """
+
+    plant_id: str
+    condition_id: str
+    dofs: tuple[str, ...]
+    freqs_hz: np.ndarray
+    K: np.ndarray
+    u0: np.ndarray
+
+    @property
+    def omega(self) -> np.ndarray:
+        return 2.0 * np.pi * self.freqs_hz
+
+    @property
+    def n_cases(self) -> int:
+        return int(self.u0.shape[2])
+
+    def free_floor_acc(self) -> np.ndarray:
+        """Floor acceleration with no cabin subject [n_h x n_att x n_case] (m/s^2)."""
+        return -(self.omega**2)[:, None, None] * self.u0
+
+
+@dataclass(frozen=True, eq=False)
+class RatingColumn:
+    """One rated output: subject, rating output name, weighting, posture factor."""
+
+    subject_id: str
+    role: str
+    output: str
+    weighting: str
+    k: float
+    label: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class SubjectTable:
+    """One subject at every candidate placement, at the excitation harmonics.
+
+    ``dof_index`` [n_cand x d] into the attachment DOFs; ``Z`` [n_h x n_cand x d x d]
+    impedance (N/m); ``T`` [n_h x n_cand x n_r x d] transmissibility from floor
+    to rating-point acceleration with weighting and posture factor applied.
+    Candidates no layout uses are zero. ``primary``: rating row used in the VI.
+    """
+
+    subject_id: str
+    role: str
+    dof_index: np.ndarray
+    Z: np.ndarray
+    T: np.ndarray
+    columns: tuple[RatingColumn, ...]
+    primary: int
+
+    @property
+    def n_dofs(self) -> int:
+        return int(self.dof_index.shape[1])
+
+
+# ---------------------------------------------------------------------------- plant side
+def _element_impedance_blocks(
+    elements: Sequence[FeedbackElement], dofs: Sequence[str], freqs_hz: np.ndarray
+) -> np.ndarray:
+    """Sum of element impedances scattered to ``dofs``: [n_h x n x n]."""
+    pos = {d: i for i, d in enumerate(dofs)}
+    Z = np.zeros((freqs_hz.size, len(dofs), len(dofs)), dtype=complex)
+    for e in elements:
+        idx = [pos[d] for d in e.dofs]
+        Z[:, np.array(idx)[:, None], np.array(idx)[None, :]] += impedance(e, freqs_hz)
+    return Z
+
+
+def _check_vehicle_ports(vehicle: StateSpace, dofs: Sequence[str], what: str) -> None:
+    for d in dofs:
+        for name, have in ((f"{d}:disp", vehicle.has_output), (f"{d}:force", vehicle.has_input)):
+            if not have(name):
+                raise InputError(
+                    f"vehicle model {vehicle.name!r} has no {'output' if have == vehicle.has_output else 'input'} "
+                    f"{name!r} needed by {what}"
+                )
+
+
+def plant_compliance(plant: Plant, dofs: Sequence[str], excitation: Excitation) -> PlantCompliance:
+    """Compliance and free floor motion at ``dofs`` with the plant's elements coupled.
+
+    With ``E`` = union of attachment and plant-element DOFs, vehicle
+    compliance ``H_EE`` and load response ``H_Eh``: ``(I + H_EE Z_E) [K | u0] =
+    [H_EE | H_Eh F]``; rows/columns of the attachment DOFs are kept.
+    """
+    vehicle = plant.vehicle
+    dofs = tuple(dofs)
+    f = excitation.freqs_hz
+    extra = [d for e in plant.elements for d in e.dofs if d not in dofs]
+    E = dofs + tuple(dict.fromkeys(extra))
+    _check_vehicle_ports(vehicle, dofs, "the cabin attachment points")
+    for e in plant.elements:
+        _check_vehicle_ports(vehicle, e.dofs, f"element {e.element_id!r}")
+    for name in excitation.inputs:
+        if not vehicle.has_input(name):
+            raise InputError(f"vehicle model {vehicle.name!r} has no load input {name!r}")
+    outs = [f"{d}:disp" for d in E]
+    H = vehicle.select(outputs=outs, inputs=[f"{d}:force" for d in E] + list(excitation.inputs)).freqresp(f)
+    nE = len(E)
+    H_EE, H_Eh = H[:, :, :nE], H[:, :, nE:]
+    # u0 for every load case: [n_h x nE x n_case]
+    u0 = np.einsum("hij,chj->hic", H_Eh, excitation.amplitudes)
+    if plant.elements:
+        Z = _element_impedance_blocks(plant.elements, E, f)
+        M = np.eye(nE)[None] + H_EE @ Z
+        sol = np.linalg.solve(M, np.concatenate([H_EE, u0], axis=2))
+        H_EE, u0 = sol[:, :, :nE], sol[:, :, nE:]
+    n = len(dofs)
+    return PlantCompliance(
+        plant_id=plant.plant_id,
+        condition_id=excitation.condition_id,
+        dofs=dofs,
+        freqs_hz=f.copy(),
+        K=np.ascontiguousarray(H_EE[:, :n, :n]),
+        u0=np.ascontiguousarray(u0[:, :n, :]),
+    )
+
+
+# ---------------------------------------------------------------------------- subject side
+def rating_columns(spec: SubjectSpec, element: FeedbackElement) -> tuple[tuple[RatingColumn, ...], int]:
+    """The element's rating points as columns, and the index used in the VI."""
+    if element.rating is None or not element.rating_spec:
+        raise InputError(f"subject {spec.subject_id!r} ({spec.model}): the model has no rating point")
+    cols = tuple(
+        RatingColumn(spec.subject_id, spec.role, r.output, r.weighting, float(r.k), r.label)
+        for r in element.rating_spec
+    )
+    names = [c.output for c in cols]
+    if spec.rating is None:
+        primary = 0
+    elif spec.rating in names:
+        primary = names.index(spec.rating)
+    else:
+        raise InputError(
+            f"{spec.subject_id!r}: rating {spec.rating!r} is not one of the model's rating outputs {names}"
+        )
+    return cols, primary
+
+
+def subject_tables(
+    layouts: LayoutSet,
+    freqs_hz: np.ndarray,
+    builder: ElementBuilder,
+    used_only: bool = True,
+) -> tuple[SubjectTable, ...]:
+    """Impedance and weighted transmissibility of each subject at each candidate
+    placement used by ``layouts`` (others are left zero when ``used_only``)."""
+    cabin = layouts.cabin
+    f = np.asarray(freqs_hz, dtype=float)
+    dof_pos = {cabin.dof(p): i for i, p in enumerate(cabin.labels)}
+    out = []
+    for s, spec in enumerate(cabin.subjects):
+        cands = layouts.candidates[s]
+        d = spec.mount.n_points
+        used = np.unique(layouts.choice[:, s]) if used_only else np.arange(len(cands))
+        dof_index = np.array([[dof_pos[cabin.dof(p)] for p in c] for c in cands], dtype=np.intp).reshape(-1, d)
+        Z = np.zeros((f.size, len(cands), d, d), dtype=complex)
+        T = None
+        cols: tuple[RatingColumn, ...] = ()
+        primary = 0
+        for c in used:
+            el = builder(cabin, spec, cands[int(c)])
+            if el.n_dofs != d or el.dofs != tuple(cabin.dof(p) for p in cands[int(c)]):
+                raise InputError(
+                    f"subject {spec.subject_id!r}: element DOFs {el.dofs} do not match its placement "
+                    f"{cands[int(c)]}"
+                )
+            c_cols, c_primary = rating_columns(spec, el)
+            if T is None:
+                cols, primary = c_cols, c_primary
+                T = np.zeros((f.size, len(cands), len(cols), d), dtype=complex)
+            elif [x.output for x in c_cols] != [x.output for x in cols]:
+                raise InputError(f"subject {spec.subject_id!r}: rating outputs change with placement")
+            Z[:, c] = impedance(el, f)
+            tr = transmissibility(el, f)  # [n_h x n_r_all x d]
+            rows = [el.rating.outputs.index(x.output) for x in cols]  # type: ignore[union-attr]
+            wk = np.stack([frequency_response(x.weighting, f) * x.k for x in cols], axis=1)  # [n_h x n_r]
+            T[:, c] = tr[:, rows, :] * wk[:, :, None]
+        assert T is not None
+        out.append(SubjectTable(spec.subject_id, spec.role, dof_index, Z, T, cols, primary))
+    return tuple(out)
+
+
+# ---------------------------------------------------------------------------- fast path
+def evaluate_choice(
+    comp: PlantCompliance, tables: Sequence[SubjectTable], choice: np.ndarray
+) -> np.ndarray:
+    """a_w of every rating column for a batch of layouts.
+
+    ``choice`` [L x n_subjects] candidate indices; returns [n_case x L x n_cols]
+    (m/s^2), columns in subject order (each subject's ``columns``).
+    """
+    choice = np.asarray(choice, dtype=np.intp)
+    L = choice.shape[0]
+    idx = np.concatenate([t.dof_index[choice[:, s]] for s, t in enumerate(tables)], axis=1)  # [L x n]
+    n = idx.shape[1]
+    offs = np.cumsum([0] + [t.n_dofs for t in tables])
+    single = [s for s, t in enumerate(tables) if t.n_dofs == 1]
+    multi = [s for s, t in enumerate(tables) if t.n_dofs > 1]
+    single_cols = np.array([offs[s] for s in single], dtype=np.intp)
+    ncols = sum(len(t.columns) for t in tables)
+    n_case = comp.n_cases
+    power = np.zeros((L, ncols, n_case))
+    diag = np.arange(n)
+    for h in range(comp.freqs_hz.size):
+        Kh = comp.K[h]
+        M = Kh[idx[:, :, None], idx[:, None, :]]  # K_SS [L x n x n]
+        if single:
+            z = np.stack([tables[s].Z[h, choice[:, s], 0, 0] for s in single], axis=1)  # [L x n_single]
+            M[:, :, single_cols] *= z[:, None, :]
+        for s in multi:
+            o, d = offs[s], tables[s].n_dofs
+            M[:, :, o : o + d] = M[:, :, o : o + d] @ tables[s].Z[h, choice[:, s]]
+        M[:, diag, diag] += 1.0
+        u = np.linalg.solve(M, comp.u0[h][idx])  # [L x n x n_case]
+        acc = -(comp.omega[h] ** 2) * u
+        c0 = 0
+        for s, t in enumerate(tables):
+            o, d, nr = offs[s], t.n_dofs, len(t.columns)
+            r = t.T[h, choice[:, s]] @ acc[:, o : o + d, :]  # [L x n_r x n_case]
+            power[:, c0 : c0 + nr, :] += 0.5 * (r.real**2 + r.imag**2)
+            c0 += nr
+    return np.sqrt(power).transpose(2, 0, 1)
+
+
+# ---------------------------------------------------------------------------- reference
+def layout_elements(cabin: Cabin, layout: Layout, builder: ElementBuilder) -> tuple[FeedbackElement, ...]:
+    """Feedback elements of a layout's subjects, in cabin order."""
+    return tuple(builder(cabin, cabin.subject(s), pts) for s, pts in layout.placements)
+
+
+def closed_loop_floor_acc(
+    plant: Plant, excitation: Excitation, elements: Sequence[FeedbackElement], dofs: Sequence[str]
+) -> np.ndarray:
+    """Floor acceleration at ``dofs`` [n_case x n_h x n_dofs] (m/s^2) from the
+    closed-loop state space (vehicle + plant elements + subjects)."""
+    from hems_vibration.coupling import couple
+
+    cl = couple(plant.vehicle, tuple(plant.elements) + tuple(elements))
+    H = cl.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(excitation.inputs)).freqresp(excitation.freqs_hz)
+    return np.einsum("hij,chj->chi", H, excitation.amplitudes)
+
+
+def closed_loop_aw(
+    plant: Plant, excitation: Excitation, cabin: Cabin, layout: Layout, builder: ElementBuilder
+) -> np.ndarray:
+    """Reference a_w [n_case x n_cols] through :func:`hems_vibration.coupling.couple`,
+    the closed-loop frequency response and :func:`hems_vibration.iso2631.harmonic_aw`."""
+    elements = layout_elements(cabin, layout, builder)
+    dofs = tuple(dict.fromkeys(d for e in elements for d in e.dofs))
+    acc = closed_loop_floor_acc(plant, excitation, elements, dofs)
+    pos = {d: i for i, d in enumerate(dofs)}
+    f = excitation.freqs_hz
+    out = []
+    for c in range(excitation.n_cases):
+        row = []
+        for spec, el in zip(cabin.subjects, elements):
+            cols, _ = rating_columns(spec, el)
+            T = transmissibility(el, f)
+            a = acc[c][:, [pos[d] for d in el.dofs]]  # [n_h x d]
+            r = np.einsum("hrd,hd->hr", T, a)
+            for col in cols:
+                j = el.rating.outputs.index(col.output)  # type: ignore[union-attr]
+                row.append(float(harmonic_aw(f, r[:, j], col.weighting, col.k)))
+        out.append(row)
+    return np.array(out)
