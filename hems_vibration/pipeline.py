@@ -1,0 +1,1368 @@
+"""ROS-free core of the live node graph, shared by the nodes and the offline twin.
+
+The graph (DESIGN.md section 8) is a chain of stateful stream stages; each
+stage lives here as a plain object fed :class:`~hems_vibration.signal_block.Block`
+s, so the nodes are thin shells and ``replay`` computes the very same numbers
+without DDS:
+
+- hub-load sources (``model`` harmonic loads, ``strut_bag`` strut elongations
+  -> equivalent hub forces, ``floor_bag`` recorded floor accelerations as they are);
+- :class:`VehicleStream`: the vehicle ROM coupled with the subjects of the active
+  layout, discretised once per layout (ZOH), hub-load blocks in, floor
+  acceleration blocks of the attachment points in use out; a layout change
+  re-couples and keeps the vehicle states and those of unchanged subjects;
+- :class:`SubjectFilter`: one subject's rating-point transmissibility applied to
+  the floor channels it needs, gaps detected from ``first_sample_index`` and
+  passed on, never filled;
+- :class:`RaterBank`: one streaming ISO 2631 rater per subject, ratings per
+  block, the vibration index per second of *data* time (so a replay gives the
+  same numbers every time), gaps excluded from exposure;
+- :func:`rank_layouts`: the candidate layouts ranked for an estimated hub-force
+  phasor set; :func:`replay`: the offline twin.
+
+Channel names follow the naming contract: floor accelerations ``3L.z:acc``,
+hub forces ``hub.fx``, strut elongations ``strut1:elongation``, rating points
+``seat.z:acc``. Time is data time: sample ``n`` is at ``n / sample_rate_hz``.
+
+Adapters: where the module of another part of the project is not available
+(``coupling.couple``, ``simulate``, ``rating_stream.StreamingRater``,
+``weighting``), a small private stand-in in this file is used; each is marked
+``ADAPTER`` and is replaced by the real module as soon as that imports.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import math
+import sys
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from hems_vibration.errors import InputError
+from hems_vibration.signal_block import Block, sample_time_ns
+from hems_vibration.statespace import StateSpace
+from hems_vibration.subjects.base import FeedbackElement
+
+G0 = 9.80665
+HUB_FORCES = ("hub.fx", "hub.fy", "hub.fz")
+EU_ACTION = 0.5
+EU_LIMIT = 1.15
+SOURCES = ("model", "strut_bag", "floor_bag")
+# paper Table 6: cost per role group (pilot, crew, patient, equipment)
+COSTS: dict[str, dict[str, float]] = {
+    "equal": {"pilot": 1.0, "crew": 1.0, "patient": 1.0, "equipment": 1.0},
+    "patient": {"pilot": 1.0, "crew": 0.0, "patient": 1.0, "equipment": 0.0},
+    "two_crew": {"pilot": 1.0, "crew": 1.0, "patient": 0.0, "equipment": 0.0},
+    "equipment": {"pilot": 1.0, "crew": 0.0, "patient": 0.0, "equipment": 1.0},
+}
+
+
+# =============================================================== layout spec
+
+@dataclass(frozen=True)
+class Placement:
+    """One subject of a layout: id, role and attachment points (e.g. ``("3L", "3R")``)."""
+
+    subject_id: str
+    role: str
+    points: tuple[str, ...]
+
+    @property
+    def location(self) -> str:
+        return "-".join(self.points)
+
+
+@dataclass(frozen=True)
+class LayoutSpec:
+    """A cabin layout: which subject sits on which attachment points."""
+
+    layout_id: str
+    placements: tuple[Placement, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "placements", tuple(self.placements))
+        if not self.layout_id:
+            raise InputError("layout: layout_id must not be empty")
+        ids = [p.subject_id for p in self.placements]
+        if len(set(ids)) != len(ids):
+            raise InputError(f"layout {self.layout_id!r}: subject ids {ids} are not unique")
+        for p in self.placements:
+            if not p.subject_id or "/" in p.subject_id or ":" in p.subject_id:
+                raise InputError(f"layout {self.layout_id!r}: invalid subject id {p.subject_id!r}")
+            if not p.points or any(not q or "." in q or "-" in q for q in p.points):
+                raise InputError(f"layout {self.layout_id!r}: subject {p.subject_id!r} has invalid "
+                                 f"location {p.location!r} (points joined with '-', no dots)")
+
+    @classmethod
+    def from_lists(cls, layout_id: str, subject_ids: Sequence[str], roles: Sequence[str],
+                   locations: Sequence[str]) -> LayoutSpec:
+        """From the three parallel arrays of a CabinLayout (locations like ``"3L-3R"``)."""
+        if not (len(subject_ids) == len(roles) == len(locations)):
+            raise InputError(f"layout {layout_id!r}: subject_ids ({len(subject_ids)}), roles ({len(roles)}) "
+                             f"and locations ({len(locations)}) differ in length")
+        return cls(str(layout_id), tuple(Placement(str(s), str(r), tuple(str(loc).split("-")))
+                                         for s, r, loc in zip(subject_ids, roles, locations)))
+
+    @property
+    def subject_ids(self) -> tuple[str, ...]:
+        return tuple(p.subject_id for p in self.placements)
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return tuple(p.role for p in self.placements)
+
+    @property
+    def locations(self) -> tuple[str, ...]:
+        return tuple(p.location for p in self.placements)
+
+    def placement(self, subject_id: str) -> Placement | None:
+        return next((p for p in self.placements if p.subject_id == subject_id), None)
+
+    def points(self) -> tuple[str, ...]:
+        """Attachment points in use, in order of first appearance."""
+        seen: dict[str, None] = {}
+        for p in self.placements:
+            for q in p.points:
+                seen.setdefault(q, None)
+        return tuple(seen)
+
+
+def layout_from_mapping(d: Mapping[str, Any], where: str = "layout") -> LayoutSpec:
+    """LayoutSpec from ``{layout_id, subjects: [{id, role, location}]}`` (YAML form)."""
+    try:
+        subs = d["subjects"]
+        return LayoutSpec.from_lists(str(d["layout_id"]), [s["id"] for s in subs], [s["role"] for s in subs],
+                                     [s["location"] for s in subs])
+    except (KeyError, TypeError) as exc:
+        raise InputError(f"{where}: needs layout_id and subjects: [{{id, role, location}}] ({exc})") from None
+
+
+# =============================================================== models
+
+ElementFactory = Callable[[Placement], FeedbackElement]
+
+
+@dataclass(frozen=True, eq=False)
+class Models:
+    """The dynamic models the graph needs.
+
+    vehicle: the ROM (inputs ``hub.f*``, ``<dof>:force``; outputs ``<dof>:disp/vel/acc``,
+    ``strutN:elongation``); make_element: subject placement -> FeedbackElement;
+    plant_elements: feedback elements that belong to the plant (absorbers of the
+    modified plant), coupled in every layout.
+    """
+
+    vehicle: StateSpace
+    make_element: ElementFactory
+    plant_elements: tuple[FeedbackElement, ...] = ()
+    plant_id: str = "nominal"
+    _elements: dict = field(default_factory=dict, repr=False)
+
+    def element(self, p: Placement) -> FeedbackElement:
+        """The (cached) feedback element of a placement."""
+        key = (p.subject_id, p.role, p.points)
+        e = self._elements.get(key)
+        if e is None:
+            e = self.make_element(p)
+            if e.element_id != p.subject_id:
+                raise InputError(f"element factory returned id {e.element_id!r} for subject {p.subject_id!r}")
+            self._elements[key] = e
+        return e
+
+
+def resolve_callable(spec: str) -> Callable[..., Any]:
+    """``"pkg.module:function"`` or ``"/path/file.py:function"`` -> the function."""
+    if ":" not in spec:
+        raise InputError(f"{spec!r}: expected 'module:function' or 'file.py:function'")
+    mod_name, func = spec.rsplit(":", 1)
+    if mod_name.endswith(".py"):
+        path = Path(mod_name)
+        if not path.is_file():
+            raise InputError(f"{spec!r}: no such file {path}")
+        name = f"_hems_plugin_{abs(hash(str(path.resolve())))}"
+        mod = sys.modules.get(name)
+        if mod is None:
+            s = importlib.util.spec_from_file_location(name, path)
+            assert s is not None and s.loader is not None
+            mod = importlib.util.module_from_spec(s)
+            sys.modules[name] = mod
+            s.loader.exec_module(mod)
+    else:
+        try:
+            mod = importlib.import_module(mod_name)
+        except ImportError as exc:
+            raise InputError(f"{spec!r}: cannot import {mod_name}: {exc}") from None
+    try:
+        return getattr(mod, func)
+    except AttributeError:
+        raise InputError(f"{spec!r}: module {mod_name} has no {func!r}") from None
+
+
+def load_models(spec: str, **kwargs: Any) -> Models:
+    """Models from a spec string.
+
+    ``"demo"`` / ``"demo_modified"``: the project's demo helicopter and subject library
+    (``hems_vibration.vehicle`` / ``hems_vibration.subjects``); ``"module:function"``
+    or ``"file.py:function"``: a function returning :class:`Models`.
+    """
+    if spec in ("demo", "demo_modified"):
+        try:
+            demo = importlib.import_module("hems_vibration.vehicle.graph_models")
+        except ImportError:
+            raise InputError(
+                f"models {spec!r}: the demo helicopter and subject library are not available in this "
+                "build (hems_vibration.vehicle.graph_models missing); pass models='file.py:function'") from None
+        return demo.models(modified=spec == "demo_modified", **kwargs)
+    models = resolve_callable(spec)(**kwargs)
+    if not isinstance(models, Models):
+        raise InputError(f"models {spec!r}: returned {type(models).__name__}, not pipeline.Models")
+    return models
+
+
+# =============================================================== coupling and simulation
+
+def couple_elements(G: StateSpace, elements: Sequence[FeedbackElement]) -> StateSpace:
+    """Closed loop of ``G`` with ``elements``; states stacked ``[vehicle, element 1, ...]``.
+
+    Uses ``hems_vibration.coupling.couple`` when present (its state order must be
+    the same stacking), else the ADAPTER below.
+    """
+    try:
+        from hems_vibration.coupling import couple  # type: ignore[attr-defined]
+    except ImportError:
+        return _couple_adapter(G, elements)
+    T = couple(G, list(elements))
+    if T.n_states != G.n_states + sum(e.ks.n_states for e in elements):
+        raise InputError("coupling.couple: unexpected state count (state stacking assumed)")
+    return T
+
+
+def _couple_adapter(G: StateSpace, elements: Sequence[FeedbackElement]) -> StateSpace:
+    """ADAPTER: feedback interconnection ``f = f_v - f_s``, ``f_s = Ks [disp; vel]``."""
+    if not elements:
+        return G
+    n_v = G.n_states
+    ks_in: list[str] = []
+    for e in elements:
+        ks_in.extend(e.ks.inputs)
+    force_in: list[str] = []
+    for e in elements:
+        for d in e.dofs:
+            for q in (f"{d}:disp", f"{d}:vel"):
+                if q not in G.outputs:
+                    raise InputError(f"element {e.element_id!r}: vehicle {G.name!r} has no output {q!r}")
+            if f"{d}:force" not in G.inputs:
+                raise InputError(f"element {e.element_id!r}: vehicle {G.name!r} has no input {d}:force")
+            if f"{d}:force" not in force_in:
+                force_in.append(f"{d}:force")
+    iy = G.output_index(ks_in)
+    isf = G.input_index(force_in)
+    ext_in = [n for n in G.inputs if n not in set(force_in)]
+    iv = G.input_index(ext_in)
+    Ae = scipy.linalg.block_diag(*[e.ks.A for e in elements])
+    Be = scipy.linalg.block_diag(*[e.ks.B for e in elements])
+    Ce = scipy.linalg.block_diag(*[e.ks.C for e in elements])
+    De = scipy.linalg.block_diag(*[e.ks.D for e in elements])
+    S = np.zeros((len(force_in), Ce.shape[0]))  # element force outputs -> vehicle force inputs
+    row = 0
+    for e in elements:
+        for d in e.dofs:
+            S[force_in.index(f"{d}:force"), row] = 1.0
+            row += 1
+    Cy, Dyv, Dys = G.C[iy], G.D[np.ix_(iy, iv)], G.D[np.ix_(iy, isf)]
+    M = np.linalg.inv(np.eye(len(iy)) + Dys @ S @ De)
+    # vehicle force inputs u_s = Kx x + Kz z + Kf f_v
+    SDe = S @ De
+    Kx = -SDe @ M @ Cy
+    Kz = -S @ Ce + SDe @ M @ Dys @ S @ Ce
+    Kf = -SDe @ M @ Dyv
+    Bv, Bs = G.B[:, iv], G.B[:, isf]
+    A = np.block([[G.A + Bs @ Kx, Bs @ Kz],
+                  [Be @ M @ Cy, Ae - Be @ M @ Dys @ S @ Ce]])
+    B = np.vstack([Bv + Bs @ Kf, Be @ M @ Dyv])
+    Cv, Dvv, Dvs = G.C, G.D[:, iv], G.D[:, isf]
+    C = np.hstack([Cv + Dvs @ Kx, Dvs @ Kz])
+    D = Dvv + Dvs @ Kf
+    assert A.shape[0] == n_v + Ae.shape[0]
+    return StateSpace(A, B, C, D, inputs=tuple(ext_in), outputs=G.outputs,
+                      input_units=tuple(G.input_units[i] for i in iv), output_units=G.output_units,
+                      name=f"{G.name}+{'+'.join(e.element_id for e in elements)}")
+
+
+@dataclass(frozen=True, eq=False)
+class Discrete:
+    """Discrete model ``x[k+1] = Ad x + Bd u``, ``y = C x + D u`` at ``sample_rate_hz``."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    sample_rate_hz: float
+
+
+def discretise(ss: StateSpace, sample_rate_hz: float) -> Discrete:
+    """First-order-hold discretisation (exact for inputs linear between samples).
+
+    Why not zero-order hold: a ZOH model of sampled *continuous* signals lags by
+    half a sample (4.5 degrees at 25 Hz and 1 kHz) on its state path but not on
+    its feedthrough ``D`` (accelerations), which skews phases between channels; the
+    triangle hold has no such delay. The result is a causal state space
+    (``scipy.signal.cont2discrete(method="foh")``), so it streams block by block.
+    """
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), 1.0 / sample_rate_hz, method="foh")
+    return Discrete(np.ascontiguousarray(Ad), np.ascontiguousarray(Bd), np.ascontiguousarray(Cd),
+                    np.ascontiguousarray(Dd), sample_rate_hz)
+
+
+def simulate_block(sys_d: Discrete, x0: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``u`` [samples x inputs] from state ``x0``; returns (y [samples x outputs], x_end).
+
+    Results do not depend on how a record is cut into blocks.
+    """
+    n = sys_d.Ad.shape[0]
+    N = u.shape[0]
+    X = np.empty((N, n))
+    x = np.array(x0, dtype=float)
+    BU = u @ sys_d.Bd.T
+    Ad = sys_d.Ad
+    for k in range(N):
+        X[k] = x
+        x = Ad @ x + BU[k]
+    y = X @ sys_d.C.T + u @ sys_d.D.T
+    return y, x
+
+
+# =============================================================== hub-load sources
+
+@dataclass(frozen=True)
+class HarmonicLoads:
+    """Hub loads at one rotor harmonic: ``F_i(t) = A_i cos(phi(t) + phase_i)``.
+
+    amplitudes_n: (fx, fy, fz) in N; phases_rad relative to the vertical one;
+    frequency_hz: nominal Nb/rev; rpm_variation: fractional amplitude of a slow
+    (0.1 Hz) sinusoidal rotor-speed variation; noise_fraction: white noise rms as
+    a fraction of the vertical amplitude (seeded, reproducible).
+    """
+
+    amplitudes_n: tuple[float, float, float]
+    phases_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    frequency_hz: float = 25.0
+    rpm_variation: float = 0.0
+    noise_fraction: float = 0.0
+    seed: int = 0
+
+
+def table5_loads(tow_kg: float = 6500.0, frequency_hz: float = 25.0, **kw: Any) -> HarmonicLoads:
+    """Paper Table 5 hub loads at Nb/rev in % of TOW weight: 3.6, 1.4, 16.4 (phases 0)."""
+    w = tow_kg * G0 / 100.0
+    return HarmonicLoads((3.6 * w, 1.4 * w, 16.4 * w), frequency_hz=frequency_hz, **kw)
+
+
+def model_source(loads: HarmonicLoads, sample_rate_hz: float, duration_s: float,
+                 block_s: float) -> Iterator[Block]:
+    """Hub-force blocks ``hub.fx/fy/fz`` of the harmonic loads; last block ends the stream."""
+    n_total = int(round(duration_s * sample_rate_hz))
+    nb = max(1, int(round(block_s * sample_rate_hz)))
+    rng = np.random.default_rng(loads.seed)
+    A = np.asarray(loads.amplitudes_n)
+    ph = np.asarray(loads.phases_rad)
+    w = 2 * np.pi * loads.frequency_hz
+    seq = 0
+    for s in range(0, n_total, nb):
+        n = np.arange(s, min(s + nb, n_total))
+        t = n / sample_rate_hz
+        # rotor phase = integral of the (slowly varying) speed: exact closed form
+        wv = 2 * np.pi * 0.1
+        phi = w * t + (loads.rpm_variation * w / wv) * (1.0 - np.cos(wv * t)) if loads.rpm_variation else w * t
+        F = A[None, :] * np.cos(phi[:, None] + ph[None, :])
+        if loads.noise_fraction:
+            F = F + rng.standard_normal(F.shape) * loads.noise_fraction * A[2]
+        yield Block(F, HUB_FORCES, ("N",) * 3, sample_rate_hz, first_sample_index=s, sequence=seq,
+                    end_of_stream=s + nb >= n_total)
+        seq += 1
+
+
+def harmonic_fit(t: np.ndarray, x: np.ndarray, frequency_hz: float) -> np.ndarray:
+    """Least-squares phasors at one frequency: ``x ~ c + Re(P e^{j w t})``.
+
+    t: [samples] s; x: [samples x channels]; returns complex P [channels].
+    """
+    w = 2 * np.pi * frequency_hz
+    X = np.column_stack([np.ones_like(t), np.cos(w * t), np.sin(w * t)])
+    coef, *_ = np.linalg.lstsq(X, x, rcond=None)
+    return coef[1] - 1j * coef[2]
+
+
+class StrutToHub:
+    """Strut elongations -> equivalent hub forces, block by block.
+
+    Over the last ``window_s`` of data (block included) the Nb/rev phasor of every
+    strut channel is estimated by least squares, the hub-force phasors follow by
+    least squares through the model's strut-elongation response at Nb/rev
+    (``H [struts x 3]``), and the block's hub forces are synthesised from them.
+    Moments are not estimated (four axial struts do not determine them well).
+    """
+
+    def __init__(self, H: np.ndarray, strut_channels: Sequence[str], frequency_hz: float,
+                 window_s: float) -> None:
+        self.H = np.asarray(H, dtype=complex)
+        self.channels = tuple(strut_channels)
+        self.frequency_hz = frequency_hz
+        self.window_s = window_s
+        self._hist_t = np.zeros(0)
+        self._hist_x = np.zeros((0, len(self.channels)))
+        s = np.linalg.svd(self.H, compute_uv=False)
+        if s.size < 3 or s[-1] <= 1e-9 * s[0]:
+            raise InputError("strut_bag: the strut elongations do not determine the three hub forces "
+                             f"(singular values of the strut response {s})")
+        self.phasors = np.zeros(3, dtype=complex)
+        self._next: int | None = None
+
+    def __call__(self, block: Block) -> Block:
+        x = block.select(self.channels)
+        t = (block.first_sample_index + np.arange(block.samples)) / block.sample_rate_hz
+        keep = int(round(self.window_s * block.sample_rate_hz))
+        if self._next != block.first_sample_index:
+            # a gap: the window restarts, lost samples are never filled
+            self._hist_t, self._hist_x = np.zeros(0), np.zeros((0, len(self.channels)))
+        self._next = block.next_sample_index
+        self._hist_t = np.concatenate([self._hist_t, t])[-keep:]
+        self._hist_x = np.vstack([self._hist_x, x])[-keep:]
+        P = harmonic_fit(self._hist_t, self._hist_x, self.frequency_hz)
+        F, *_ = np.linalg.lstsq(self.H, P, rcond=None)
+        self.phasors = F
+        w = 2 * np.pi * self.frequency_hz
+        hub = np.real(F[None, :] * np.exp(1j * w * t)[:, None])
+        return replace(block, data=hub, channels=HUB_FORCES, units=("N",) * 3)
+
+
+def strut_response(models: Models, layout: LayoutSpec, strut_channels: Sequence[str],
+                   frequency_hz: float) -> np.ndarray:
+    """Strut elongation per hub force at ``frequency_hz`` of the coupled model, [struts x 3]."""
+    T = couple_elements(models.vehicle, layout_elements(models, layout))
+    return T.select(outputs=list(strut_channels), inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
+
+
+def unit_factor(unit: str, quantity: str, where: str) -> float:
+    """SI factor of a recorded unit (``m``, ``mm``, ``um``; ``m/s^2``, ``g``)."""
+    table = {"length": {"m": 1.0, "mm": 1e-3, "um": 1e-6},
+             "acc": {"m/s^2": 1.0, "m/s2": 1.0, "g": G0}}[quantity]
+    if unit not in table:
+        raise InputError(f"{where}: unit {unit!r} is not a {quantity} unit ({', '.join(table)})")
+    return table[unit]
+
+
+def strut_channels_of(block: Block, where: str) -> tuple[str, ...]:
+    chans = tuple(c for c in block.channels if c.endswith(":elongation"))
+    if not chans:
+        raise InputError(f"{where}: no '<strut>:elongation' channel (channels: {', '.join(block.channels)})")
+    return chans
+
+
+def to_si(block: Block, quantity: str, where: str) -> Block:
+    f = np.array([unit_factor(u, quantity, f"{where}: channel {c!r}") for c, u in zip(block.channels, block.units)])
+    if np.all(f == 1.0):
+        return block
+    si = "m" if quantity == "length" else "m/s^2"
+    return replace(block, data=block.data * f[None, :], units=(si,) * len(block.channels))
+
+
+def floor_channels(block: Block) -> Block:
+    """Recorded floor block with channels named ``<dof>:acc`` in m/s^2."""
+    b = to_si(block, "acc", "floor_bag")
+    names = tuple(c if c.endswith(":acc") else f"{c}:acc" for c in b.channels)
+    return b if names == b.channels else replace(b, channels=names)
+
+
+# =============================================================== vehicle stream
+
+def layout_elements(models: Models, layout: LayoutSpec) -> list[FeedbackElement]:
+    return [models.element(p) for p in layout.placements] + list(models.plant_elements)
+
+
+def used_dofs(models: Models, layout: LayoutSpec) -> tuple[str, ...]:
+    """Attachment DOFs the subjects of ``layout`` use, in layout order."""
+    seen: dict[str, None] = {}
+    for p in layout.placements:
+        for d in models.element(p).dofs:
+            seen.setdefault(d, None)
+    return tuple(seen)
+
+
+class VehicleStream:
+    """Vehicle ROM coupled with the active layout: hub-force blocks -> floor acceleration blocks.
+
+    Outputs ``<dof>:acc`` (m/s^2) of every attachment DOF of the layout's subjects.
+    """
+
+    def __init__(self, models: Models, layout: LayoutSpec, sample_rate_hz: float,
+                 inputs: Sequence[str] = HUB_FORCES) -> None:
+        self.models = models
+        self.sample_rate_hz = float(sample_rate_hz)
+        self.inputs = tuple(inputs)
+        self.layout: LayoutSpec | None = None
+        self._x = np.zeros(0)
+        self._blocks: dict[str, tuple[int, int]] = {}
+        self.set_layout(layout)
+
+    def set_layout(self, layout: LayoutSpec) -> None:
+        """Re-couple for ``layout``; vehicle states and those of unchanged subjects carry on."""
+        elems = layout_elements(self.models, layout)
+        T = couple_elements(self.models.vehicle, elems)
+        self.dofs = used_dofs(self.models, layout)
+        self.channels = tuple(f"{d}:acc" for d in self.dofs)
+        sub = T.select(outputs=list(self.channels), inputs=list(self.inputs))
+        self._sys = discretise(sub, self.sample_rate_hz)
+        x = np.zeros(T.n_states)
+        nv = self.models.vehicle.n_states
+        blocks: dict[str, tuple[int, int]] = {}
+        pos = nv
+        for p, e in zip(list(layout.placements) + [None] * len(self.models.plant_elements), elems):
+            key = f"{e.element_id}@{'-'.join(e.dofs)}"
+            blocks[key] = (pos, pos + e.ks.n_states)
+            pos += e.ks.n_states
+        if self._x.size:
+            x[:nv] = self._x[:nv]
+            for key, (a, b) in blocks.items():
+                if key in self._blocks:
+                    oa, ob = self._blocks[key]
+                    x[a:b] = self._x[oa:ob]
+        self._x, self._blocks, self.layout = x, blocks, layout
+
+    def step(self, hub: Block) -> Block:
+        """Floor accelerations for one hub-force block (same indices, stamps, flags)."""
+        if hub.sample_rate_hz != self.sample_rate_hz:
+            raise InputError(f"hub-load block at {hub.sample_rate_hz} Hz, vehicle discretised at "
+                             f"{self.sample_rate_hz} Hz")
+        u = hub.select(self.inputs)
+        y, self._x = simulate_block(self._sys, self._x, u)
+        return replace(hub, data=y, channels=self.channels, units=("m/s^2",) * len(self.channels))
+
+
+# =============================================================== subject filter
+
+@dataclass(frozen=True)
+class Gap:
+    """Samples lost before a block: ``[first_sample_index, first_sample_index + samples)``."""
+
+    first_sample_index: int
+    samples: int
+
+
+class GapTracker:
+    """Detects gaps (and restarts) in a stream from ``first_sample_index``."""
+
+    def __init__(self) -> None:
+        self.next_index: int | None = None
+        self.lost_samples = 0
+        self.gaps: list[Gap] = []
+
+    def check(self, block: Block) -> Gap | None:
+        gap = None
+        if self.next_index is not None and block.first_sample_index > self.next_index:
+            gap = Gap(self.next_index, block.first_sample_index - self.next_index)
+            self.lost_samples += gap.samples
+            self.gaps.append(gap)
+        elif self.next_index is not None and block.first_sample_index < self.next_index:
+            raise InputError(f"block sequence {block.sequence} starts at sample {block.first_sample_index}, "
+                             f"before the end of the previous block ({self.next_index}): stream went back")
+        self.next_index = block.next_sample_index
+        return gap
+
+
+class SubjectFilter:
+    """One subject's rating-point transmissibility applied to floor acceleration blocks.
+
+    Output channels are the element's rating outputs (``seat.z:acc`` ...). A gap in
+    the input keeps the gap in the output (same ``first_sample_index``) — nothing is
+    filled; the filter state carries over it (a continuous-signal assumption).
+    """
+
+    def __init__(self, element: FeedbackElement) -> None:
+        if element.rating is None:
+            raise InputError(f"subject {element.element_id!r} has no rating point")
+        self.element = element
+        self.inputs = tuple(element.rating.inputs)
+        self.channels = tuple(r.output for r in element.rating_spec) or tuple(element.rating.outputs)
+        self._sys: Discrete | None = None
+        self._x = np.zeros(element.rating.n_states)
+        self.gaps = GapTracker()
+
+    def step(self, floor: Block) -> tuple[Block, Gap | None]:
+        gap = self.gaps.check(floor)
+        if self._sys is None or self._sys.sample_rate_hz != floor.sample_rate_hz:
+            self._sys = discretise(self.element.rating.select(outputs=list(self.channels)), floor.sample_rate_hz)
+        u = floor.select(self.inputs)
+        y, self._x = simulate_block(self._sys, self._x, u)
+        return replace(floor, data=y, channels=self.channels, units=("m/s^2",) * len(self.channels)), gap
+
+
+# =============================================================== weighting and streaming rater
+
+def weighting_sos(weighting: str, sample_rate_hz: float) -> np.ndarray:
+    """Digital ISO 2631 weighting as second-order sections.
+
+    Uses ``hems_vibration.weighting`` when present; else ADAPTER: the DESIGN.md
+    section 6 analog filter, bilinear transform (band-limit poles pre-warped).
+    """
+    try:
+        from hems_vibration import weighting as wmod  # type: ignore[attr-defined]
+
+        return np.asarray(wmod.sos(weighting, sample_rate_hz))
+    except (ImportError, AttributeError):
+        pass
+    z, p, k = _analog_zpk(weighting)
+    fs = sample_rate_hz
+    # pre-warp: design so the analog poles/zeros land at their nominal frequencies
+    warp = lambda r: 2 * fs * np.tan(r / (2 * fs)) if abs(r) < np.pi * fs else r  # noqa: E731
+    zw = np.array([complex(warp(abs(r))) * r / abs(r) if abs(r) else r for r in z])
+    pw = np.array([complex(warp(abs(r))) * r / abs(r) for r in p])
+    k_w = k * np.prod(np.abs(pw)) / np.prod(np.abs(p)) * (np.prod(np.abs(z[z != 0])) /
+                                                         np.prod(np.abs(zw[zw != 0])) if np.any(z != 0) else 1.0)
+    zd, pd, kd = scipy.signal.bilinear_zpk(zw, pw, k_w, fs)
+    return scipy.signal.zpk2sos(zd, pd, kd)
+
+
+_W_TABLE = {  # f1 f2 f3 f4 Q4 f5 Q5 f6 Q6 (None = term absent)
+    "Wk": (0.4, 100, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91),
+    "Wd": (0.4, 100, 2.0, 2.0, 0.63, None, None, None, None),
+    "Wc": (0.4, 100, 8.0, 8.0, 0.63, None, None, None, None),
+    "We": (0.4, 100, 1.0, 1.0, 0.63, None, None, None, None),
+    "Wj": (0.4, 100, None, None, None, 3.75, 0.91, 5.32, 0.91),
+    "band": (0.4, 100, None, None, None, None, None, None, None),
+}
+
+
+def _analog_zpk(weighting: str) -> tuple[np.ndarray, np.ndarray, float]:
+    if weighting not in _W_TABLE:
+        raise InputError(f"weighting {weighting!r} not supported here (supported: {', '.join(_W_TABLE)})")
+    f1, f2, f3, f4, Q4, f5, Q5, f6, Q6 = _W_TABLE[weighting]
+    w = lambda f: 2 * np.pi * f  # noqa: E731
+    num, den = np.array([1.0]), np.array([1.0])
+    num = np.polymul(num, [1, 0, 0]); den = np.polymul(den, [1, np.sqrt(2) * w(f1), w(f1) ** 2])  # noqa: E702
+    num = np.polymul(num, [w(f2) ** 2]); den = np.polymul(den, [1, np.sqrt(2) * w(f2), w(f2) ** 2])  # noqa: E702
+    if f4 is not None:
+        num = np.polymul(num, [w(f4) ** 2 / w(f3), w(f4) ** 2]) if f3 else np.polymul(num, [w(f4) ** 2])
+        den = np.polymul(den, [1, w(f4) / Q4, w(f4) ** 2])
+    if f5 is not None:
+        num = np.polymul(num, [1, w(f5) / Q5, w(f5) ** 2])
+        den = np.polymul(den, [1, w(f6) / Q6, w(f6) ** 2])
+    z, p, k = scipy.signal.tf2zpk(num, den)
+    return z, p, float(k)
+
+
+def weighting_gain(weighting: str, freqs_hz: float | np.ndarray) -> np.ndarray:
+    """|W(f)| of the analog weighting (``hems_vibration.weighting`` when present)."""
+    try:
+        from hems_vibration import weighting as wmod  # type: ignore[attr-defined]
+
+        return np.abs(np.asarray(wmod.response(weighting, freqs_hz)))
+    except (ImportError, AttributeError):
+        pass
+    z, p, k = _analog_zpk(weighting)
+    _, h = scipy.signal.freqs_zpk(z, p, k, worN=2 * np.pi * np.atleast_1d(np.asarray(freqs_hz, float)))
+    return np.abs(h)
+
+
+COMFORT_BANDS = ((0.0, 0.315, "not uncomfortable"), (0.315, 0.63, "a little uncomfortable"),
+                 (0.5, 1.0, "fairly uncomfortable"), (0.8, 1.6, "uncomfortable"),
+                 (1.25, 2.5, "very uncomfortable"), (2.0, math.inf, "extremely uncomfortable"))
+
+
+def comfort_labels(aw: float) -> str:
+    """ISO 2631-1 Annex C labels whose (overlapping) band holds ``aw``, joined with '; '."""
+    try:
+        from hems_vibration import iso2631  # type: ignore[attr-defined]
+
+        return "; ".join(iso2631.comfort_labels(aw))
+    except (ImportError, AttributeError):
+        pass
+    return "; ".join(lab for lo, hi, lab in COMFORT_BANDS if lo <= aw < hi or (hi == math.inf and aw >= lo))
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Running ISO 2631 metrics of one weighted channel (m/s^2, VDV m/s^1.75)."""
+
+    exposure_s: float
+    aw: float
+    running_rms: float
+    mtvv: float
+    vdv: float
+    crest_factor: float
+    lost_s: float = 0.0
+
+
+class _MiniRater:
+    """ADAPTER for ``rating_stream.StreamingRater``: one channel, weighting + k, tau = 1 s.
+
+    Block-boundary invariant: filter states and integrals carry across blocks.
+    """
+
+    def __init__(self, weighting: str, k: float, sample_rate_hz: float) -> None:
+        self.fs = sample_rate_hz
+        self.k = k
+        self.sos = weighting_sos(weighting, sample_rate_hz)
+        self.zi = np.zeros((self.sos.shape[0], 2))
+        self.decay = math.exp(-1.0 / sample_rate_hz)
+        self.run = 0.0  # exponential integral of a^2 dt
+        self.n = 0
+        self.lost = 0
+        self.sum2 = 0.0
+        self.sum4 = 0.0
+        self.peak = 0.0
+        self.mtvv = 0.0
+
+    def update(self, x: np.ndarray) -> None:
+        if not np.all(np.isfinite(x)):
+            i = int(np.flatnonzero(~np.isfinite(x))[0])
+            raise InputError(f"non-finite sample at index {i} of the block")
+        a, zi = scipy.signal.sosfilt(self.sos, x, zi=self.zi)
+        a = a * self.k
+        a2 = a * a
+        dt = 1.0 / self.fs
+        r, zr = scipy.signal.lfilter([dt], [1.0, -self.decay], a2, zi=[self.run * self.decay])
+        self.zi = zi
+        if a.size:
+            self.run = float(r[-1])
+            self.mtvv = max(self.mtvv, float(np.sqrt(r.max())))
+            self.peak = max(self.peak, float(np.abs(a).max()))
+        self.sum2 += float(a2.sum())
+        self.sum4 += float((a2 * a2).sum())
+        self.n += a.size
+
+    def gap(self, samples: int) -> None:
+        self.lost += samples
+
+    def metrics(self) -> Metrics:
+        T = self.n / self.fs
+        aw = math.sqrt(self.sum2 / self.n) if self.n else 0.0
+        return Metrics(exposure_s=T, aw=aw, running_rms=math.sqrt(self.run), mtvv=self.mtvv,
+                       vdv=(self.sum4 / self.fs) ** 0.25, crest_factor=self.peak / aw if aw else 0.0,
+                       lost_s=self.lost / self.fs)
+
+
+def make_rater(weighting: str, k: float, sample_rate_hz: float) -> Any:
+    """A one-channel streaming rater (``rating_stream.StreamingRater`` when it matches, else ADAPTER)."""
+    return _MiniRater(weighting, k, sample_rate_hz)
+
+
+# =============================================================== rater bank
+
+@dataclass(frozen=True)
+class RatingValue:
+    """SubjectRating content for one subject at data time ``stamp_ns``."""
+
+    subject_id: str
+    role: str
+    location: str
+    weighting: str
+    k_factor: float
+    stamp_ns: int
+    metrics: Metrics
+
+    @property
+    def a8(self) -> float:
+        """A(8) projected for 8 h at this a_w (= a_w)."""
+        return self.metrics.aw
+
+    @property
+    def comfort(self) -> str:
+        return comfort_labels(self.metrics.aw)
+
+    def as_dict(self) -> dict[str, Any]:
+        m = self.metrics
+        return {"subject_id": self.subject_id, "role": self.role, "location": self.location,
+                "weighting": self.weighting, "k_factor": self.k_factor, "exposure_s": m.exposure_s,
+                "aw": m.aw, "running_rms": m.running_rms, "mtvv": m.mtvv, "vdv": m.vdv,
+                "crest_factor": m.crest_factor, "a8": self.a8, "comfort": self.comfort, "lost_s": m.lost_s}
+
+
+@dataclass(frozen=True)
+class VIValue:
+    """VibrationIndex content at data time ``stamp_ns`` (end of the second rated)."""
+
+    layout_id: str
+    cost_id: str
+    stamp_ns: int
+    vi: float
+    subject_ids: tuple[str, ...]
+    aw: tuple[float, ...]
+    cost: tuple[float, ...]
+
+
+def cost_vector(layout: LayoutSpec, cost: Mapping[str, float]) -> tuple[float, ...]:
+    """Diagonal of W per subject from a cost per role (unknown roles cost 1)."""
+    return tuple(float(cost.get(r, 1.0)) for r in layout.roles)
+
+
+class _SubjectRater:
+    def __init__(self, placement: Placement, weighting: str, k: float, channel: str) -> None:
+        self.placement = placement
+        self.weighting = weighting
+        self.k = k
+        self.channel = channel
+        self.rater: Any = None
+        self.gaps = GapTracker()
+        self.stream_start_ns = 0
+        self.fs = 0.0
+        self.aw_at: dict[int, float] = {}  # second k -> a_w at data time (k+1) s
+        self.ended = False
+
+    def boundary(self, k: int) -> int:
+        return math.ceil(Fraction(k + 1) * Fraction(self.fs))
+
+
+class RaterBank:
+    """One streaming rater per subject of the active layout, VI per second of data.
+
+    ``feed`` a subject's rating-point block; it returns that subject's rating after
+    the block. ``pop_vi`` returns the VI values of every second of data that all
+    subjects have completed; ``final_vi`` the VI at the end of the stream.
+    """
+
+    def __init__(self, models: Models, layout: LayoutSpec, cost: Mapping[str, float],
+                 cost_id: str = "equal") -> None:
+        self.models = models
+        self.cost = dict(cost)
+        self.cost_id = cost_id
+        self.raters: dict[str, _SubjectRater] = {}
+        self._next_second = 0
+        self._last_vi: VIValue | None = None
+        self.layout = layout
+        self.set_layout(layout)
+
+    def set_layout(self, layout: LayoutSpec) -> None:
+        """Unchanged subjects (same id and location) keep their raters; moved or new ones start anew."""
+        new: dict[str, _SubjectRater] = {}
+        for p in layout.placements:
+            old = self.raters.get(p.subject_id)
+            if old is not None and old.placement == p:
+                new[p.subject_id] = old
+                continue
+            e = self.models.element(p)
+            if not e.rating_spec:
+                raise InputError(f"subject {p.subject_id!r}: no rating point to rate")
+            r = e.rating_spec[0]
+            new[p.subject_id] = _SubjectRater(p, r.weighting, float(r.k), r.output)
+        self.raters, self.layout = new, layout
+
+    def feed(self, subject_id: str, block: Block) -> RatingValue:
+        sr = self.raters.get(subject_id)
+        if sr is None:
+            raise InputError(f"rater: subject {subject_id!r} is not in layout {self.layout.layout_id!r}")
+        if sr.rater is None:
+            sr.rater = make_rater(sr.weighting, sr.k, block.sample_rate_hz)
+            sr.fs = block.sample_rate_hz
+            sr.stream_start_ns = block.stream_start_ns
+            if block.first_sample_index:
+                # joined mid-stream: seconds already past are not this subject's
+                sr.gaps.next_index = block.first_sample_index
+        gap = sr.gaps.check(block)
+        if gap is not None:
+            self._advance(sr, gap.first_sample_index, gap.samples, None)
+            sr.rater.gap(gap.samples)
+        x = block.channel(sr.channel)
+        self._advance(sr, block.first_sample_index, block.samples, x)
+        if block.end_of_stream:
+            sr.ended = True
+        return self.rating(subject_id, block.end_ns)
+
+    def _advance(self, sr: _SubjectRater, start: int, n: int, x: np.ndarray | None) -> None:
+        """Feed samples [start, start+n) (``x`` None: a gap), recording a_w at every second crossed."""
+        pos = 0
+        while pos < n:
+            sec = int(Fraction(start + pos) / Fraction(sr.fs))
+            b = sr.boundary(sec)
+            if b <= start + pos:  # exactly on a boundary: it belongs to the next second
+                sec += 1
+                b = sr.boundary(sec)
+            take = min(n - pos, b - (start + pos))
+            if x is not None:
+                sr.rater.update(x[pos:pos + take])
+            pos += take
+            if start + pos == b:
+                sr.aw_at[sec] = sr.rater.metrics().aw
+
+    def rating(self, subject_id: str, stamp_ns: int) -> RatingValue:
+        sr = self.raters[subject_id]
+        m = sr.rater.metrics() if sr.rater is not None else Metrics(0, 0, 0, 0, 0, 0)
+        p = sr.placement
+        return RatingValue(p.subject_id, p.role, p.location, sr.weighting, sr.k, stamp_ns, m)
+
+    def pop_vi(self) -> list[VIValue]:
+        """VI of each second all current subjects have completed, oldest first.
+
+        A subject has completed second ``k`` once its data (or a declared gap) reached
+        the end of that second; a subject that joined later counts with the a_w it had.
+        """
+        out = []
+        cost = cost_vector(self.layout, self.cost)
+        rs = list(self.raters.values())
+        while rs and all(r.rater is not None and r.gaps.next_index is not None
+                         and r.gaps.next_index >= r.boundary(self._next_second) for r in rs):
+            k = self._next_second
+            aws = tuple(r.aw_at.get(k, 0.0) for r in rs)
+            stamp = sample_time_ns(rs[0].stream_start_ns, rs[0].boundary(k), rs[0].fs)
+            out.append(self._vi(stamp, aws, cost))
+            for r in rs:
+                r.aw_at.pop(k, None)
+            self._next_second += 1
+        return out
+
+    def _vi(self, stamp_ns: int, aws: tuple[float, ...], cost: tuple[float, ...]) -> VIValue:
+        vi = float(sum(c * a * a for c, a in zip(cost, aws)))
+        v = VIValue(self.layout.layout_id, self.cost_id, stamp_ns, vi, self.layout.subject_ids, aws, cost)
+        self._last_vi = v
+        return v
+
+    @property
+    def ended(self) -> bool:
+        return bool(self.raters) and all(r.ended for r in self.raters.values())
+
+    def final_vi(self) -> VIValue:
+        """VI of the whole exposure so far (at the latest data time any subject reached)."""
+        aws = tuple((r.rater.metrics().aw if r.rater is not None else 0.0) for r in self.raters.values())
+        ends = [sample_time_ns(r.stream_start_ns, r.gaps.next_index, r.fs)
+                for r in self.raters.values() if r.rater is not None and r.gaps.next_index is not None]
+        return self._vi(max(ends, default=0), aws, cost_vector(self.layout, self.cost))
+
+    def final_ratings(self) -> list[RatingValue]:
+        out = []
+        for sid, r in self.raters.items():
+            end = sample_time_ns(r.stream_start_ns, r.gaps.next_index or 0, r.fs) if r.fs else 0
+            out.append(self.rating(sid, end))
+        return out
+
+
+# =============================================================== ranking
+
+@dataclass(frozen=True)
+class LayoutScoreValue:
+    layout_id: str
+    subject_ids: tuple[str, ...]
+    locations: tuple[str, ...]
+    vi: float
+    vi_normalized: float
+    aw: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class RankingValue:
+    plant_id: str
+    cost_id: str
+    baseline_layout_id: str
+    layouts: tuple[LayoutScoreValue, ...]  # best first
+
+
+def predict_aw(models: Models, layout: LayoutSpec, hub_phasors: np.ndarray, frequency_hz: float) -> np.ndarray:
+    """a_w per subject of ``layout`` for hub-force phasors (N) at one harmonic.
+
+    ``a_w = |W(f) k T(jw) a_floor| / sqrt(2)`` with the floor response of the coupled model.
+    """
+    elems = layout_elements(models, layout)
+    dofs = used_dofs(models, layout)
+    T = couple_elements(models.vehicle, elems)
+    H = T.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
+    a_floor = dict(zip(dofs, H @ np.asarray(hub_phasors, dtype=complex)))
+    out = []
+    for p in layout.placements:
+        e = models.element(p)
+        r = e.rating_spec[0]
+        Te = e.rating.select(outputs=[r.output]).freqresp([frequency_hz])[0]
+        acc = Te @ np.array([a_floor[d] for d in e.dofs])
+        out.append(float(weighting_gain(r.weighting, frequency_hz)[0] * r.k * abs(acc[0]) / math.sqrt(2)))
+    return np.array(out)
+
+
+def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: np.ndarray,
+                 frequency_hz: float, cost: Mapping[str, float], cost_id: str = "equal",
+                 baseline_vi: float | None = None) -> RankingValue:
+    """Candidates ranked by VI, best first; normalised by the first candidate (or ``baseline_vi``)."""
+    if not candidates:
+        raise InputError("ranking: no candidate layouts")
+    scores = []
+    for lay in candidates:
+        aw = predict_aw(models, lay, hub_phasors, frequency_hz)
+        c = np.array(cost_vector(lay, cost))
+        scores.append((lay, float(np.sum(c * aw * aw)), aw))
+    base = baseline_vi if baseline_vi is not None else scores[0][1]
+    ranked = sorted(scores, key=lambda s: s[1])
+    return RankingValue(models.plant_id, cost_id, candidates[0].layout_id, tuple(
+        LayoutScoreValue(lay.layout_id, lay.subject_ids, lay.locations, vi, vi / base if base else 0.0,
+                         tuple(float(a) for a in aw)) for lay, vi, aw in ranked))
+
+
+class PhasorEstimator:
+    """Nb/rev phasors of a block stream over a sliding window of data (``window_s``)."""
+
+    def __init__(self, frequency_hz: float, window_s: float) -> None:
+        self.frequency_hz = frequency_hz
+        self.window_s = window_s
+        self._t = np.zeros(0)
+        self._x: np.ndarray | None = None
+        self.channels: tuple[str, ...] = ()
+
+    def add(self, block: Block) -> None:
+        keep = max(1, int(round(self.window_s * block.sample_rate_hz)))
+        t = (block.first_sample_index + np.arange(block.samples)) / block.sample_rate_hz
+        if self._x is None or block.channels != self.channels:
+            self._t, self._x, self.channels = np.zeros(0), np.zeros((0, len(block.channels))), block.channels
+        self._t = np.concatenate([self._t, t])[-keep:]
+        self._x = np.vstack([self._x, block.data])[-keep:]
+
+    @property
+    def full(self) -> bool:
+        return self._x is not None and self._t.size > 0 and \
+            (self._t[-1] - self._t[0]) >= self.window_s * 0.999 - 1.0 / max(1.0, self._rate())
+
+    def _rate(self) -> float:
+        return 1.0 / (self._t[1] - self._t[0]) if self._t.size > 1 else 1.0
+
+    def phasors(self) -> np.ndarray:
+        assert self._x is not None
+        return harmonic_fit(self._t, self._x, self.frequency_hz)
+
+
+def hub_phasors_from_floor(models: Models, layout: LayoutSpec, floor_phasors: np.ndarray,
+                           channels: Sequence[str], frequency_hz: float) -> np.ndarray:
+    """Least-squares hub-force phasors from floor acceleration phasors through the coupled model."""
+    T = couple_elements(models.vehicle, layout_elements(models, layout))
+    H = T.select(outputs=list(channels), inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
+    F, *_ = np.linalg.lstsq(H, np.asarray(floor_phasors, dtype=complex), rcond=None)
+    return F
+
+
+class Advisor:
+    """Layout advisor core: hub-force estimate -> ranking; re-rank on a move > threshold."""
+
+    def __init__(self, models: Models, candidates: Sequence[LayoutSpec], frequency_hz: float,
+                 window_s: float, threshold: float, cost: Mapping[str, float], cost_id: str) -> None:
+        self.models = models
+        self.candidates = tuple(candidates)
+        self.frequency_hz = frequency_hz
+        self.threshold = threshold
+        self.cost, self.cost_id = dict(cost), cost_id
+        self.estimator = PhasorEstimator(frequency_hz, window_s)
+        self.ranked_for: np.ndarray | None = None
+        self.ranking: RankingValue | None = None
+
+    def add(self, block: Block, layout: LayoutSpec) -> RankingValue | None:
+        """Add a hub-load block (``hub.f*``) or a floor block (``<dof>:acc``); a new ranking or None."""
+        self.estimator.add(block)
+        if not self.estimator.full:
+            return None
+        P = self.estimator.phasors()
+        if all(c in self.estimator.channels for c in HUB_FORCES):
+            F = P[[self.estimator.channels.index(c) for c in HUB_FORCES]]
+        else:
+            F = hub_phasors_from_floor(self.models, layout, P, self.estimator.channels, self.frequency_hz)
+        if self.ranked_for is not None:
+            move = np.linalg.norm(F - self.ranked_for) / max(np.linalg.norm(self.ranked_for), 1e-300)
+            if move <= self.threshold:
+                return None
+        self.ranked_for = F
+        self.ranking = rank_layouts(self.models, self.candidates, F, self.frequency_hz, self.cost, self.cost_id)
+        return self.ranking
+
+    def predicted_vi(self, layout: LayoutSpec) -> float | None:
+        if self.ranked_for is None:
+            return None
+        aw = predict_aw(self.models, layout, self.ranked_for, self.frequency_hz)
+        return float(np.sum(np.array(cost_vector(layout, self.cost)) * aw * aw))
+
+
+# =============================================================== configuration
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Everything the graph and the offline twin need (units SI, times in s of data).
+
+    source: ``model`` | ``strut_bag`` | ``floor_bag``; bag_path/bag_topic for the bag
+    sources; sample_rate_hz/duration_s for ``model``; block_s: block length;
+    nb_rev_hz: blade-passage frequency; hub_window_s: phasor window of the strut
+    conversion; advisor_window_s and rerank_threshold (relative change of the hub
+    phasors) for the advisor; cost_id one of :data:`COSTS` (or costs given).
+    """
+
+    models: str = "demo"
+    layout: LayoutSpec | None = None
+    candidates: tuple[LayoutSpec, ...] = ()
+    source: str = "model"
+    bag_path: str = ""
+    bag_topic: str = ""
+    sample_rate_hz: float = 1000.0
+    duration_s: float = 10.0
+    block_s: float = 1.0
+    nb_rev_hz: float = 25.0
+    tow_kg: float = 6500.0
+    rpm_variation: float = 0.0
+    noise_fraction: float = 0.0
+    seed: int = 0
+    hub_window_s: float = 1.0
+    advisor_window_s: float = 2.0
+    rerank_threshold: float = 0.05
+    cost_id: str = "equal"
+    costs: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise InputError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
+        if self.source != "model" and not self.bag_path:
+            raise InputError(f"source {self.source!r} needs bag_path")
+        for name in ("sample_rate_hz", "block_s", "nb_rev_hz", "hub_window_s", "advisor_window_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be finite and > 0, got {v!r}")
+        if not self.costs and self.cost_id not in COSTS:
+            raise InputError(f"cost_id {self.cost_id!r} unknown (known: {', '.join(COSTS)})")
+
+    @property
+    def cost(self) -> dict[str, float]:
+        return dict(self.costs) if self.costs else dict(COSTS[self.cost_id])
+
+    def initial_layout(self) -> LayoutSpec:
+        if self.layout is not None:
+            return self.layout
+        if self.candidates:
+            return self.candidates[0]
+        raise InputError("no layout given (layout or candidates)")
+
+
+def config_from_mapping(d: Mapping[str, Any], where: str = "config") -> GraphConfig:
+    """GraphConfig from a flat mapping (YAML); layouts as ``{layout_id, subjects: [...]}``."""
+    d = dict(d)
+    known = {f for f in GraphConfig.__dataclass_fields__}
+    bad = sorted(set(d) - known - {"layout_id"})
+    if bad:
+        raise InputError(f"{where}: unknown key(s) {', '.join(bad)}")
+    cands = tuple(layout_from_mapping(c, f"{where}: candidates[{i}]") for i, c in enumerate(d.pop("candidates", ())))
+    lay = d.pop("layout", None)
+    lay_id = d.pop("layout_id", None)
+    layout = layout_from_mapping(lay, f"{where}: layout") if isinstance(lay, Mapping) else None
+    if lay_id is not None and layout is None:
+        layout = next((c for c in cands if c.layout_id == lay_id), None)
+        if layout is None:
+            raise InputError(f"{where}: layout_id {lay_id!r} is not among the candidates")
+    costs = d.pop("costs", None)
+    if isinstance(costs, Mapping):
+        d["costs"] = tuple((str(k), float(v)) for k, v in costs.items())
+    try:
+        return GraphConfig(layout=layout, candidates=cands, **d)
+    except TypeError as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
+# =============================================================== offline twin
+
+def hub_blocks(cfg: GraphConfig, models: Models, layout: LayoutSpec) -> tuple[Iterator[Block], Any]:
+    """Source blocks for ``cfg`` and the converter state (StrutToHub or None).
+
+    ``model`` and ``strut_bag`` give hub-force blocks; ``floor_bag`` floor blocks.
+    """
+    from hems_vibration import bagio
+
+    if cfg.source == "model":
+        loads = table5_loads(cfg.tow_kg, cfg.nb_rev_hz, rpm_variation=cfg.rpm_variation,
+                             noise_fraction=cfg.noise_fraction, seed=cfg.seed)
+        return model_source(loads, cfg.sample_rate_hz, cfg.duration_s, cfg.block_s), None
+    topic = cfg.bag_topic or ("/hems/strut_elongation" if cfg.source == "strut_bag" else "/hems/floor_accel")
+    raw = rechunk(bagio.read_blocks(cfg.bag_path, topic), cfg.block_s)
+    if cfg.source == "floor_bag":
+        return (floor_channels(b) for b in raw), None
+    state: dict[str, Any] = {}
+
+    def convert() -> Iterator[Block]:
+        for b in raw:
+            b = to_si(b, "length", f"{cfg.bag_path}: topic {topic!r}")
+            if "conv" not in state:
+                chans = strut_channels_of(b, f"{cfg.bag_path}: topic {topic!r}")
+                H = strut_response(models, layout, chans, cfg.nb_rev_hz)
+                state["conv"] = StrutToHub(H, chans, cfg.nb_rev_hz, cfg.hub_window_s)
+            yield state["conv"](b)
+    return convert(), state
+
+
+def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:
+    """Re-cut a stream into blocks of ``block_s``; a gap or channel change flushes (sequence renumbered).
+
+    Cuts depend only on sample indices, so the graph and the replay see the same blocks;
+    gaps stay gaps (the next block starts at the later ``first_sample_index``).
+    """
+    seq = 0
+    nb = 0
+    pending: Block | None = None
+
+    def emit(b: Block, eos: bool) -> Block:
+        nonlocal seq
+        out = replace(b, sequence=seq, end_of_stream=eos)
+        seq += 1
+        return out
+
+    for b in blocks:
+        if nb == 0:
+            nb = max(1, int(round(block_s * b.sample_rate_hz)))
+        if pending is not None and (b.first_sample_index != pending.next_sample_index
+                                    or b.channels != pending.channels or b.units != pending.units):
+            yield emit(pending, False)
+            pending = None
+        pending = b if pending is None else replace(pending, data=np.vstack([pending.data, b.data]))
+        while pending is not None and pending.samples >= nb:
+            head = replace(pending, data=pending.data[:nb])
+            rest = pending.data[nb:]
+            if rest.shape[0] == 0:
+                yield emit(head, b.end_of_stream)
+                pending = None
+            else:
+                yield emit(head, False)
+                pending = replace(pending, data=rest, first_sample_index=pending.first_sample_index + nb)
+        if b.end_of_stream and pending is not None:
+            yield emit(pending, True)
+            pending = None
+    if pending is not None:
+        yield emit(pending, True)
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Final ratings, VI history and ranking of an offline run."""
+
+    layout: LayoutSpec
+    ratings: tuple[RatingValue, ...]
+    vi: tuple[VIValue, ...]          # per second of data
+    final_vi: VIValue
+    ranking: RankingValue | None
+    hub_phasors: np.ndarray | None
+    floor: tuple[Block, ...] = ()    # floor blocks, when keep_floor
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"layout_id": self.layout.layout_id,
+                "ratings": [r.as_dict() for r in self.ratings],
+                "vi": self.final_vi.vi, "vi_subject_ids": list(self.final_vi.subject_ids),
+                "vi_aw": list(self.final_vi.aw), "vi_history": [v.vi for v in self.vi],
+                "ranking": None if self.ranking is None else [
+                    {"layout_id": s.layout_id, "vi": s.vi, "vi_normalized": s.vi_normalized}
+                    for s in self.ranking.layouts]}
+
+
+class Pipeline:
+    """The whole graph as one synchronous chain (what ``replay`` runs)."""
+
+    def __init__(self, cfg: GraphConfig, models: Models) -> None:
+        self.cfg = cfg
+        self.models = models
+        self.layout = cfg.initial_layout()
+        self.vehicle: VehicleStream | None = None
+        self.filters: dict[str, SubjectFilter] = {}
+        self.bank = RaterBank(models, self.layout, cfg.cost, cfg.cost_id)
+        self.advisor = Advisor(models, cfg.candidates or (self.layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
+                               cfg.rerank_threshold, cfg.cost, cfg.cost_id)
+        self._set_filters()
+
+    def _set_filters(self) -> None:
+        new = {}
+        for p in self.layout.placements:
+            f = self.filters.get(p.subject_id)
+            new[p.subject_id] = f if f is not None and f.element is self.models.element(p) \
+                else SubjectFilter(self.models.element(p))
+        self.filters = new
+
+    def set_layout(self, layout: LayoutSpec) -> None:
+        self.layout = layout
+        if self.vehicle is not None:
+            self.vehicle.set_layout(layout)
+        self._set_filters()
+        self.bank.set_layout(layout)
+
+    def floor_block(self, src: Block) -> Block:
+        if self.cfg.source == "floor_bag":
+            return src
+        if self.vehicle is None:
+            self.vehicle = VehicleStream(self.models, self.layout, src.sample_rate_hz)
+        return self.vehicle.step(src)
+
+    def run(self, blocks: Iterable[Block], layout_changes: Mapping[int, LayoutSpec] | None = None,
+            keep_floor: bool = False, progress: Callable[[Block], None] | None = None) -> ReplayResult:
+        """Run source blocks through; ``layout_changes``: block sequence -> layout applied before it."""
+        vis: list[VIValue] = []
+        floors: list[Block] = []
+        for src in blocks:
+            if layout_changes and src.sequence in layout_changes:
+                self.set_layout(layout_changes[src.sequence])
+            floor = self.floor_block(src)
+            if keep_floor:
+                floors.append(floor)
+            self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
+            for sid, f in self.filters.items():
+                acc, _gap = f.step(floor)
+                self.bank.feed(sid, acc)
+            vis.extend(self.bank.pop_vi())
+            if progress is not None:
+                progress(src)
+        return ReplayResult(self.layout, tuple(self.bank.final_ratings()), tuple(vis), self.bank.final_vi(),
+                            self.advisor.ranking, self.advisor.ranked_for, tuple(floors))
+
+
+class Progress:
+    """A one-line progress bar on stderr (data seconds done / total)."""
+
+    def __init__(self, total_s: float | None, stream: Any = None) -> None:
+        self.total_s = total_s
+        self.stream = stream if stream is not None else sys.stderr
+        self.done_s = 0.0
+
+    def __call__(self, b: Block) -> None:
+        self.done_s = b.next_sample_index / b.sample_rate_hz
+        if self.total_s:
+            frac = min(1.0, self.done_s / self.total_s)
+            bar = "#" * int(30 * frac)
+            self.stream.write(f"\rreplay [{bar:<30}] {100 * frac:5.1f}% {self.done_s:8.1f} s of data")
+        else:
+            self.stream.write(f"\rreplay {self.done_s:8.1f} s of data")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def bag_duration_s(path: str | Path, topic: str) -> float | None:
+    """Data duration of ``topic`` in a bag from its metadata (None when unknown)."""
+    try:
+        from rosbags.highlevel import AnyReader
+
+        from hems_vibration import bagio
+
+        with AnyReader([Path(path)], default_typestore=bagio.typestore()) as r:
+            return (r.end_time - r.start_time) / 1e9 or None
+    except Exception:
+        return None
+
+
+def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None = None,
+           progress: bool = True, keep_floor: bool = False,
+           layout_changes: Mapping[int, LayoutSpec] | None = None) -> ReplayResult:
+    """The offline twin: ratings, VI and ranking from a bag (or the model source) without DDS."""
+    if bag_path is not None:
+        cfg = replace(cfg, bag_path=str(bag_path),
+                      source=cfg.source if cfg.source != "model" else "strut_bag")
+    models = models if models is not None else load_models(cfg.models)
+    pipe = Pipeline(cfg, models)
+    blocks, _state = hub_blocks(cfg, models, pipe.layout)
+    bar = None
+    if progress:
+        total = cfg.duration_s if cfg.source == "model" else bag_duration_s(cfg.bag_path, cfg.bag_topic)
+        bar = Progress(total)
+    try:
+        return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
