@@ -1,0 +1,87 @@
+"""``hems-vibration monitor``: live table of VI, per-subject ratings, diagnostics and ranking.
+
+On a terminal the table is redrawn in place (ANSI home + clear) every
+``--period`` s; with ``--no-tty`` (or when stdout is not a terminal) each
+refresh is printed as plain text after a ``==== monitor`` separator line.
+``--once`` waits for the first ``/hems/vi`` message (at most ``--timeout`` s),
+prints one table and exits (exit 1 if none arrived). SIGINT / SIGTERM end it
+cleanly (exit 0). Uses the environment's ``ROS_DOMAIN_ID`` and
+``ROS_AUTOMATIC_DISCOVERY_RANGE``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from hems_vibration.errors import InputError
+
+HELP = "show the live vibration index, subject ratings, diagnostics and layout ranking of a running graph"
+
+ANSI_HOME_CLEAR = "\x1b[H\x1b[J"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--period", type=float, default=1.0, help="refresh period, s (default 1)")
+    parser.add_argument("--no-tty", action="store_true", help="plain periodic print instead of redrawing")
+    parser.add_argument("--once", action="store_true", help="print one table after the first VI and exit")
+    parser.add_argument("--timeout", type=float, default=None,
+                        help="with --once: wait at most this long for a VI (default 10 s); "
+                             "otherwise: exit after this many seconds (default: run until Ctrl-C)")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.period > 0:
+        raise InputError(f"monitor --period must be > 0 s, got {args.period}")
+    if args.timeout is not None and not args.timeout > 0:
+        raise InputError(f"monitor --timeout must be > 0 s, got {args.timeout}")
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from hems_vibration.nodes.monitor import Monitor, render
+
+    tty = sys.stdout.isatty() and not args.no_tty
+    timeout = args.timeout if args.timeout is not None else (10.0 if args.once else None)
+    rclpy.init()
+    node = None
+    try:
+        node = rclpy.create_node("hems_monitor")
+        mon = Monitor(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        start = time.monotonic()
+        next_draw = start
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if args.once:
+                if mon.state.vi is not None:
+                    # a moment for the ratings/diagnostics of the same second to arrive as well
+                    end = now + min(args.period, 0.5)
+                    while time.monotonic() < end:
+                        executor.spin_once(timeout_sec=0.05)
+                    print(render(mon.state, time.time()), flush=True)
+                    return 0
+                if now - start > timeout:
+                    print(f"monitor: no message on /hems/vi within {timeout:g} s", file=sys.stderr)
+                    return 1
+                continue
+            if now >= next_draw:
+                table = render(mon.state, time.time())
+                if tty:
+                    sys.stdout.write(ANSI_HOME_CLEAR + table + "\n")
+                else:
+                    sys.stdout.write("==== monitor\n" + table + "\n")
+                sys.stdout.flush()
+                next_draw = now + args.period
+            if timeout is not None and now - start > timeout:
+                return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if tty:
+            sys.stdout.write("\n")
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
