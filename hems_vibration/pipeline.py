@@ -24,10 +24,9 @@ Channel names follow the naming contract: floor accelerations ``3L.z:acc``,
 hub forces ``hub.fx``, strut elongations ``strut1:elongation``, rating points
 ``seat.z:acc``. Time is data time: sample ``n`` is at ``n / sample_rate_hz``.
 
-Adapters: where the module of another part of the project is not available
-(``coupling.couple``, ``simulate``, ``rating_stream.StreamingRater``,
-``weighting``), a small private stand-in in this file is used; each is marked
-``ADAPTER`` and is replaced by the real module as soon as that imports.
+Adapter: while ``hems_vibration.coupling.couple`` is not available, a small
+stand-in closed loop (marked ``ADAPTER``) is used; discretisation is a
+first-order hold (see :func:`discretise`).
 """
 
 from __future__ import annotations
@@ -605,92 +604,28 @@ class SubjectFilter:
         return replace(floor, data=y, channels=self.channels, units=("m/s^2",) * len(self.channels)), gap
 
 
-# =============================================================== weighting and streaming rater
-
-def weighting_sos(weighting: str, sample_rate_hz: float) -> np.ndarray:
-    """Digital ISO 2631 weighting as second-order sections.
-
-    Uses ``hems_vibration.weighting`` when present; else ADAPTER: the DESIGN.md
-    section 6 analog filter, bilinear transform (band-limit poles pre-warped).
-    """
-    try:
-        from hems_vibration import weighting as wmod  # type: ignore[attr-defined]
-
-        return np.asarray(wmod.sos(weighting, sample_rate_hz))
-    except (ImportError, AttributeError):
-        pass
-    z, p, k = _analog_zpk(weighting)
-    fs = sample_rate_hz
-    # pre-warp: design so the analog poles/zeros land at their nominal frequencies
-    warp = lambda r: 2 * fs * np.tan(r / (2 * fs)) if abs(r) < np.pi * fs else r  # noqa: E731
-    zw = np.array([complex(warp(abs(r))) * r / abs(r) if abs(r) else r for r in z])
-    pw = np.array([complex(warp(abs(r))) * r / abs(r) for r in p])
-    k_w = k * np.prod(np.abs(pw)) / np.prod(np.abs(p)) * (np.prod(np.abs(z[z != 0])) /
-                                                         np.prod(np.abs(zw[zw != 0])) if np.any(z != 0) else 1.0)
-    zd, pd, kd = scipy.signal.bilinear_zpk(zw, pw, k_w, fs)
-    return scipy.signal.zpk2sos(zd, pd, kd)
-
-
-_W_TABLE = {  # f1 f2 f3 f4 Q4 f5 Q5 f6 Q6 (None = term absent)
-    "Wk": (0.4, 100, 12.5, 12.5, 0.63, 2.37, 0.91, 3.35, 0.91),
-    "Wd": (0.4, 100, 2.0, 2.0, 0.63, None, None, None, None),
-    "Wc": (0.4, 100, 8.0, 8.0, 0.63, None, None, None, None),
-    "We": (0.4, 100, 1.0, 1.0, 0.63, None, None, None, None),
-    "Wj": (0.4, 100, None, None, None, 3.75, 0.91, 5.32, 0.91),
-    "band": (0.4, 100, None, None, None, None, None, None, None),
-}
-
-
-def _analog_zpk(weighting: str) -> tuple[np.ndarray, np.ndarray, float]:
-    if weighting not in _W_TABLE:
-        raise InputError(f"weighting {weighting!r} not supported here (supported: {', '.join(_W_TABLE)})")
-    f1, f2, f3, f4, Q4, f5, Q5, f6, Q6 = _W_TABLE[weighting]
-    w = lambda f: 2 * np.pi * f  # noqa: E731
-    num, den = np.array([1.0]), np.array([1.0])
-    num = np.polymul(num, [1, 0, 0]); den = np.polymul(den, [1, np.sqrt(2) * w(f1), w(f1) ** 2])  # noqa: E702
-    num = np.polymul(num, [w(f2) ** 2]); den = np.polymul(den, [1, np.sqrt(2) * w(f2), w(f2) ** 2])  # noqa: E702
-    if f4 is not None:
-        num = np.polymul(num, [w(f4) ** 2 / w(f3), w(f4) ** 2]) if f3 else np.polymul(num, [w(f4) ** 2])
-        den = np.polymul(den, [1, w(f4) / Q4, w(f4) ** 2])
-    if f5 is not None:
-        num = np.polymul(num, [1, w(f5) / Q5, w(f5) ** 2])
-        den = np.polymul(den, [1, w(f6) / Q6, w(f6) ** 2])
-    z, p, k = scipy.signal.tf2zpk(num, den)
-    return z, p, float(k)
-
+# =============================================================== streaming rater
 
 def weighting_gain(weighting: str, freqs_hz: float | np.ndarray) -> np.ndarray:
-    """|W(f)| of the analog weighting (``hems_vibration.weighting`` when present)."""
-    try:
-        from hems_vibration import weighting as wmod  # type: ignore[attr-defined]
+    """|W(f)| of the analog ISO weighting, shape of ``freqs_hz`` (at least 1-D)."""
+    from hems_vibration.weighting import frequency_response
 
-        return np.abs(np.asarray(wmod.response(weighting, freqs_hz)))
-    except (ImportError, AttributeError):
-        pass
-    z, p, k = _analog_zpk(weighting)
-    _, h = scipy.signal.freqs_zpk(z, p, k, worN=2 * np.pi * np.atleast_1d(np.asarray(freqs_hz, float)))
-    return np.abs(h)
-
-
-COMFORT_BANDS = ((0.0, 0.315, "not uncomfortable"), (0.315, 0.63, "a little uncomfortable"),
-                 (0.5, 1.0, "fairly uncomfortable"), (0.8, 1.6, "uncomfortable"),
-                 (1.25, 2.5, "very uncomfortable"), (2.0, math.inf, "extremely uncomfortable"))
+    return np.abs(frequency_response(weighting, np.atleast_1d(np.asarray(freqs_hz, dtype=float))))
 
 
 def comfort_labels(aw: float) -> str:
     """ISO 2631-1 Annex C labels whose (overlapping) band holds ``aw``, joined with '; '."""
-    try:
-        from hems_vibration import iso2631  # type: ignore[attr-defined]
+    from hems_vibration import iso2631
 
-        return "; ".join(iso2631.comfort_labels(aw))
-    except (ImportError, AttributeError):
-        pass
-    return "; ".join(lab for lo, hi, lab in COMFORT_BANDS if lo <= aw < hi or (hi == math.inf and aw >= lo))
+    return "; ".join(iso2631.comfort_labels(aw))
 
 
 @dataclass(frozen=True)
 class Metrics:
-    """Running ISO 2631 metrics of one weighted channel (m/s^2, VDV m/s^1.75)."""
+    """Running ISO 2631 metrics of one weighted channel (m/s^2, VDV m/s^1.75, A(8) m/s^2).
+
+    running_rms: exponential, tau = 1 s (ISO 2631-1 Eq. 3); mtvv: its maximum so far.
+    """
 
     exposure_s: float
     aw: float
@@ -698,61 +633,37 @@ class Metrics:
     mtvv: float
     vdv: float
     crest_factor: float
+    a8: float = 0.0
     lost_s: float = 0.0
+    comfort: str = ""
 
 
-class _MiniRater:
-    """ADAPTER for ``rating_stream.StreamingRater``: one channel, weighting + k, tau = 1 s.
-
-    Block-boundary invariant: filter states and integrals carry across blocks.
-    """
+class OneChannelRater:
+    """One subject's rating channel on :class:`hems_vibration.rating_stream.StreamingRater`."""
 
     def __init__(self, weighting: str, k: float, sample_rate_hz: float) -> None:
+        from hems_vibration.rating_stream import StreamingRater
+
+        self.rater = StreamingRater(("a",), sample_rate_hz, weighting, k)
         self.fs = sample_rate_hz
-        self.k = k
-        self.sos = weighting_sos(weighting, sample_rate_hz)
-        self.zi = np.zeros((self.sos.shape[0], 2))
-        self.decay = math.exp(-1.0 / sample_rate_hz)
-        self.run = 0.0  # exponential integral of a^2 dt
-        self.n = 0
-        self.lost = 0
-        self.sum2 = 0.0
-        self.sum4 = 0.0
-        self.peak = 0.0
-        self.mtvv = 0.0
 
     def update(self, x: np.ndarray) -> None:
-        if not np.all(np.isfinite(x)):
-            i = int(np.flatnonzero(~np.isfinite(x))[0])
-            raise InputError(f"non-finite sample at index {i} of the block")
-        a, zi = scipy.signal.sosfilt(self.sos, x, zi=self.zi)
-        a = a * self.k
-        a2 = a * a
-        dt = 1.0 / self.fs
-        r, zr = scipy.signal.lfilter([dt], [1.0, -self.decay], a2, zi=[self.run * self.decay])
-        self.zi = zi
-        if a.size:
-            self.run = float(r[-1])
-            self.mtvv = max(self.mtvv, float(np.sqrt(r.max())))
-            self.peak = max(self.peak, float(np.abs(a).max()))
-        self.sum2 += float(a2.sum())
-        self.sum4 += float((a2 * a2).sum())
-        self.n += a.size
+        self.rater.update(np.asarray(x, dtype=float).reshape(-1, 1))
 
     def gap(self, samples: int) -> None:
-        self.lost += samples
+        self.rater.gap(int(samples))
 
     def metrics(self) -> Metrics:
-        T = self.n / self.fs
-        aw = math.sqrt(self.sum2 / self.n) if self.n else 0.0
-        return Metrics(exposure_s=T, aw=aw, running_rms=math.sqrt(self.run), mtvv=self.mtvv,
-                       vdv=(self.sum4 / self.fs) ** 0.25, crest_factor=self.peak / aw if aw else 0.0,
-                       lost_s=self.lost / self.fs)
+        r = self.rater.result("a")
+        crest = r.crest_factor if math.isfinite(r.crest_factor) else 0.0
+        return Metrics(exposure_s=r.exposure_s, aw=r.aw, running_rms=r.running_rms_exp, mtvv=r.mtvv_exp,
+                       vdv=r.vdv, crest_factor=crest, a8=r.a8, lost_s=r.gap_s,
+                       comfort="; ".join(r.comfort))
 
 
-def make_rater(weighting: str, k: float, sample_rate_hz: float) -> Any:
-    """A one-channel streaming rater (``rating_stream.StreamingRater`` when it matches, else ADAPTER)."""
-    return _MiniRater(weighting, k, sample_rate_hz)
+def make_rater(weighting: str, k: float, sample_rate_hz: float) -> OneChannelRater:
+    """A one-channel streaming rater (weighting, posture factor k, at ``sample_rate_hz``)."""
+    return OneChannelRater(weighting, k, sample_rate_hz)
 
 
 # =============================================================== rater bank
@@ -771,12 +682,11 @@ class RatingValue:
 
     @property
     def a8(self) -> float:
-        """A(8) projected for 8 h at this a_w (= a_w)."""
-        return self.metrics.aw
+        return self.metrics.a8
 
     @property
     def comfort(self) -> str:
-        return comfort_labels(self.metrics.aw)
+        return self.metrics.comfort
 
     def as_dict(self) -> dict[str, Any]:
         m = self.metrics
@@ -894,7 +804,7 @@ class RaterBank:
 
     def rating(self, subject_id: str, stamp_ns: int) -> RatingValue:
         sr = self.raters[subject_id]
-        m = sr.rater.metrics() if sr.rater is not None else Metrics(0, 0, 0, 0, 0, 0)
+        m = sr.rater.metrics() if sr.rater is not None else Metrics(0, 0, 0, 0, 0, 0, comfort=comfort_labels(0.0))
         p = sr.placement
         return RatingValue(p.subject_id, p.role, p.location, sr.weighting, sr.k, stamp_ns, m)
 

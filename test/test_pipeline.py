@@ -203,15 +203,13 @@ def test_ranking_matches_time_domain(models: pl.Models) -> None:
     floors = [pipe.floor_block(b) for b in blocks]
     sf = pl.SubjectFilter(models.element(gm.L2.placement("pilot1")))
     seat = [sf.step(b)[0] for b in floors]
-    rater = pl.make_rater("Wk", 1.0, FS)
-    for b in seat[:5]:
-        rater.update(b.data[:, 0])
-    rater2 = pl.make_rater("Wk", 1.0, FS)
-    rater2.zi, rater2.run = rater.zi, 0.0
-    for b in seat[5:]:
-        rater2.update(b.data[:, 0])
+    from hems_vibration.rating_stream import StreamingRater
+
+    rater = StreamingRater(("a",), FS, "Wk", 1.0, settle_s=5.0)  # transient left out
+    for b in seat:
+        rater.update(b.data)
     aw_pred = pl.predict_aw(models, gm.L2, F, 25.0)[0]
-    assert math.isclose(rater2.metrics().aw, aw_pred, rel_tol=0.02)
+    assert math.isclose(rater.result("a").aw, aw_pred, rel_tol=5e-3)
 
 
 def test_rechunk_keeps_indices_and_gaps() -> None:
