@@ -1,0 +1,494 @@
+"""Benchmark of the ROS 2 node graph (issue 7): real-time load and latency, and fast replay.
+
+Part 1 — real time: the demo graph (vehicle, one subject node per subject,
+rater, layout_advisor; each its own OS process, or ``--composed`` for
+``hems-vibration graph`` in one process) with the ``model`` source paced in
+real time, 1 kHz, 50 ms blocks, for ``--duration`` s (60). Measured:
+
+* CPU of all graph processes over the wall time of the run, in cores
+  (``utime + stime`` from ``/proc/<pid>/stat``, sampled at the first floor
+  block and at the end; psutil is not needed);
+* latency from a floor block's publication to the publication of each
+  SubjectRating computed from it: DDS source timestamps (the publisher's
+  system clock at ``write``) of both messages, matched by data time (the
+  rating's stamp = end of its floor block), p50 / p99 over blocks x subjects;
+* dropped blocks: floor blocks missing (gap in ``first_sample_index``) or
+  without a rating of every subject.
+
+Part 2 — fast replay: the graph replays the shipped strut bag as fast as the
+graph consumes (1 s blocks, flow control), timed from start-up to the final VI;
+against ``hems-vibration replay`` (no DDS) on the same bag, in the same run.
+
+A probe node in this process (not counted in the CPU figure) subscribes to the
+topics. Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+ROS domain of its own. Last line: ``cpu_fraction=… latency_p99_ms=…
+dropped_blocks=… replay_realtime_factor=…`` (+ further keys).
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+NODE_SCRIPTS = ("vehicle_node", "subject_node", "rater_node", "layout_advisor_node")
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+RATING_TOPIC = re.compile(r"^/hems/subjects/([^/]+)/rating$")
+
+
+# --- isolation -------------------------------------------------------------------------------
+
+def claim_domain() -> tuple[int, object]:
+    """A free ROS domain in 20..99 (same lock files as the test suite, so they never collide)."""
+    lock_dir = Path("/tmp/hems_vibration_ros_domains")
+    lock_dir.mkdir(exist_ok=True)
+    for domain in range(99, 19, -1):
+        fh = open(lock_dir / f"{domain}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        return domain, fh
+    raise RuntimeError("no free ROS_DOMAIN_ID in 20..99")
+
+
+# --- CPU from /proc ---------------------------------------------------------------------------
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime (+ reaped children) of ``pid`` in s; 0 if the process is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return 0.0
+    fields = stat[stat.rindex(")") + 2:].split()
+    # fields[0] is field 3 (state): utime=14, stime=15, cutime=16, cstime=17
+    return sum(int(fields[i]) for i in (11, 12, 13, 14)) / CLK_TCK
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen
+    log: Path
+    cpu_at_start: float = 0.0
+    cpu_at_end: float | None = None
+
+    def cpu_now(self) -> float:
+        return cpu_seconds(self.popen.pid)
+
+
+class Graph:
+    """The graph's processes; output of each goes to a log file (printed if it fails)."""
+
+    def __init__(self, env: dict[str, str], workdir: Path) -> None:
+        self.env = env
+        self.workdir = workdir
+        self.procs: list[Proc] = []
+
+    def start(self, name: str, argv: list[str]) -> Proc:
+        log = self.workdir / f"{name}.log"
+        fh = open(log, "w")
+        popen = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                 env=self.env, cwd=REPO, start_new_session=True)
+        p = Proc(name, popen, log)
+        self.procs.append(p)
+        return p
+
+    def mark_start(self) -> None:
+        for p in self.procs:
+            p.cpu_at_start = p.cpu_now()
+
+    def mark_end(self) -> None:
+        for p in self.procs:
+            p.cpu_at_end = p.cpu_now()
+
+    def cpu_used_s(self) -> float:
+        return sum((p.cpu_at_end or 0.0) - p.cpu_at_start for p in self.procs)
+
+    def failed(self) -> list[Proc]:
+        return [p for p in self.procs if p.popen.poll() not in (None, 0)]
+
+    def stop(self, timeout: float = 15.0) -> None:
+        for p in self.procs:
+            if p.popen.poll() is None:
+                try:
+                    os.killpg(p.popen.pid, signal.SIGINT)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + timeout
+        for p in self.procs:
+            try:
+                p.popen.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.popen.pid, signal.SIGKILL)
+                p.popen.wait(5)
+
+    def tail(self, n: int = 15) -> str:
+        out = []
+        for p in self.procs:
+            lines = p.log.read_text(errors="replace").splitlines()[-n:]
+            out.append(f"---- {p.name} (rc={p.popen.poll()}) ----\n" + "\n".join(lines))
+        return "\n".join(out)
+
+
+# --- probe --------------------------------------------------------------------------------------
+
+@dataclass
+class ProbeData:
+    floor: dict[int, int] = field(default_factory=dict)   # block end stamp ns -> source timestamp ns
+    floor_first_wall: float | None = None
+    floor_last_index: int | None = None
+    floor_lost_samples: int = 0
+    floor_samples: int = 0
+    floor_gap_blocks: int = 0
+    ratings: dict[str, dict[int, int]] = field(default_factory=dict)  # subject -> stamp ns -> source ts
+    vi: list = field(default_factory=list)
+    vi_last_wall: float | None = None
+    end_of_stream_wall: float | None = None
+
+
+class Probe:
+    """Subscriber node in this process: source timestamps of floor blocks and ratings, VIs."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from hems_vibration_msgs.msg import SignalBlock, VibrationIndex
+
+        self.rclpy = rclpy
+        rclpy.init()
+        self.node = rclpy.create_node("bench_probe")
+        self.qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        self.data = ProbeData()
+        self.lock = threading.Lock()
+        self._rating_subs: dict[str, object] = {}
+        self.node.create_subscription(SignalBlock, "/hems/floor_accel", self._on_floor, self.qos)
+        self.node.create_subscription(VibrationIndex, "/hems/vi", self._on_vi, self.qos)
+        self.node.create_timer(0.2, self._discover)
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except Exception:  # shutdown
+            pass
+
+    def _discover(self) -> None:
+        from hems_vibration_msgs.msg import SubjectRating
+
+        for topic, _t in self.node.get_topic_names_and_types():
+            m = RATING_TOPIC.match(topic)
+            if m and topic not in self._rating_subs:
+                sid = m.group(1)
+                with self.lock:
+                    self.data.ratings.setdefault(sid, {})
+                self._rating_subs[topic] = self.node.create_subscription(
+                    SubjectRating, topic, lambda msg, info, s=sid: self._on_rating(s, msg, info), self.qos)
+
+    def _on_floor(self, msg, info) -> None:
+        from hems_vibration.signal_block import sample_time_ns
+
+        first, n, fs = int(msg.first_sample_index), int(msg.samples), float(msg.sample_rate)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        # end of block = stamp + n / fs exactly as the rater stamps its rating (data time)
+        end = stamp + (sample_time_ns(0, first + n, fs) - sample_time_ns(0, first, fs))
+        with self.lock:
+            d = self.data
+            if d.floor_first_wall is None:
+                d.floor_first_wall = time.monotonic()
+            if d.floor_last_index is not None and first != d.floor_last_index:
+                d.floor_lost_samples += first - d.floor_last_index
+                d.floor_gap_blocks += max(1, round((first - d.floor_last_index) / max(n, 1)))
+            d.floor_last_index = first + n
+            d.floor_samples += n
+            d.floor[end] = info["source_timestamp"]
+            if msg.end_of_stream:
+                d.end_of_stream_wall = time.monotonic()
+
+    def _on_rating(self, sid: str, msg, info) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with self.lock:
+            self.data.ratings.setdefault(sid, {})[stamp] = info["source_timestamp"]
+
+    def _on_vi(self, msg, info) -> None:
+        with self.lock:
+            self.data.vi.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, msg.vi))
+            self.data.vi_last_wall = time.monotonic()
+
+    def reset(self) -> None:
+        with self.lock:
+            self.data = ProbeData()
+
+    def snapshot(self) -> ProbeData:
+        with self.lock:
+            d = self.data
+            return ProbeData(dict(d.floor), d.floor_first_wall, d.floor_last_index, d.floor_lost_samples,
+                             d.floor_samples, d.floor_gap_blocks, {k: dict(v) for k, v in d.ratings.items()},
+                             list(d.vi), d.vi_last_wall, d.end_of_stream_wall)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+def latency_stats(d: ProbeData, n_subjects: int, settle_blocks: int = 2) -> dict[str, float]:
+    """Latency (ms) floor block -> rating per subject, and the blocks that were not rated by all."""
+    stamps = sorted(d.floor)
+    # the last block may still be in flight when the run is cut off: leave it out
+    stamps = stamps[settle_blocks:-1] if len(stamps) > settle_blocks + 1 else []
+    lat: list[float] = []
+    unrated = 0
+    subjects = sorted(d.ratings)
+    for s in stamps:
+        got = [d.ratings[sid].get(s) for sid in subjects]
+        if len(subjects) < n_subjects or any(g is None for g in got):
+            unrated += 1
+        lat += [(g - d.floor[s]) * 1e-6 for g in got if g is not None]
+    arr = np.asarray(lat)
+    return {
+        "latency_p50_ms": float(np.percentile(arr, 50)) if arr.size else float("nan"),
+        "latency_p99_ms": float(np.percentile(arr, 99)) if arr.size else float("nan"),
+        "latency_max_ms": float(arr.max()) if arr.size else float("nan"),
+        "blocks_checked": len(stamps),
+        "unrated_blocks": unrated,
+        "subjects_seen": len(subjects),
+    }
+
+
+# --- the graph's command lines --------------------------------------------------------------
+
+def missing_nodes() -> list[str]:
+    """Node executables whose script or module is not there yet."""
+    import importlib.util
+
+    out = []
+    for script in NODE_SCRIPTS:
+        module = f"hems_vibration.nodes.{script.removesuffix('_node')}"
+        if (not (BIN / script).exists() and shutil.which(script) is None) or importlib.util.find_spec(module) is None:
+            out.append(script)
+    return out
+
+
+def ros_params(params: dict[str, object]) -> list[str]:
+    out: list[str] = []
+    for k, v in params.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            v = "[" + ",".join(f"'{x}'" if isinstance(x, str) else str(x) for x in v) + "]"
+        out += ["-p", f"{k}:={v}"]
+    return out
+
+
+def node_argv(script: str, node_params: dict[str, object], params_file: Path | None) -> list[str]:
+    exe = str(BIN / script) if (BIN / script).exists() else script
+    argv = [exe, "--ros-args"]
+    if params_file is not None:
+        argv += ["--params-file", str(params_file)]
+    return argv + ros_params(node_params)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="real-time run, s of data (60)")
+    ap.add_argument("--rate", type=float, default=1000.0, help="sample rate, Hz (1000)")
+    ap.add_argument("--block-ms", type=float, default=50.0, help="real-time block length, ms (50)")
+    ap.add_argument("--replay-block-s", type=float, default=1.0, help="fast-replay block length, s (1)")
+    ap.add_argument("--bag", type=Path, default=None, help="strut bag for the replay part (default: shipped bag)")
+    ap.add_argument("--composed", action="store_true", help="run `hems-vibration graph` (one process)")
+    ap.add_argument("--params-file", type=Path, default=None, help="ROS params file for all nodes")
+    ap.add_argument("--skip-replay", action="store_true")
+    ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, MCAP)")
+    args = ap.parse_args()
+
+    domain, _lock = claim_domain()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    os.environ["PYTHONUNBUFFERED"] = "1"
+    env = dict(os.environ)
+    print(f"graph_realtime: ROS_DOMAIN_ID={domain} LOCALHOST, {os.cpu_count()} CPUs", flush=True)
+
+    nan = float("nan")
+    results = {"cpu_fraction": nan, "latency_p50_ms": nan, "latency_p99_ms": nan, "dropped_blocks": -1,
+               "replay_realtime_factor": nan, "offline_replay_realtime_factor": nan,
+               "graph_vs_offline": nan}
+    missing = missing_nodes()
+    if missing and not args.composed:
+        print(f"graph_realtime: cannot run: node executables not installed yet: {', '.join(missing)}", flush=True)
+        print(" ".join(f"{k}={v}" for k, v in results.items()) + " status=nodes_missing")
+        return 1
+
+    workdir = Path(tempfile.mkdtemp(prefix="hems_bench_graph_"))
+    probe = Probe()
+    status = "ok"
+    try:
+        results.update(run_realtime(args, env, workdir, probe))
+        if not args.skip_replay:
+            results.update(run_replay(args, env, workdir, probe))
+    except RuntimeError as exc:
+        print(f"graph_realtime: FAILED: {exc}", flush=True)
+        status = "failed"
+    finally:
+        probe.close()
+        if not args.keep:
+            shutil.rmtree(workdir, ignore_errors=True)
+        else:
+            print(f"graph_realtime: work directory kept: {workdir}")
+    print(" ".join(f"{k}={_fmt(v)}" for k, v in results.items()) + f" status={status}")
+    return 0 if status == "ok" else 1
+
+
+def _fmt(v: object) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+# Node parameters (names as declared by the graph nodes, see config/nodes/).
+SUBJECTS = ("pilot1", "pilot2", "crew1", "crew2", "patient", "equipment")
+
+
+def graph_commands(params: dict[str, object], log_dir: Path, params_file: Path | None,
+                   composed: bool) -> list[tuple[str, list[str]]]:
+    """(name, argv) of every graph process for ``params`` (shared by all nodes)."""
+    if composed:
+        argv = [str(BIN / "hems-vibration"), "graph"]
+        if params_file is not None:
+            argv += ["--config", str(params_file)]
+        return [("graph", argv + ["--ros-args", *ros_params({**params, "log_dir": str(log_dir)})])]
+    cmds = [("vehicle", node_argv("vehicle_node", params, params_file))]
+    cmds += [(f"subject_{s}", node_argv("subject_node", {**params, "subject_id": s}, params_file))
+             for s in SUBJECTS]
+    cmds.append(("rater", node_argv("rater_node", params, params_file)))
+    cmds.append(("layout_advisor", node_argv("layout_advisor_node", {**params, "log_dir": str(log_dir)},
+                                             params_file)))
+    return cmds
+
+
+def _wait(pred, timeout: float, graph: Graph, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if graph.failed():
+            raise RuntimeError(f"a graph process failed while waiting for {what}:\n{graph.tail()}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"timeout waiting for {what}:\n{graph.tail()}")
+        time.sleep(0.1)
+
+
+def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, probe: Probe) -> dict:
+    params = {"source": "model", "pacing": "realtime", "sample_rate_hz": args.rate,
+              "block_s": args.block_ms / 1000.0, "duration_s": args.duration + 30.0}
+    graph = Graph(env, workdir)
+    probe.reset()
+    try:
+        for name, argv in graph_commands(params, workdir / "log_rt", args.params_file, args.composed):
+            graph.start(name, argv)
+        # warm-up: every subject's ratings flowing
+        _wait(lambda: len(probe.snapshot().ratings) >= len(SUBJECTS)
+              and all(probe.snapshot().ratings.values()), 90, graph, "ratings of every subject")
+        time.sleep(1.0)
+        probe.reset()
+        graph.mark_start()
+        t0 = time.monotonic()
+        print(f"graph_realtime: real time, {len(graph.procs)} processes, measuring {args.duration:g} s",
+              flush=True)
+        while time.monotonic() - t0 < args.duration:
+            if graph.failed():
+                raise RuntimeError(f"a graph process failed:\n{graph.tail()}")
+            time.sleep(0.2)
+        graph.mark_end()
+        wall = time.monotonic() - t0
+        d = probe.snapshot()
+    finally:
+        graph.stop()
+    lat = latency_stats(d, len(SUBJECTS))
+    data_s = d.floor_samples / args.rate
+    dropped = d.floor_gap_blocks + lat["unrated_blocks"]
+    cpu = graph.cpu_used_s() / wall
+    print(f"  CPU {graph.cpu_used_s():.2f} s over {wall:.2f} s wall = {cpu:.3f} cores "
+          f"(per process: " + ", ".join(f"{p.name} {((p.cpu_at_end or 0) - p.cpu_at_start) / wall:.3f}"
+                                       for p in graph.procs) + ")")
+    print(f"  data published {data_s:.2f} s in {wall:.2f} s wall (real time ratio {data_s / wall:.3f}); "
+          f"floor blocks {len(d.floor)}, lost samples {d.floor_lost_samples}")
+    print(f"  latency floor block -> SubjectRating: p50 {lat['latency_p50_ms']:.2f} ms, "
+          f"p99 {lat['latency_p99_ms']:.2f} ms, max {lat['latency_max_ms']:.2f} ms over "
+          f"{lat['blocks_checked']} blocks x {lat['subjects_seen']} subjects; unrated blocks {lat['unrated_blocks']}")
+    return {"cpu_fraction": cpu, "latency_p50_ms": lat["latency_p50_ms"],
+            "latency_p99_ms": lat["latency_p99_ms"], "dropped_blocks": dropped,
+            "realtime_ratio": data_s / wall}
+
+
+def shipped_bag() -> Path | None:
+    for cand in sorted((REPO / "bags").glob("*")) if (REPO / "bags").is_dir() else []:
+        if (cand / "metadata.yaml").is_file():
+            return cand
+    return None
+
+
+def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, probe: Probe) -> dict:
+    bag = args.bag or shipped_bag()
+    if bag is None:
+        print("graph_realtime: no strut bag (bags/ is empty and no --bag): replay part skipped")
+        return {}
+    params = {"source": "strut_bag", "bag_path": str(bag.resolve()), "pacing": "fast",
+              "block_s": args.replay_block_s}
+    graph = Graph(env, workdir)
+    probe.reset()
+    t_start = time.monotonic()
+    try:
+        for name, argv in graph_commands(params, workdir / "log_replay", args.params_file, args.composed):
+            graph.start(name, argv)
+        _wait(lambda: probe.snapshot().end_of_stream_wall is not None, 600, graph, "end of stream")
+
+        def settled() -> bool:  # final VI in: no new VI for 2 s after the end of stream
+            d = probe.snapshot()
+            return d.vi_last_wall is not None and time.monotonic() - max(d.vi_last_wall,
+                                                                           d.end_of_stream_wall) > 2.0
+        _wait(settled, 120, graph, "the final VI")
+        d = probe.snapshot()
+    finally:
+        graph.stop()
+    data_s = d.floor_samples / float(probe_rate(d, args.rate))
+    graph_wall = d.vi_last_wall - d.floor_first_wall
+    total_wall = d.vi_last_wall - t_start
+    t0 = time.monotonic()
+    rc = subprocess.run([str(BIN / "hems-vibration"), "replay", str(bag)], env=env, cwd=REPO,
+                        capture_output=True, text=True)
+    offline_wall = time.monotonic() - t0
+    if rc.returncode != 0:
+        print(f"graph_realtime: hems-vibration replay failed ({rc.returncode}):\n{rc.stderr[-2000:]}")
+    rf = data_s / graph_wall
+    off = data_s / offline_wall
+    print(f"  graph replay: {data_s:.1f} s of data, first floor block -> final VI {graph_wall:.2f} s "
+          f"({rf:.1f}x real time); incl. start-up {total_wall:.2f} s ({data_s / total_wall:.1f}x); "
+          f"{len(d.vi)} VI messages")
+    print(f"  hems-vibration replay (no DDS, incl. start-up): {offline_wall:.2f} s ({off:.1f}x real time)")
+    return {"replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
+            "replay_data_s": data_s}
+
+
+def probe_rate(d: ProbeData, default: float) -> float:
+    return default
+
+if __name__ == "__main__":
+    sys.exit(main())
