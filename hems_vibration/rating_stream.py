@@ -195,7 +195,7 @@ class StreamingRater:
             i, j = np.argwhere(~finite)[0]
             raise InputError(
                 f"block rejected, rater state unchanged: channel {self._channels[j]!r} sample {i} of the block "
-                f"(stream sample {self._received + i}) is {x[i, j]!r}")
+                f"(stream sample {self._received + i}) is {float(x[i, j])!r}")
         return np.ascontiguousarray(x)
 
     def update(self, block: np.ndarray) -> None:
