@@ -156,13 +156,15 @@ class Models:
     vehicle: the ROM (inputs ``hub.f*``, ``<dof>:force``; outputs ``<dof>:disp/vel/acc``,
     ``strutN:elongation``); make_element: subject placement -> FeedbackElement;
     plant_elements: feedback elements that belong to the plant (absorbers of the
-    modified plant), coupled in every layout.
+    modified plant), coupled in every layout; candidates: the candidate layouts
+    (ranked by the advisor; the first is the baseline of the normalisation).
     """
 
     vehicle: StateSpace
     make_element: ElementFactory
     plant_elements: tuple[FeedbackElement, ...] = ()
     plant_id: str = "nominal"
+    candidates: tuple[LayoutSpec, ...] = ()
     _elements: dict = field(default_factory=dict, repr=False)
 
     def element(self, p: Placement) -> FeedbackElement:
@@ -996,16 +998,19 @@ class Advisor:
 class GraphConfig:
     """Everything the graph and the offline twin need (units SI, times in s of data).
 
-    source: ``model`` | ``strut_bag`` | ``floor_bag``; bag_path/bag_topic for the bag
-    sources; sample_rate_hz/duration_s for ``model``; block_s: block length;
-    nb_rev_hz: blade-passage frequency; hub_window_s: phasor window of the strut
-    conversion; advisor_window_s and rerank_threshold (relative change of the hub
-    phasors) for the advisor; cost_id one of :data:`COSTS` (or costs given).
+    models: spec for :func:`load_models`; layout_id: initial layout among the
+    candidates ("" = the first; ``layout`` overrides it); source: ``model`` |
+    ``strut_bag`` | ``floor_bag``; bag_path/bag_topic for the bag sources ("" =
+    ``/hems/strut_elongation`` or ``/hems/floor_accel``); sample_rate_hz/duration_s
+    for ``model`` (duration 0 = endless, live only); block_s: block length;
+    nb_rev_hz: blade-passage frequency; tow_kg, rpm_variation, noise_fraction, seed:
+    the model source's loads; hub_window_s: phasor window of the strut conversion;
+    advisor_window_s and rerank_threshold (relative change of the hub phasors) for the
+    advisor; cost_id one of :data:`COSTS`.
     """
 
     models: str = "demo"
-    layout: LayoutSpec | None = None
-    candidates: tuple[LayoutSpec, ...] = ()
+    layout_id: str = ""
     source: str = "model"
     bag_path: str = ""
     bag_topic: str = ""
@@ -1021,7 +1026,7 @@ class GraphConfig:
     advisor_window_s: float = 2.0
     rerank_threshold: float = 0.05
     cost_id: str = "equal"
-    costs: tuple[tuple[str, float], ...] = ()
+    layout: LayoutSpec | None = None
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
@@ -1032,43 +1037,75 @@ class GraphConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be finite and > 0, got {v!r}")
-        if not self.costs and self.cost_id not in COSTS:
+        if self.cost_id not in COSTS:
             raise InputError(f"cost_id {self.cost_id!r} unknown (known: {', '.join(COSTS)})")
 
     @property
     def cost(self) -> dict[str, float]:
-        return dict(self.costs) if self.costs else dict(COSTS[self.cost_id])
+        return dict(COSTS[self.cost_id])
 
-    def initial_layout(self) -> LayoutSpec:
+    @property
+    def topic(self) -> str:
+        return self.bag_topic or ("/hems/floor_accel" if self.source == "floor_bag" else "/hems/strut_elongation")
+
+    def initial_layout(self, models: Models) -> LayoutSpec:
         if self.layout is not None:
             return self.layout
-        if self.candidates:
-            return self.candidates[0]
-        raise InputError("no layout given (layout or candidates)")
+        if not models.candidates:
+            raise InputError("no layout: the models have no candidate layouts")
+        if not self.layout_id:
+            return models.candidates[0]
+        for c in models.candidates:
+            if c.layout_id == self.layout_id:
+                return c
+        raise InputError(f"layout_id {self.layout_id!r} is not among the candidates "
+                         f"({', '.join(c.layout_id for c in models.candidates)})")
+
+
+SCALAR_FIELDS = tuple(f for f in GraphConfig.__dataclass_fields__ if f != "layout")
 
 
 def config_from_mapping(d: Mapping[str, Any], where: str = "config") -> GraphConfig:
-    """GraphConfig from a flat mapping (YAML); layouts as ``{layout_id, subjects: [...]}``."""
-    d = dict(d)
-    known = {f for f in GraphConfig.__dataclass_fields__}
-    bad = sorted(set(d) - known - {"layout_id"})
+    """GraphConfig from a flat mapping; unknown keys are errors naming ``where``."""
+    bad = sorted(set(d) - set(SCALAR_FIELDS))
     if bad:
-        raise InputError(f"{where}: unknown key(s) {', '.join(bad)}")
-    cands = tuple(layout_from_mapping(c, f"{where}: candidates[{i}]") for i, c in enumerate(d.pop("candidates", ())))
-    lay = d.pop("layout", None)
-    lay_id = d.pop("layout_id", None)
-    layout = layout_from_mapping(lay, f"{where}: layout") if isinstance(lay, Mapping) else None
-    if lay_id is not None and layout is None:
-        layout = next((c for c in cands if c.layout_id == lay_id), None)
-        if layout is None:
-            raise InputError(f"{where}: layout_id {lay_id!r} is not among the candidates")
-    costs = d.pop("costs", None)
-    if isinstance(costs, Mapping):
-        d["costs"] = tuple((str(k), float(v)) for k, v in costs.items())
+        raise InputError(f"{where}: unknown key(s) {', '.join(bad)} (known: {', '.join(SCALAR_FIELDS)})")
+    kw = {}
+    for k, v in d.items():
+        default = GraphConfig.__dataclass_fields__[k].default
+        try:
+            kw[k] = type(default)(v) if not isinstance(v, bool) else v
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: {k} = {v!r} is not a {type(default).__name__}") from None
+    return GraphConfig(**kw)
+
+
+def load_params_file(path: str | Path, nodes: Sequence[str] = ()) -> dict[str, Any]:
+    """Parameters of a ROS 2 params file: the ``/**`` section, then each node's section in ``nodes``."""
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"config file {str(p)!r} does not exist")
     try:
-        return GraphConfig(layout=layout, candidates=cands, **d)
-    except TypeError as exc:
-        raise InputError(f"{where}: {exc}") from None
+        doc = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise InputError(f"{p}: not valid YAML: {exc}") from None
+    out: dict[str, Any] = {}
+    for key in ("/**", *nodes, *(f"/{n}" for n in nodes)):
+        sec = doc.get(key)
+        if sec is None:
+            continue
+        if not isinstance(sec, Mapping) or not isinstance(sec.get("ros__parameters"), Mapping):
+            raise InputError(f"{p}: section {key!r} needs a 'ros__parameters' mapping")
+        out.update(sec["ros__parameters"])
+    return out
+
+
+def config_from_params_file(path: str | Path, nodes: Sequence[str] = ("vehicle",)) -> GraphConfig:
+    """GraphConfig from the graph fields of a ROS 2 params file (other node parameters ignored)."""
+    params = load_params_file(path, nodes)
+    return config_from_mapping({k: v for k, v in params.items() if k in SCALAR_FIELDS}, str(path))
 
 
 # =============================================================== offline twin
@@ -1084,7 +1121,7 @@ def hub_blocks(cfg: GraphConfig, models: Models, layout: LayoutSpec) -> tuple[It
         loads = table5_loads(cfg.tow_kg, cfg.nb_rev_hz, rpm_variation=cfg.rpm_variation,
                              noise_fraction=cfg.noise_fraction, seed=cfg.seed)
         return model_source(loads, cfg.sample_rate_hz, cfg.duration_s, cfg.block_s), None
-    topic = cfg.bag_topic or ("/hems/strut_elongation" if cfg.source == "strut_bag" else "/hems/floor_accel")
+    topic = cfg.topic
     raw = rechunk(bagio.read_blocks(cfg.bag_path, topic), cfg.block_s)
     if cfg.source == "floor_bag":
         return (floor_channels(b) for b in raw), None
@@ -1169,11 +1206,11 @@ class Pipeline:
     def __init__(self, cfg: GraphConfig, models: Models) -> None:
         self.cfg = cfg
         self.models = models
-        self.layout = cfg.initial_layout()
+        self.layout = cfg.initial_layout(models)
         self.vehicle: VehicleStream | None = None
         self.filters: dict[str, SubjectFilter] = {}
         self.bank = RaterBank(models, self.layout, cfg.cost, cfg.cost_id)
-        self.advisor = Advisor(models, cfg.candidates or (self.layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
+        self.advisor = Advisor(models, models.candidates or (self.layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
                                cfg.rerank_threshold, cfg.cost, cfg.cost_id)
         self._set_filters()
 
@@ -1269,7 +1306,7 @@ def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None 
     blocks, _state = hub_blocks(cfg, models, pipe.layout)
     bar = None
     if progress:
-        total = cfg.duration_s if cfg.source == "model" else bag_duration_s(cfg.bag_path, cfg.bag_topic)
+        total = cfg.duration_s if cfg.source == "model" else bag_duration_s(cfg.bag_path, cfg.topic)
         bar = Progress(total)
     try:
         return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar)

@@ -101,10 +101,6 @@ def make_element(p: Placement) -> FeedbackElement:
     raise ValueError(f"unknown role {p.role}")
 
 
-def models(**_kw: object) -> Models:
-    return Models(vehicle=vehicle(), make_element=make_element, plant_id="nominal")
-
-
 def layout(layout_id: str, crew: tuple[str, str], patient_loc: str, equipment_loc: str) -> LayoutSpec:
     return LayoutSpec.from_lists(
         layout_id, ["pilot1", "pilot2", "crew1", "crew2", "patient", "equipment"],
@@ -116,6 +112,10 @@ L1 = layout("L1", ("3L", "4L"), "2L-2R", "3R-4R")
 L2 = layout("L2", ("2L", "3R"), "5L-5R", "4L-4R")
 L3 = layout("L3", ("2R", "3L"), "4L-4R", "5L-5R")
 CANDIDATES = (L1, L2, L3)
+
+
+def models(**_kw: object) -> Models:
+    return Models(vehicle=vehicle(), make_element=make_element, plant_id="nominal", candidates=CANDIDATES)
 
 
 def layout_dict(lay: LayoutSpec) -> dict:

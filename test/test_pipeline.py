@@ -197,7 +197,7 @@ def test_ranking_matches_time_domain(models: pl.Models) -> None:
     base = next(s for s in rk.layouts if s.layout_id == "L1")
     assert math.isclose(base.vi_normalized, 1.0)
     # harmonic a_w of the pilot equals the time-domain a_w of the steady state
-    cfg = pl.GraphConfig(models="x", layout=gm.L2, candidates=gm.CANDIDATES, duration_s=8.0)
+    cfg = pl.GraphConfig(models="x", layout_id="L2", duration_s=8.0)
     pipe = pl.Pipeline(cfg, models)
     blocks = list(pl.model_source(pl.table5_loads(), FS, 8.0, 1.0))
     floors = [pipe.floor_block(b) for b in blocks]
@@ -238,7 +238,7 @@ def _strut_bag(tmp_path: Path, models: pl.Models, seconds: float = 4.0) -> Path:
 def test_replay_strut_bag_deterministic_and_errors(tmp_path: Path, models: pl.Models,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     bag = _strut_bag(tmp_path, models)
-    cfg = pl.GraphConfig(models="x", candidates=gm.CANDIDATES, source="strut_bag", bag_path=str(bag),
+    cfg = pl.GraphConfig(models="x", source="strut_bag", bag_path=str(bag),
                          advisor_window_s=1.0)
     r1 = pl.replay(bag, cfg, models=models)
     r2 = pl.replay(bag, cfg, models=gm.models(), progress=False)
@@ -273,14 +273,14 @@ def test_replay_strut_bag_deterministic_and_errors(tmp_path: Path, models: pl.Mo
 
 
 def test_floor_bag_passthrough_and_floor_least_squares(tmp_path: Path, models: pl.Models) -> None:
-    rm = pl.replay(None, pl.GraphConfig(models="x", layout=gm.L1, candidates=gm.CANDIDATES, duration_s=6.0),
+    rm = pl.replay(None, pl.GraphConfig(models="x", duration_s=6.0),
                    models=models, progress=False, keep_floor=True)
     # record the floor as it would be recorded: channels without the :acc suffix, in g
     blocks = [replace(b, data=b.data / pl.G0, channels=tuple(c[:-4] for c in b.channels),
                       units=("g",) * len(b.channels)) for b in rm.floor]
     bag = tmp_path / "floor"
     bagio.write_blocks(bag, "/hems/floor_accel", blocks)
-    cfg = pl.GraphConfig(models="x", layout=gm.L1, candidates=gm.CANDIDATES, source="floor_bag",
+    cfg = pl.GraphConfig(models="x", source="floor_bag",
                          bag_path=str(bag), rerank_threshold=1e-4)
     rf = pl.replay(bag, cfg, models=models, progress=False)
     assert math.isclose(rf.final_vi.vi, rm.final_vi.vi, rel_tol=1e-12)
@@ -297,10 +297,13 @@ def test_layout_spec_validation() -> None:
     with pytest.raises(InputError, match="invalid location"):
         pl.LayoutSpec.from_lists("x", ["a"], ["pilot"], ["1L.z"])
     assert gm.L1.placement("patient").points == ("2L", "2R")
-    cfg = pl.config_from_mapping({"models": "m", "layout_id": "L2",
-                                  "candidates": [gm.layout_dict(c) for c in gm.CANDIDATES]})
-    assert cfg.initial_layout() == gm.L2
+    cfg = pl.config_from_mapping({"models": "m", "layout_id": "L2", "block_s": 1})
+    assert cfg.initial_layout(gm.models()) == gm.L2 and cfg.block_s == 1.0
+    with pytest.raises(InputError, match="not among the candidates"):
+        pl.GraphConfig(layout_id="L9").initial_layout(gm.models())
     with pytest.raises(InputError, match="unknown key"):
         pl.config_from_mapping({"modles": "m"})
+    with pytest.raises(InputError, match="block_s = 'x' is not a float"):
+        pl.config_from_mapping({"block_s": "x"})
     with pytest.raises(InputError, match="source"):
         pl.GraphConfig(source="bag")
