@@ -1,0 +1,301 @@
+"""Exact zero-order-hold discretisation and a block-streaming simulator.
+
+``discretize_zoh`` is the exact ZOH of a :class:`StateSpace`: the matrix
+exponential of the augmented matrix ``[[A, B], [0, 0]] dt``.
+
+:class:`StreamingSimulator` runs the same discrete model on consecutive
+blocks of input samples (``[samples x inputs]``), carrying the state across
+blocks, in modal (complex-diagonal) coordinates: ``A = V diag(lam) V^-1``
+gives ``z[k+1] = e^(lam dt) z[k] + phi(lam) V^-1 B u[k]`` with
+``phi(lam) = (e^(lam dt) - 1)/lam``, i.e. exactly ``expm`` of the augmented
+matrix, written per mode. Only one mode of each complex-conjugate pair is
+propagated (``y = Re(2 c z)``), and the within-block recursion of each mode
+is a vectorised prefix sum, so a block costs a handful of array operations
+whatever its length. The output product ``C x`` is then one real matrix
+product per block, which is the practical floor of the method.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from hems_vibration.errors import InputError
+from hems_vibration.statespace import StateSpace
+
+__all__ = ["DiscreteStateSpace", "discretize_zoh", "StreamingSimulator", "simulate"]
+
+#: largest decay exponent (natural log) a mode may have over one block for the
+#: prefix-sum form; faster modes use a short exact convolution instead.
+_MAX_BLOCK_DECAY = 300.0
+#: a mode whose per-sample factor |e^(lam dt)| is below this has forgotten
+#: its past after a few samples (|.|^l < 1e-17 for l <= 7).
+_MIN_SAMPLE_FACTOR = 1e-17
+
+
+@dataclass(frozen=True, eq=False)
+class DiscreteStateSpace:
+    """``x[k+1] = Ad x[k] + Bd u[k]``, ``y[k] = C x[k] + D u[k]`` at ``sample_rate_hz``."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    sample_rate_hz: float
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    input_units: tuple[str, ...]
+    output_units: tuple[str, ...]
+    name: str = ""
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.sample_rate_hz
+
+    def as_scipy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """``(Ad, Bd, C, D, dt)`` as accepted by ``scipy.signal.dlsim``."""
+        return self.Ad, self.Bd, self.C, self.D, self.dt
+
+
+def _check_rate(sample_rate_hz: float) -> float:
+    fs = float(sample_rate_hz)
+    if not np.isfinite(fs) or fs <= 0.0:
+        raise InputError(f"sample_rate_hz must be a positive finite number, got {sample_rate_hz!r}")
+    return fs
+
+
+def discretize_zoh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpace:
+    """Exact zero-order-hold discretisation (matrix exponential of the augmented matrix)."""
+    fs = _check_rate(sample_rate_hz)
+    n, m = model.n_states, model.n_inputs
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = model.A
+    aug[:n, n:] = model.B
+    E = scipy.linalg.expm(aug / fs)
+    return DiscreteStateSpace(
+        Ad=E[:n, :n].copy(),
+        Bd=E[:n, n:].copy(),
+        C=np.array(model.C),
+        D=np.array(model.D),
+        sample_rate_hz=fs,
+        inputs=model.inputs,
+        outputs=model.outputs,
+        input_units=model.input_units,
+        output_units=model.output_units,
+        name=model.name,
+    )
+
+
+class StreamingSimulator:
+    """Block-streaming simulation of a continuous model discretised exactly (ZOH).
+
+    ``step(u)`` takes one block ``[samples x n_inputs]`` (any length >= 1) and
+    returns ``[samples x n_outputs]``; the state carries over to the next call,
+    so splitting a signal into blocks of any sizes gives the same output.
+    ``max_block`` only sizes the pre-computed power tables (longer blocks are
+    processed in pieces).
+    """
+
+    def __init__(
+        self,
+        model: StateSpace,
+        sample_rate_hz: float,
+        x0: np.ndarray | None = None,
+        max_block: int = 64,
+    ) -> None:
+        self.model = model
+        self.sample_rate_hz = _check_rate(sample_rate_hz)
+        self.dt = 1.0 / self.sample_rate_hz
+        self._max_block = int(max(1, max_block))
+        n, m, p = model.n_states, model.n_inputs, model.n_outputs
+        self._n, self._m, self._p = n, m, p
+        self._DT = np.ascontiguousarray(model.D.T)
+        mf = model.modal_form if n else None
+        self._dense = n > 0 and mf.kind != "modal"
+        if self._dense:
+            # defective / ill-conditioned eigenvectors: exact dense recursion
+            dss = discretize_zoh(model, self.sample_rate_hz)
+            self._Ad, self._Bd = dss.Ad, dss.Bd
+            self._CT = np.ascontiguousarray(model.C.T)
+        elif n:
+            self._setup_modal(mf)
+        self.reset(x0)
+
+    # ------------------------------------------------------------ set-up
+    def _setup_modal(self, mf) -> None:
+        lam = mf.eigvals
+        V, Vinv = mf.left, mf.right
+        pos = np.flatnonzero(lam.imag > 0)
+        neg = np.flatnonzero(lam.imag < 0)
+        real = np.flatnonzero(lam.imag == 0)
+        if pos.size == neg.size:
+            keep = np.concatenate([real, pos])
+            fac = np.concatenate([np.ones(real.size), 2.0 * np.ones(pos.size)])
+        else:  # unpaired complex eigenvalues (not expected for a real A): keep all
+            keep = np.arange(lam.size)
+            fac = np.ones(lam.size)
+        lam = lam[keep]
+        ldt = lam * self.dt
+        ld = np.exp(ldt)
+        # phi = (e^(lam dt) - 1)/lam, exact also as lam -> 0
+        small = np.abs(ldt) < 1e-8
+        safe = np.where(small, 1.0, lam)
+        phi = np.where(small, self.dt * (1.0 + ldt / 2.0), np.expm1(ldt) / safe)
+        L = self._max_block
+        decay = -ldt.real  # per-sample log decay
+        fast = (decay * L > _MAX_BLOCK_DECAY) | (np.abs(ld) < _MIN_SAMPLE_FACTOR)
+        order = np.concatenate([np.flatnonzero(~fast), np.flatnonzero(fast)])
+        keep, fac, lam, ld, phi = keep[order], fac[order], lam[order], ld[order], phi[order]
+        ns = int((~fast).sum())
+        nf = int(fast.sum())
+        nc = ns + nf
+        self._ns, self._nf, self._nc = ns, nf, nc
+        self._V = V[:, keep]
+        self._Vinv = Vinv[keep]
+        self._fac = fac
+        self._ld = ld
+        Bt = phi[:, None] * (self._Vinv @ self.model.B)  # (nc, m) complex: w = Bt u
+        Ct = (self.model.C @ self._V) * fac[None, :]  # (p, nc) complex: y = Re(Ct z)
+        m, p = self._m, self._p
+        # real forms: y = Re(Ct z) = [Re z1, Im z1, ...] @ C2 with C2 rows [Re c; -Im c]
+        C2 = np.empty((2 * nc, p))
+        C2[0::2] = Ct.real.T
+        C2[1::2] = -Ct.imag.T
+        self._Cs = np.ascontiguousarray(C2[: 2 * ns])
+        self._Cf = np.ascontiguousarray(C2[2 * ns :])
+        # contiguous work buffers (strided views make the element-wise passes 3x slower)
+        self._S = np.zeros((L + 1, ns), dtype=complex)
+        self._F = np.zeros((L + 1, nf), dtype=complex)
+        self._Y = np.zeros((L, p))
+        self._Bt2 = np.empty((m, 2 * nc))  # u @ Bt2 = interleaved complex w
+        self._Bt2[:, 0::2] = Bt.real.T
+        self._Bt2[:, 1::2] = Bt.imag.T
+        k = np.arange(L + 1)[:, None]
+        lds = ld[:ns]
+        self._pow = lds[None, :] ** k  # lam_d^k, k = 0..L
+        self._ipow = lds[None, :] ** (-k[1:])  # lam_d^-(j+1), j = 0..L-1
+        if nf:
+            mag = np.clip(np.abs(ld[ns:]), 1e-300, 1.0 - 1e-16)
+            taps = int(np.clip(np.ceil(np.log(1e-17) / np.log(mag)).max(), 1, L))
+            self._taps = taps
+            self._fpow = ld[ns:][None, :] ** np.arange(taps + 1)[:, None]  # (taps+1, nf)
+        else:
+            self._taps = 0
+
+    # ------------------------------------------------------------ state
+    def reset(self, x0: np.ndarray | None = None) -> None:
+        """Set the state (original coordinates, shape (n_states,)); default zero."""
+        n = self._n
+        if x0 is None:
+            x = np.zeros(n)
+        else:
+            x = np.asarray(x0, dtype=float).reshape(-1)
+            if x.shape != (n,) or not np.all(np.isfinite(x)):
+                raise InputError(
+                    f"simulator {self.model.name!r}: x0 must be {n} finite values, got shape {x.shape}"
+                )
+        if self._dense or n == 0:
+            self._x = x.copy()
+        else:
+            self._z = self._Vinv @ x.astype(complex)
+        self._samples = 0
+        self._pieces = 0
+
+    @property
+    def state(self) -> np.ndarray:
+        """Current state in the model's own coordinates, shape (n_states,)."""
+        if self._dense or self._n == 0:
+            return self._x.copy()
+        return (self._V @ (self._fac * self._z)).real
+
+    @property
+    def samples_done(self) -> int:
+        """Samples simulated since construction or the last :meth:`reset`."""
+        return self._samples
+
+    # ------------------------------------------------------------ stepping
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """Advance by one block: ``u [samples x n_inputs]`` -> ``y [samples x n_outputs]``."""
+        u = np.asarray(u, dtype=float)
+        if u.ndim == 1 and self._m == 1:
+            u = u[:, None]
+        if u.ndim != 2 or u.shape[1] != self._m:
+            raise InputError(
+                f"simulator {self.model.name!r}: input block must be [samples x {self._m}], got {u.shape}"
+            )
+        N = u.shape[0]
+        L = self._max_block
+        if N <= L:
+            y = self._step_piece(u)
+        else:
+            y = np.empty((N, self._p))
+            for a in range(0, N, L):
+                b = min(N, a + L)
+                y[a:b] = self._step_piece(u[a:b])
+        self._samples += N
+        return y
+
+    def _step_piece(self, u: np.ndarray) -> np.ndarray:
+        N = u.shape[0]
+        if self._n == 0:
+            return u @ self._DT
+        if self._dense:
+            X = np.empty((N, self._n))
+            x = self._x
+            Ad, Bd = self._Ad, self._Bd
+            for k in range(N):
+                X[k] = x
+                x = Ad @ x + Bd @ u[k]
+            self._x = x
+            return X @ self._CT + u @ self._DT
+        ns, nf = self._ns, self._nf
+        W = (u @ self._Bt2).view(complex)  # (N, nc): w[k] = Bt u[k]
+        Y = self._Y[:N]
+        np.matmul(u, self._DT, out=Y)
+        z = self._z
+        if ns:
+            # z[k] = ld^k (z0 + sum_{j<k} ld^-(j+1) w[j]): one prefix sum per block
+            S = self._S[: N + 1]
+            S[0] = z[:ns]
+            np.multiply(W[:, :ns], self._ipow[:N], out=S[1:])
+            np.cumsum(S, axis=0, out=S)
+            np.multiply(S, self._pow[: N + 1], out=S)
+            Y += S[:N].view(float) @ self._Cs
+            z[:ns] = S[N]
+        if nf:
+            # fast modes forget within `taps` samples (|ld|^taps < 1e-17): truncated
+            # exact recursion z[k] = ld^k z0 + sum_{l<min(k,taps)} ld^l w[k-1-l]
+            F = self._F[: N + 1]
+            kk = min(self._taps, N) + 1
+            np.multiply(self._fpow[:kk], z[ns:], out=F[:kk])
+            F[kk:] = 0.0
+            Wf = W[:, ns:]
+            for lag in range(min(self._taps, N)):
+                F[lag + 1 :] += self._fpow[lag] * Wf[: N - lag]
+            Y += F[:N].view(float) @ self._Cf
+            z[ns:] = F[N]
+        self._pieces += 1
+        if self._pieces % 16 == 0:
+            # flush values far below any physical scale before they become
+            # subnormal (a decaying free response would, and subnormals slow
+            # every later floating-point pass ~10x)
+            z[(np.abs(z.real) < 1e-200) & (np.abs(z.imag) < 1e-200)] = 0.0
+        return Y.copy()
+
+
+def simulate(
+    model: StateSpace,
+    u: np.ndarray,
+    sample_rate_hz: float,
+    x0: np.ndarray | None = None,
+    block: int | None = None,
+) -> np.ndarray:
+    """Simulate a whole signal ``u [samples x n_inputs]`` -> ``[samples x n_outputs]``."""
+    sim = StreamingSimulator(model, sample_rate_hz, x0=x0)
+    u = np.asarray(u, dtype=float)
+    if block is None:
+        return sim.step(u)
+    return np.concatenate([sim.step(u[a : a + block]) for a in range(0, u.shape[0], block)], axis=0)
