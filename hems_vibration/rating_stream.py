@@ -142,16 +142,18 @@ class StreamingRater:
         self._exp_b = np.array([1.0 - alpha])
         self._exp_a = np.array([1.0, -alpha])
         # --- state ---
-        self._zi: list[np.ndarray] | None = None  # per group (n_sections, 2, n_group)
+        # Internally channel-major [channels x samples]: filters and reductions then run
+        # along contiguous rows (reductions over axis 0 of [samples x 12] are ~10x slower).
+        self._zi: list[np.ndarray] | None = None  # per group (n_sections, n_group, 2)
         self._wf_zi: np.ndarray | None = None
         self._received = 0  # samples received (incl. settling)
         self._n = 0  # samples rated
-        self._ring = np.zeros((self._W, n_ch))  # S of the last W rated samples, at index i % W
+        self._hist = np.zeros((n_ch, self._W))  # S of the last W rated samples, oldest first
         self._S = np.zeros(n_ch)  # cumulative sum of squares since the epoch start
         self._sumsq_epochs = np.zeros(n_ch)
         self._win_last = np.zeros(n_ch)
         self._win_max = np.zeros(n_ch)
-        self._exp_zi = np.zeros((1, n_ch))
+        self._exp_zi = np.zeros((n_ch, 1))
         self._exp_last = np.zeros(n_ch)
         self._exp_max = np.zeros(n_ch)
         self._sum4 = np.zeros(n_ch)
@@ -196,30 +198,32 @@ class StreamingRater:
             raise InputError(
                 f"block rejected, rater state unchanged: channel {self._channels[j]!r} sample {i} of the block "
                 f"(stream sample {self._received + i}) is {float(x[i, j])!r}")
-        return np.ascontiguousarray(x)
+        return x
 
     def update(self, block: np.ndarray) -> None:
         """Feed ``[samples x channels]`` m/s^2 (1-D allowed for one channel). Empty blocks are no-ops."""
         x = self._checked(block)
-        if len(x) == 0:
+        m = len(x)
+        if m == 0:
             return
+        xt = np.ascontiguousarray(x.T)
         if self._zi is None:
-            self._init_filters(x[0])
-        if len(self._groups) == 1 and len(self._groups[0].columns) == x.shape[1]:
-            y, self._zi[0] = signal.sosfilt(self._groups[0].sos, x, axis=0, zi=self._zi[0])
+            self._init_filters(xt[:, 0])
+        if len(self._groups) == 1 and len(self._groups[0].columns) == len(xt):
+            y, self._zi[0] = signal.sosfilt(self._groups[0].sos, xt, axis=-1, zi=self._zi[0])
         else:
-            y = np.empty_like(x)
+            y = np.empty_like(xt)
             for g_i, g in enumerate(self._groups):
-                y[:, g.columns], self._zi[g_i] = signal.sosfilt(g.sos, x[:, g.columns], axis=0, zi=self._zi[g_i])
-        skip = min(len(x), max(0, self._settle_n - self._received))
+                y[g.columns], self._zi[g_i] = signal.sosfilt(g.sos, xt[g.columns], axis=-1, zi=self._zi[g_i])
+        skip = min(m, max(0, self._settle_n - self._received))
         if self._wf_sos is not None:
-            ywf, self._wf_zi = signal.sosfilt(self._wf_sos, x, axis=0, zi=self._wf_zi)
-            self._wf_sumsq += np.einsum("ij,ij->j", ywf[skip:], ywf[skip:])
-        self._received += len(x)
-        if skip < len(x):
-            y = y[skip:]
+            ywf, self._wf_zi = signal.sosfilt(self._wf_sos, xt, axis=-1, zi=self._wf_zi)
+            self._wf_sumsq += np.einsum("ij,ij->i", ywf[:, skip:], ywf[:, skip:])
+        self._received += m
+        if skip < m:
+            y = y[:, skip:]
             if self._scale is not None:
-                y *= self._scale
+                y *= self._scale[:, None]
             self._rate(y)
 
     def gap(self, n_samples: int) -> None:
@@ -233,52 +237,41 @@ class StreamingRater:
     def _init_filters(self, x0: np.ndarray) -> None:
         def zi(sos: np.ndarray, cols: np.ndarray | slice) -> np.ndarray:
             if self._initial == "steady":
-                return steady_state_zi(sos, x0[cols])
-            return np.zeros((len(sos), 2, len(x0[cols])))
+                return np.ascontiguousarray(steady_state_zi(sos, x0[cols]).transpose(0, 2, 1))
+            return np.zeros((len(sos), len(x0[cols]), 2))
 
         self._zi = [zi(g.sos, g.columns) for g in self._groups]
         if self._wf_sos is not None:
             self._wf_zi = zi(self._wf_sos, slice(None))
 
     def _rate(self, y: np.ndarray) -> None:
-        """Accumulate the metrics of rated weighted samples ``y`` [m x channels]."""
-        self._peak = np.maximum(self._peak, np.maximum(np.max(y, axis=0), -np.min(y, axis=0)))
+        """Accumulate the metrics of rated weighted samples ``y`` [channels x m]."""
+        self._peak = np.maximum(self._peak, np.maximum(np.max(y, axis=1), -np.min(y, axis=1)))
         x2 = y * y
-        self._sum4 += np.einsum("ij,ij->j", x2, x2)
-        e, self._exp_zi = signal.lfilter(self._exp_b, self._exp_a, x2, axis=0, zi=self._exp_zi)
-        self._exp_max = np.maximum(self._exp_max, np.max(e, axis=0))
-        self._exp_last = e[-1].copy()
-        start, m = 0, len(x2)
+        self._sum4 += np.einsum("ij,ij->i", x2, x2)
+        e, self._exp_zi = signal.lfilter(self._exp_b, self._exp_a, x2, axis=-1, zi=self._exp_zi)
+        self._exp_max = np.maximum(self._exp_max, np.max(e, axis=1))
+        self._exp_last = e[:, -1].copy()
+        start, m = 0, x2.shape[1]
         while start < m:
             n_abs = self._n + start
             stop = min(m, start + self._epoch - n_abs % self._epoch)
-            seg = x2[start:stop]
-            seg[0] += self._S  # continue the sequential sum exactly where it stopped
-            np.cumsum(seg, axis=0, out=seg)
-            win = self._window_sums(seg, n_abs)
-            self._win_max = np.maximum(self._win_max, np.max(win, axis=0))
-            self._win_last = win[-1].copy()
-            self._S = seg[-1].copy()
-            if (n_abs + len(seg)) % self._epoch == 0:
-                self._ring -= self._S
+            seg = x2[:, start:stop]
+            seg[:, 0] += self._S  # continue the sequential sum exactly where it stopped
+            np.cumsum(seg, axis=1, out=seg)
+            # window sums S[i] - S[i-W], the S before this segment from the history
+            joined = np.concatenate([self._hist, seg], axis=1)
+            win = seg - joined[:, :seg.shape[1]]
+            self._hist = joined[:, -self._W:]
+            self._win_max = np.maximum(self._win_max, np.max(win, axis=1))
+            self._win_last = win[:, -1].copy()
+            self._S = seg[:, -1].copy()
+            if (n_abs + seg.shape[1]) % self._epoch == 0:
+                self._hist = self._hist - self._S[:, None]
                 self._sumsq_epochs += self._S
                 self._S[:] = 0.0
             start = stop
         self._n += m
-
-    def _window_sums(self, S: np.ndarray, n_abs: int) -> np.ndarray:
-        """``S[i] - S[i-W]`` for rated samples ``n_abs ..``; updates the ring of past S."""
-        W, ring, m = self._W, self._ring, len(S)
-        if m >= W:
-            prev = np.empty_like(S)
-            prev[:W] = ring[(n_abs + np.arange(W)) % W]
-            prev[W:] = S[:-W]
-            ring[(n_abs + m - W + np.arange(W)) % W] = S[m - W:]
-        else:
-            pos = (n_abs + np.arange(m)) % W
-            prev = ring[pos]
-            ring[pos] = S
-        return np.subtract(S, prev, out=prev)
 
     # --- output ---
     def result(self, channel: str) -> ChannelRating:
