@@ -7,16 +7,16 @@ cabin:
   axis: z                     # subjects couple through the vertical DOF of each point
   sides: [L, R]               # lateral order; L is +y (left)
   attachment_points:          # pilots at row 1, cabin mounting locations rows 2..5
-    - {label: 1L, position: [ 2.25,  0.9, 0.0], row: 1, side: L}
-    - {label: 1R, position: [ 2.25, -0.9, 0.0], row: 1, side: R}
-    - {label: 2L, position: [ 1.50,  0.9, 0.0], row: 2, side: L}
-    - {label: 2R, position: [ 1.50, -0.9, 0.0], row: 2, side: R}
-    - {label: 3L, position: [ 0.75,  0.9, 0.0], row: 3, side: L}
-    - {label: 3R, position: [ 0.75, -0.9, 0.0], row: 3, side: R}
-    - {label: 4L, position: [ 0.00,  0.9, 0.0], row: 4, side: L}
-    - {label: 4R, position: [ 0.00, -0.9, 0.0], row: 4, side: R}
-    - {label: 5L, position: [-0.75,  0.9, 0.0], row: 5, side: L}
-    - {label: 5R, position: [-0.75, -0.9, 0.0], row: 5, side: R}
+    - {label: 1L, position: [ 2.125, 0.9, 0.0], row: 1, side: L}
+    - {label: 1R, position: [ 2.125,-0.9, 0.0], row: 1, side: R}
+    - {label: 2L, position: [ 1.125, 0.9, 0.0], row: 2, side: L}
+    - {label: 2R, position: [ 1.125,-0.9, 0.0], row: 2, side: R}
+    - {label: 3L, position: [ 0.375, 0.9, 0.0], row: 3, side: L}
+    - {label: 3R, position: [ 0.375,-0.9, 0.0], row: 3, side: R}
+    - {label: 4L, position: [-0.375, 0.9, 0.0], row: 4, side: L}
+    - {label: 4R, position: [-0.375,-0.9, 0.0], row: 4, side: R}
+    - {label: 5L, position: [-1.125, 0.9, 0.0], row: 5, side: L}
+    - {label: 5R, position: [-1.125,-0.9, 0.0], row: 5, side: R}
   subjects:                   # the VI vector y of the paper's Eq. 15, in Table 6 order
     - {id: pilot1, role: pilot, model: ../subjects/seated.yaml, mount: single, label: pilot}
     - {id: pilot2, role: pilot, model: ../subjects/seated.yaml, mount: single, label: co-pilot}

@@ -322,44 +322,123 @@ def subject_tables(
 
 
 # ---------------------------------------------------------------------------- fast path
+def _block_impedance(tables: Sequence[SubjectTable], slots: Sequence[int], choice_row: np.ndarray,
+                     h: int) -> np.ndarray:
+    """Block-diagonal impedance of ``slots`` at one placement each: [n x n]."""
+    blocks = [tables[s].Z[h, int(choice_row[s])] for s in slots]
+    n = sum(b.shape[0] for b in blocks)
+    Z = np.zeros((n, n), dtype=complex)
+    o = 0
+    for b in blocks:
+        d = b.shape[0]
+        Z[o : o + d, o : o + d] = b
+        o += d
+    return Z
+
+
+#: layouts per batched solve: small enough that the batch stays in cache
+BLOCK_LAYOUTS = 2048
+
+
 def evaluate_choice(
+    comp: PlantCompliance, tables: Sequence[SubjectTable], choice: np.ndarray,
+    block: int = BLOCK_LAYOUTS,
+) -> np.ndarray:
+    """a_w of every rating column for a batch of layouts (processed in blocks
+    of ``block`` layouts; the blocks are fixed by position, so a given batch
+    always gives the same numbers).
+
+    ``choice`` [L x n_subjects] candidate indices; returns [n_case x L x n_cols]
+    (m/s^2), columns in subject order (each subject's ``columns``).
+    """
+    choice = np.asarray(choice, dtype=np.intp)
+    if choice.shape[0] <= block:
+        return _evaluate_block(comp, tables, choice)
+    return np.concatenate(
+        [_evaluate_block(comp, tables, choice[i : i + block]) for i in range(0, choice.shape[0], block)],
+        axis=1,
+    )
+
+
+def _evaluate_block(
     comp: PlantCompliance, tables: Sequence[SubjectTable], choice: np.ndarray
 ) -> np.ndarray:
     """a_w of every rating column for a batch of layouts.
 
     ``choice`` [L x n_subjects] candidate indices; returns [n_case x L x n_cols]
     (m/s^2), columns in subject order (each subject's ``columns``).
+
+    Subjects placed identically in the whole batch (the fixed pilots) are
+    condensed into the plant first, exactly: with them attached the compliance
+    is ``K' = K - K_:F Z_F (I + K_FF Z_F)^-1 K_F:`` (same for ``u0``), and
+    their own floor motion follows as ``u_F = u0'_F - K'_FR Z_R u_R``. The
+    per-layout system then only holds the DOFs that vary.
     """
     choice = np.asarray(choice, dtype=np.intp)
-    L = choice.shape[0]
-    idx = np.concatenate([t.dof_index[choice[:, s]] for s, t in enumerate(tables)], axis=1)  # [L x n]
-    n = idx.shape[1]
-    offs = np.cumsum([0] + [t.n_dofs for t in tables])
-    single = [s for s, t in enumerate(tables) if t.n_dofs == 1]
-    multi = [s for s, t in enumerate(tables) if t.n_dofs > 1]
-    single_cols = np.array([offs[s] for s in single], dtype=np.intp)
-    ncols = sum(len(t.columns) for t in tables)
+    L, n_sub = choice.shape
+    if n_sub != len(tables):
+        raise InputError(f"choice has {n_sub} columns for {len(tables)} subjects")
     n_case = comp.n_cases
-    power = np.zeros((L, ncols, n_case))
+    ncols = sum(len(t.columns) for t in tables)
+    col0 = np.cumsum([0] + [len(t.columns) for t in tables])
+    if L == 0:
+        return np.zeros((n_case, 0, ncols))
+    fixed = [s for s in range(n_sub) if np.all(choice[:, s] == choice[0, s])] if L > 1 else []
+    free = [s for s in range(n_sub) if s not in fixed]
+    # varying subjects: single-DOF ones first so their impedance scaling is one slice
+    free = [s for s in free if tables[s].n_dofs == 1] + [s for s in free if tables[s].n_dofs > 1]
+    n_single = sum(1 for s in free if tables[s].n_dofs == 1)
+    offs = dict(zip(free, np.cumsum([0] + [tables[s].n_dofs for s in free])[:-1].tolist()))
+    n = sum(tables[s].n_dofs for s in free)
+    fidx = (np.concatenate([tables[s].dof_index[choice[0, s]] for s in fixed])
+            if fixed else np.zeros(0, dtype=np.intp))
+    foffs = dict(zip(fixed, np.cumsum([0] + [tables[s].n_dofs for s in fixed])[:-1].tolist()))
+    idx = (np.concatenate([tables[s].dof_index[choice[:, s]] for s in free], axis=1)
+           if free else np.zeros((L, 0), dtype=np.intp))  # [L x n]
+    na = len(comp.dofs)
+    flat = idx[:, :, None] * na + idx[:, None, :]
     diag = np.arange(n)
+    power = np.zeros((L, ncols, n_case))
     for h in range(comp.freqs_hz.size):
-        Kh = comp.K[h]
-        M = Kh[idx[:, :, None], idx[:, None, :]]  # K_SS [L x n x n]
-        if single:
-            z = np.stack([tables[s].Z[h, choice[:, s], 0, 0] for s in single], axis=1)  # [L x n_single]
-            M[:, :, single_cols] *= z[:, None, :]
-        for s in multi:
-            o, d = offs[s], tables[s].n_dofs
-            M[:, :, o : o + d] = M[:, :, o : o + d] @ tables[s].Z[h, choice[:, s]]
-        M[:, diag, diag] += 1.0
-        u = np.linalg.solve(M, comp.u0[h][idx])  # [L x n x n_case]
-        acc = -(comp.omega[h] ** 2) * u
-        c0 = 0
+        K, u0 = comp.K[h], comp.u0[h]
+        if fixed:
+            ZF = _block_impedance(tables, fixed, choice[0], h)
+            X = np.linalg.solve(np.eye(fidx.size) + K[np.ix_(fidx, fidx)] @ ZF,
+                                np.concatenate([K[fidx, :], u0[fidx, :]], axis=1))
+            KZ = K[:, fidx] @ ZF
+            K = K - KZ @ X[:, :na]
+            u0 = u0 - KZ @ X[:, na:]
+        if n:
+            M = np.take(K.ravel(), flat)  # K_RR [L x n x n]
+            if n_single:
+                z = np.stack([tables[s].Z[h, choice[:, s], 0, 0] for s in free[:n_single]], axis=1)
+                M[:, :, :n_single] *= z[:, None, :]
+            for s in free[n_single:]:
+                o, d = offs[s], tables[s].n_dofs
+                M[:, :, o : o + d] = M[:, :, o : o + d] @ tables[s].Z[h, choice[:, s]]
+            M[:, diag, diag] += 1.0
+            u = np.linalg.solve(M, u0[idx])  # [L x n x n_case]
+        else:
+            u = np.zeros((L, 0, n_case), dtype=complex)
+        w2 = comp.omega[h] ** 2
+        if fixed:
+            # force the floor applies to the varying subjects: Z_R u_R
+            f = u.copy()
+            if n_single:
+                f[:, :n_single, :] *= z[:, :, None]
+            for s in free[n_single:]:
+                o, d = offs[s], tables[s].n_dofs
+                f[:, o : o + d, :] = tables[s].Z[h, choice[:, s]] @ u[:, o : o + d, :]
+            KFR = K[fidx][:, idx].transpose(1, 0, 2)  # [L x nF x n]
+            uF = u0[fidx][None, :, :] - KFR @ f  # [L x nF x n_case]
         for s, t in enumerate(tables):
-            o, d, nr = offs[s], t.n_dofs, len(t.columns)
-            r = t.T[h, choice[:, s]] @ acc[:, o : o + d, :]  # [L x n_r x n_case]
-            power[:, c0 : c0 + nr, :] += 0.5 * (r.real**2 + r.imag**2)
-            c0 += nr
+            d, nr = t.n_dofs, len(t.columns)
+            if s in offs:
+                us = u[:, offs[s] : offs[s] + d, :]
+            else:
+                us = uF[:, foffs[s] : foffs[s] + d, :]
+            r = t.T[h, choice[:, s]] @ us  # [L x n_r x n_case], displacement-based
+            power[:, col0[s] : col0[s] + nr, :] += (0.5 * w2 * w2) * (r.real**2 + r.imag**2)
     return np.sqrt(power).transpose(2, 0, 1)
 
 
