@@ -36,7 +36,7 @@ mass_budget:
   # by test_vehicle_demo.py): a few cm ahead of the rotor shaft and ~1 m above
   # the floor, as for a hover-trimmed medium helicopter whose heavy dynamic
   # components (rotor, MGB, engines) sit on the roof and fuel under the floor.
-  expected_airframe_cg_m: [0.00, 0.00, 0.00]
+  expected_airframe_cg_m: [-0.14, 0.00, 0.91]
   cg_tolerance_m: 0.02
 
 rotor:
