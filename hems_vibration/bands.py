@@ -18,6 +18,8 @@ import numpy as np
 
 from hems_vibration.weighting import Weighting, frequency_response
 
+__all__ = ["DEFAULT_BANDS", "BandSpectrum", "band_centres", "band_numbers", "third_octave_rms"]
+
 DEFAULT_BANDS = (-3, 19)  # 0.5 Hz .. 79.4 Hz
 _HALF_BAND = 10.0 ** (1.0 / 20.0)
 

@@ -27,6 +27,14 @@ from scipy import signal
 from hems_vibration.errors import InputError
 from hems_vibration.weighting import Weighting, frequency_response
 
+__all__ = [
+    "AxisFactor", "COMFORT_BANDS", "CREST_FACTOR_LIMIT", "EIGHT_HOURS_S", "EUAssessment", "EU_ACTION_A8",
+    "EU_ACTION_VDV", "EU_LIMIT_A8", "EU_LIMIT_VDV", "G_STANDARD", "MTVV_RATIO_LIMIT", "POSTURES", "TAU_S", "UNITS",
+    "VDV_RATIO_LIMIT", "ValidityFlags", "a8", "comfort_labels", "crest_factor", "daily_exposure", "eu_assessment",
+    "eu_daily_a8", "exponential_coefficient", "harmonic_aw", "msdv", "mtvv", "posture_factors", "rms",
+    "running_rms", "to_si", "validity_flags", "vdv", "vdv_daily", "vdv_total", "vector_sum", "window_samples",
+]
+
 G_STANDARD = 9.80665  # m/s^2 per g (ISO 80000-3)
 EIGHT_HOURS_S = 8.0 * 3600.0
 TAU_S = 1.0  # running-rms integration time (ISO 2631-1 6.3.1)

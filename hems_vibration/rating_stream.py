@@ -5,8 +5,9 @@ weighting (:func:`hems_vibration.weighting.digital_sos`), applies its factor
 ``k`` and carries every filter state and running integral across blocks, so
 the results do not depend on where the block boundaries fall (the filters,
 the exponential running rms and the cumulative sums behind the linear running
-rms and a_w run sample by sample in a fixed order; only the VDV total adds
-per-block partial sums, ~1e-16 relative).
+rms and a_w run sample by sample in a fixed order, so they are bit-identical;
+only the VDV and MSDV totals add per-block partial sums, ~1e-15 relative).
+A rater is not thread-safe: feed it from one thread.
 
 Conventions:
 
@@ -37,6 +38,8 @@ from hems_vibration import iso2631
 from hems_vibration.errors import InputError
 from hems_vibration.weighting import (DEFAULT_MAX_ERROR, Weighting, check_sample_rate, digital_sos,
                                       get_weighting, steady_state_zi)
+
+__all__ = ["ChannelRating", "Gap", "StreamingRater", "rate_record"]
 
 # Linear running sums are cumulative from an epoch start that moves every
 # _EPOCH_WINDOWS windows (at fixed sample indices, so still block-independent):
@@ -116,7 +119,7 @@ class StreamingRater:
         if isinstance(weightings, (str, Weighting)):
             weightings = [weightings] * n_ch
         wlist = [get_weighting(w) for w in weightings]
-        kk = np.broadcast_to(np.asarray(k, dtype=float), (n_ch,)).copy() if np.ndim(k) == 0 else np.asarray(k, float)
+        kk = np.full(n_ch, float(k)) if np.ndim(k) == 0 else np.asarray(k, dtype=float)
         if len(wlist) != n_ch or kk.shape != (n_ch,):
             raise InputError(f"need one weighting and one k per channel ({n_ch}), got {len(wlist)} and {kk.shape}")
         if not np.all(np.isfinite(kk)) or np.any(kk <= 0):
@@ -262,7 +265,7 @@ class StreamingRater:
             # window sums S[i] - S[i-W], the S before this segment from the history
             joined = np.concatenate([self._hist, seg], axis=1)
             win = seg - joined[:, :seg.shape[1]]
-            self._hist = joined[:, -self._W:]
+            self._hist = joined[:, -self._W:].copy()  # a view would keep the whole block alive
             self._win_max = np.maximum(self._win_max, np.max(win, axis=1))
             self._win_last = win[:, -1].copy()
             self._S = seg[:, -1].copy()

@@ -37,6 +37,12 @@ from scipy import optimize, signal
 
 from hems_vibration.errors import InputError
 
+__all__ = [
+    "DEFAULT_MAX_ERROR", "DESIGNS", "WEIGHTINGS", "Weighting", "apply_weighting_fft", "check_sample_rate",
+    "digital_error", "digital_sos", "filter_digital", "frequency_response", "get_weighting", "min_sample_rate",
+    "steady_state_zi",
+]
+
 DEFAULT_MAX_ERROR = 0.05
 DESIGNS = ("optimized", "prewarp")
 _GRID_POINTS = 200  # log grid over the nominal band for error evaluation
