@@ -207,13 +207,15 @@ def resolve_callable(spec: str) -> Callable[..., Any]:
         raise InputError(f"{spec!r}: module {mod_name} has no {func!r}") from None
 
 
-def load_models(spec: str, **kwargs: Any) -> Models:
+def load_models(spec: str, vehicle: bool = True, **kwargs: Any) -> Models:
     """Models from a spec string.
 
     ``"demo"`` / ``"demo_modified"``: the project's demo helicopter and subject library
     (``hems_vibration.vehicle`` / ``hems_vibration.subjects``); ``"module:function"``
-    or ``"file.py:function"``: a function returning :class:`Models`.
+    or ``"file.py:function"``: a function returning :class:`Models` (called with
+    ``vehicle=False`` by nodes that need only the subjects, so it may skip the vehicle).
     """
+    kwargs["vehicle"] = vehicle
     if spec in ("demo", "demo_modified"):
         try:
             demo = importlib.import_module("hems_vibration.vehicle.graph_models")

@@ -122,3 +122,14 @@ def layout_dict(lay: LayoutSpec) -> dict:
     return {"layout_id": lay.layout_id,
             "subjects": [{"id": s, "role": r, "location": loc}
                          for s, r, loc in zip(lay.subject_ids, lay.roles, lay.locations)]}
+
+
+SMALL = (
+    LayoutSpec.from_lists("S1", ["pilot1", "crew1", "patient"], ["pilot", "crew", "patient"], ["1L", "3L", "2L-2R"]),
+    LayoutSpec.from_lists("S2", ["pilot1", "crew1", "patient"], ["pilot", "crew", "patient"], ["1L", "2L", "4L-4R"]),
+)
+
+
+def small_models(**_kw: object) -> Models:
+    """Three subjects, two candidate layouts: keeps the multi-process tests small."""
+    return Models(vehicle=vehicle(), make_element=make_element, plant_id="nominal", candidates=SMALL)

@@ -1,0 +1,123 @@
+"""Shared plumbing of the node shells: topics, QoS, the ack protocol and ``main()``.
+
+Flow control (fast replay): every node's block topics are RELIABLE + KEEP_ALL
+(nothing is dropped from a matched reader's queue), and the vehicle keeps at
+most ``max_in_flight`` blocks ahead of the rater's acknowledgements on
+``/hems/ack`` (``std_msgs/String``): ``"block <sequence>"`` when the rater has
+rated that floor block for every subject, ``"layout <layout_id> <who>"`` when a
+node has switched to an effective layout (the vehicle drains the graph and
+waits for those before it publishes blocks of a new layout, so every node
+applies a layout change at the same block).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from hems_vibration.errors import InputError
+
+FLOOR = "/hems/floor_accel"
+HUB = "/hems/hub_loads"
+LAYOUT = "/hems/active_layout"
+RANKING = "/hems/layout_ranking"
+VI = "/hems/vi"
+ACK = "/hems/ack"
+CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
+
+
+def subject_accel_topic(subject_id: str) -> str:
+    return f"/hems/subjects/{subject_id}/accel"
+
+
+def subject_rating_topic(subject_id: str) -> str:
+    return f"/hems/subjects/{subject_id}/rating"
+
+
+def block_qos() -> Any:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def latched_qos() -> Any:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def ready_line(name: str) -> None:
+    """The readiness handshake the tests and tools wait for."""
+    print(f"hems_vibration {name} ready", flush=True)
+
+
+class GraphNodeMixin:
+    """``finished``: the node's work is done (finite stream); ``exit_code``: 0 or the error's code."""
+
+    finished: bool = False
+    exit_code: int = 0
+
+    def fail(self, exc: BaseException, code: int = 2) -> None:
+        """Report a fatal input error once and stop the node's work."""
+        self.get_logger().error(str(exc))  # type: ignore[attr-defined]
+        print(f"hems_vibration {self.get_name()} error: {exc}", file=sys.stderr, flush=True)  # type: ignore
+        self.exit_code = code
+        self.finished = True
+
+
+def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = None,
+              multithreaded: bool = False, until_finished: Callable[[Sequence[Any]], bool] | None = None) -> int:
+    """rclpy context, create nodes, spin until shutdown (SIGINT/SIGTERM) or finished; clean exit.
+
+    Returns the worst exit code of the nodes (2 for bad input at start-up).
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+
+    rclpy.init(args=list(args) if args is not None else None)
+    nodes: list[Any] = []
+    code = 0
+    # rclpy's default signal handlers turn SIGINT and SIGTERM into a context shutdown
+    try:
+        try:
+            nodes = list(make())
+        except InputError as exc:
+            print(f"hems_vibration: error: {exc}", file=sys.stderr, flush=True)
+            return 2
+        ex = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
+        for n in nodes:
+            ex.add_node(n)
+        for n in nodes:
+            if hasattr(n, "announce"):
+                n.announce()
+        done = until_finished or (lambda ns: all(getattr(x, "finished", False) for x in ns))
+        try:
+            while rclpy.ok() and not done(nodes):
+                ex.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        code = max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
+    finally:
+        for n in nodes:
+            close = getattr(n, "close", None)
+            if close is not None:
+                try:
+                    close()
+                except Exception as exc:  # noqa: BLE001 - report, keep closing the others
+                    print(f"hems_vibration: closing {n.get_name()}: {exc}", file=sys.stderr, flush=True)
+        for n in nodes:
+            try:
+                n.destroy_node()
+            except Exception:  # noqa: BLE001
+                pass
+        rclpy.try_shutdown()
+    return code
+
+
+def single_node_main(node_cls: Callable[..., Any], args: Sequence[str] | None = None) -> int:
+    """``main()`` of a node executable: one node, exit code of the node."""
+    return run_nodes(lambda: [node_cls()], args)

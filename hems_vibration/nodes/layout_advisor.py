@@ -1,0 +1,126 @@
+"""layout_advisor node: hub-force estimate -> candidate ranking; MCAP log of the graph (thin shell).
+
+Estimates the Nb/rev hub-force phasors over ``advisor_window_s`` of data from
+``/hems/hub_loads`` (``floor_bag`` mode: from ``/hems/floor_accel`` by least
+squares through the coupled model of the active layout), ranks the candidate
+layouts (:func:`hems_vibration.pipeline.rank_layouts`), re-ranks when the estimate
+moves by more than ``rerank_threshold``, publishes ``/hems/layout_ranking``
+(transient local) and logs the measured VI of the active layout (``/hems/vi``)
+against its prediction. With ``record_dir`` set it hosts the
+:class:`~hems_vibration.nodes.graph_logger.GraphLogger` (its own callback group;
+spin with a MultiThreadedExecutor so ranking never blocks logging).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Any
+
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+
+from hems_vibration import pipeline as pl
+from hems_vibration.errors import InputError
+from hems_vibration.nodes import common, convert, params
+from hems_vibration.signal_block import from_msg
+
+
+class LayoutAdvisorNode(common.GraphNodeMixin, Node):
+    def __init__(self, name: str = "layout_advisor", **kw: Any) -> None:
+        super().__init__(name, **kw)
+        self.cfg, self.p = params.read_config(self, "layout_advisor")
+        self.models = pl.load_models(self.cfg.models)
+        self.layout = self.cfg.initial_layout(self.models)
+        self.advisor = pl.Advisor(self.models, self.models.candidates or (self.layout,), self.cfg.nb_rev_hz,
+                                  self.cfg.advisor_window_s, self.cfg.rerank_threshold, self.cfg.cost,
+                                  self.cfg.cost_id)
+        from hems_vibration_msgs.msg import CabinLayout, LayoutRanking, SignalBlock, VibrationIndex
+
+        group = MutuallyExclusiveCallbackGroup()  # ranking work; the logger has a group of its own
+        self.pub_rank = self.create_publisher(LayoutRanking, common.RANKING, common.latched_qos())
+        topic = common.FLOOR if self.cfg.source == "floor_bag" else common.HUB
+        self.create_subscription(SignalBlock, topic, self._on_block, common.block_qos(), callback_group=group)
+        self.create_subscription(VibrationIndex, common.VI, self._on_vi, common.block_qos(), callback_group=group)
+        self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos(),
+                                 callback_group=group)
+        self.logger = None
+        if self.p["record_dir"]:
+            from hems_vibration.nodes.graph_logger import GraphLogger
+
+            self.logger = GraphLogger(self, self.p["record_dir"], split_bytes=self.p["split_bytes"] or None,
+                                      split_seconds=self.p["split_seconds"] or None)
+        self.measured: float | None = None
+        self.predicted: float | None = None
+        self.stream_ended = False
+        self.vi_final_seen = False
+        self.end_ns = 0
+        self.final: dict[str, Any] | None = None
+
+    def announce(self) -> None:
+        common.ready_line("layout_advisor")
+
+    def _on_layout(self, msg: Any) -> None:
+        if convert.is_effective(msg):
+            try:
+                self.layout = convert.layout_from_msg(msg)
+            except InputError as exc:
+                self.get_logger().error(str(exc))
+                return
+            self.predicted = self.advisor.predicted_vi(self.layout)
+
+    def _on_block(self, msg: Any) -> None:
+        try:
+            b = from_msg(msg)
+            ranking = self.advisor.add(b, self.layout)
+        except InputError as exc:
+            self.fail(exc)
+            return
+        if ranking is not None:
+            self.pub_rank.publish(convert.ranking_to_msg(ranking, b.end_ns))
+            self.predicted = self.advisor.predicted_vi(self.layout)
+            best = ranking.layouts[0]
+            self.get_logger().info(f"ranking at {b.end_ns / 1e9:.3f} s: best {best.layout_id} "
+                                   f"(VI {best.vi:.4g}, normalised {best.vi_normalized:.3f}); active "
+                                   f"{self.layout.layout_id} predicted VI {self.predicted:.4g}")
+        if b.end_of_stream:
+            self.stream_ended = True
+            self.end_ns = b.end_ns
+            self._maybe_finish()
+
+    def _on_vi(self, msg: Any) -> None:
+        self.measured = float(msg.vi)
+        if self.stream_ended and convert.stamp_ns(msg.header) >= self.end_ns:
+            self.vi_final_seen = True
+        self._maybe_finish()
+
+    def _maybe_finish(self) -> None:
+        if self.final is not None or not (self.stream_ended and self.vi_final_seen):
+            return
+        r = self.advisor.ranking
+        self.final = {
+            "active_layout": self.layout.layout_id, "measured_vi": self.measured, "predicted_vi": self.predicted,
+            "hub_phasors_n": None if self.advisor.ranked_for is None else
+            [[float(abs(z)), float(__import__("numpy").angle(z))] for z in self.advisor.ranked_for],
+            "ranking": None if r is None else [
+                {"layout_id": s.layout_id, "vi": s.vi, "vi_normalized": s.vi_normalized,
+                 "locations": dict(zip(s.subject_ids, s.locations))} for s in r.layouts]}
+        self.get_logger().info(f"active layout {self.layout.layout_id}: measured VI {self.measured} vs "
+                               f"predicted {self.predicted}")
+        print("hems_vibration layout_advisor final " + json.dumps(self.final), flush=True)
+        if self.p["exit_on_end"]:
+            self.finished = True
+
+    def close(self) -> None:
+        if self.logger is not None:
+            bags = self.logger.close()
+            for b in bags or []:
+                print(f"hems_vibration layout_advisor recorded {b}", flush=True)
+
+
+def main(args: list[str] | None = None) -> int:
+    return common.run_nodes(lambda: [LayoutAdvisorNode()], args, multithreaded=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,189 @@
+"""rater node: one streaming ISO 2631 rater per subject, the VI per second of data (thin shell).
+
+Subscribes the subject accel topics of the effective layout (re-wired on a
+layout change); publishes ``/hems/subjects/<id>/rating`` per subject per block,
+``/hems/vi`` per second of data (stamped with data time), ``/diagnostics``
+(:mod:`hems_vibration.diagnostics`) and the acknowledgements on ``/hems/ack``.
+Blocks are rated in floor-block order across subjects (a block is rated once
+every subject has delivered it or a later one), so the numbers equal
+``hems-vibration replay``. At the end of a finite stream it publishes the final
+ratings and VI and prints ``hems_vibration rater final <json>``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections import deque
+from typing import Any
+
+from rclpy.node import Node
+
+from hems_vibration import diagnostics
+from hems_vibration import pipeline as pl
+from hems_vibration.errors import InputError
+from hems_vibration.nodes import common, convert, params
+from hems_vibration.signal_block import Block, from_msg
+
+
+class RaterNode(common.GraphNodeMixin, Node):
+    def __init__(self, name: str = "rater", **kw: Any) -> None:
+        super().__init__(name, **kw)
+        self.cfg, self.p = params.read_config(self, "rater")
+        self.models = pl.load_models(self.cfg.models, vehicle=False)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from hems_vibration_msgs.msg import CabinLayout, SubjectRating, VibrationIndex
+        from std_msgs.msg import String
+
+        self.pub_vi = self.create_publisher(VibrationIndex, common.VI, common.block_qos())
+        self.pub_diag = self.create_publisher(DiagnosticArray, common.DIAGNOSTICS, 10)
+        self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
+        self._rating_cls = SubjectRating
+        self.pub_rating: dict[str, Any] = {}
+        self.subs: dict[str, Any] = {}
+        self.queues: dict[str, deque[Block]] = {}
+        self.delivered: dict[str, int] = {}
+        self.bank: pl.RaterBank | None = None
+        self.layout: pl.LayoutSpec | None = None
+        self._ack_layout: str | None = None
+        self.watch = diagnostics.InputWatch(self.p["stale_s"])
+        self.last: dict[str, pl.RatingValue] = {}
+        self.final: dict[str, Any] | None = None
+        self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
+        self.create_timer(0.01, self._tick)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def announce(self) -> None:
+        common.ready_line("rater")
+
+    # ------------------------------------------------------------- layout
+    def _on_layout(self, msg: Any) -> None:
+        if not convert.is_effective(msg):
+            return
+        try:
+            lay = convert.layout_from_msg(msg)
+            if self.bank is None:
+                self.bank = pl.RaterBank(self.models, lay, self.cfg.cost, self.cfg.cost_id)
+            else:
+                self.bank.set_layout(lay)
+                self.get_logger().info(f"layout {self.layout.layout_id if self.layout else '?'} -> {lay.layout_id}: "
+                                       "rater re-wired (unchanged subjects keep their raters)")
+        except InputError as exc:
+            self.fail(exc)
+            return
+        from hems_vibration_msgs.msg import SignalBlock
+
+        for sid in lay.subject_ids:
+            if sid not in self.subs:
+                self.queues[sid] = deque()
+                self.delivered.setdefault(sid, -1)
+                self.subs[sid] = self.create_subscription(
+                    SignalBlock, common.subject_accel_topic(sid), lambda m, s=sid: self._on_accel(s, m),
+                    common.block_qos())
+                self.pub_rating[sid] = self.create_publisher(self._rating_cls, common.subject_rating_topic(sid),
+                                                             common.block_qos())
+        for sid in list(self.subs):
+            if sid not in lay.subject_ids:
+                self.watch.forget(common.subject_accel_topic(sid))
+            else:
+                self.watch.seen(common.subject_accel_topic(sid), time.monotonic())
+        self.layout = lay
+        self._ack_layout = lay.layout_id
+
+    def _tick(self) -> None:
+        if self._ack_layout is not None and self.layout is not None and all(
+                self.subs[s].get_publisher_count() > 0 for s in self.layout.subject_ids):
+            from std_msgs.msg import String
+
+            self.pub_ack.publish(String(data=f"layout {self._ack_layout} rater"))
+            self._ack_layout = None
+
+    # ------------------------------------------------------------- blocks
+    def _on_accel(self, sid: str, msg: Any) -> None:
+        if self.finished:
+            return
+        try:
+            b = from_msg(msg)
+        except InputError as exc:
+            self.fail(exc)
+            return
+        self.watch.seen(common.subject_accel_topic(sid), time.monotonic())
+        self.queues[sid].append(b)
+        self.delivered[sid] = b.sequence
+        try:
+            self._rate_ready()
+        except InputError as exc:
+            self.fail(exc)
+
+    def _rate_ready(self) -> None:
+        from std_msgs.msg import String
+
+        assert self.bank is not None and self.layout is not None
+        sids = self.layout.subject_ids
+        while True:
+            heads = [self.queues[s][0].sequence for s in sids if self.queues[s]]
+            if not heads:
+                return
+            seq = min(heads)
+            if any(self.delivered.get(s, -1) < seq for s in sids):
+                return  # someone has not delivered this block yet
+            for s in sids:
+                q = self.queues[s]
+                if q and q[0].sequence == seq:
+                    b = q.popleft()
+                    lost_before = self.bank.raters[s].gaps.lost_samples
+                    r = self.bank.feed(s, b)
+                    lost = self.bank.raters[s].gaps.lost_samples
+                    if lost > lost_before:
+                        self.get_logger().warning(f"{s}: {lost - lost_before} samples lost before sample "
+                                                  f"{b.first_sample_index}; excluded from exposure")
+                        print(f"hems_vibration rater gap subject={s} samples={lost - lost_before} "
+                              f"lost_s={r.metrics.lost_s:.6g} exposure_s={r.metrics.exposure_s:.6g}", flush=True)
+                    self.last[s] = r
+                    self.pub_rating[s].publish(convert.rating_to_msg(r))
+            for v in self.bank.pop_vi():
+                self.pub_vi.publish(convert.vi_to_msg(v))
+            self.pub_ack.publish(String(data=f"block {seq}"))
+            if self.bank.ended:
+                self._finish()
+                return
+
+    def _finish(self) -> None:
+        assert self.bank is not None
+        ratings = self.bank.final_ratings()
+        for r in ratings:
+            self.pub_rating[r.subject_id].publish(convert.rating_to_msg(r))
+        fin = self.bank.final_vi()
+        self.pub_vi.publish(convert.vi_to_msg(fin))
+        self._publish_diagnostics(fin.stamp_ns)
+        self.final = {"layout_id": fin.layout_id, "cost_id": fin.cost_id, "vi": fin.vi,
+                      "subject_ids": list(fin.subject_ids), "aw": list(fin.aw),
+                      "ratings": [r.as_dict() for r in ratings]}
+        print("hems_vibration rater final " + json.dumps(self.final), flush=True)
+        if self.p["exit_on_end"]:
+            self.finished = True
+
+    def _publish_diagnostics(self, stamp_ns: int | None = None) -> None:
+        if self.bank is None:
+            return
+        st = []
+        for sid, r in self.last.items():
+            if sid not in self.bank.raters:
+                continue
+            lost = self.bank.raters[sid].gaps.lost_samples
+            st.append(diagnostics.subject_status(sid, aw=r.metrics.aw, a8=r.a8, exposure_s=r.metrics.exposure_s,
+                                                 role=r.role, location=r.location, comfort=r.comfort,
+                                                 lost_samples=lost, lost_s=r.metrics.lost_s, vdv=r.metrics.vdv))
+        if self.final is None:
+            st += self.watch.statuses(time.monotonic())
+        t = stamp_ns if stamp_ns is not None else max((r.stamp_ns for r in self.last.values()), default=0)
+        self.pub_diag.publish(diagnostics.to_diagnostic_array(st, t))
+
+
+def main(args: list[str] | None = None) -> int:
+    return common.single_node_main(RaterNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

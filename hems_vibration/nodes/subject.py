@@ -1,0 +1,98 @@
+"""subject node: one subject's transmissibility on the floor channels it needs (thin shell).
+
+Subscribes ``/hems/floor_accel`` and the effective ``/hems/active_layout``;
+publishes ``/hems/subjects/<id>/accel`` (rating-point accelerations, same
+indices and stamps as the floor block). Gaps in ``first_sample_index`` are
+reported and passed on, never filled. When the layout moves the subject, its
+filter starts anew; when it stays, the filter state carries on; a layout
+without this subject leaves the node idle.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from rclpy.node import Node
+
+from hems_vibration import pipeline as pl
+from hems_vibration.errors import InputError
+from hems_vibration.nodes import common, convert, params
+from hems_vibration.signal_block import from_msg, to_msg
+
+
+class SubjectNode(common.GraphNodeMixin, Node):
+    def __init__(self, subject_id: str | None = None, name: str | None = None, **kw: Any) -> None:
+        super().__init__(name or f"subject_{subject_id}" if subject_id else (name or "subject"), **kw)
+        self.cfg, self.p = params.read_config(self, "subject")
+        self.subject_id = subject_id or self.p["subject_id"]
+        if not self.subject_id:
+            raise InputError(f"node {self.get_name()}: parameter subject_id is empty")
+        self.models = pl.load_models(self.cfg.models, vehicle=False)
+        from hems_vibration_msgs.msg import CabinLayout, SignalBlock
+        from std_msgs.msg import String
+
+        self.pub = self.create_publisher(SignalBlock, common.subject_accel_topic(self.subject_id), common.block_qos())
+        self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
+        self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
+        self.create_subscription(SignalBlock, common.FLOOR, self._on_floor, common.block_qos())
+        self.filter: pl.SubjectFilter | None = None
+        self.placement: pl.Placement | None = None
+        self.layout_id = ""
+        self._ack_pending: str | None = None
+        self.lost_samples = 0
+        self.create_timer(0.01, self._tick)
+
+    def announce(self) -> None:
+        common.ready_line(f"subject {self.subject_id}")
+
+    def _on_layout(self, msg: Any) -> None:
+        if not convert.is_effective(msg):
+            return
+        try:
+            lay = convert.layout_from_msg(msg)
+            p = lay.placement(self.subject_id)
+            if p != self.placement:
+                self.filter = pl.SubjectFilter(self.models.element(p)) if p is not None else None
+                self.get_logger().info(f"layout {lay.layout_id}: {self.subject_id} "
+                                       + (f"at {p.location}" if p else "not in the layout (idle)"))
+            else:
+                self.get_logger().info(f"layout {lay.layout_id}: {self.subject_id} unchanged, filter state kept")
+            self.placement = p
+            self.layout_id = lay.layout_id
+            self._ack_pending = lay.layout_id if p is not None else None
+        except InputError as exc:
+            self.fail(exc)
+
+    def _tick(self) -> None:
+        # acknowledge the layout once the rater listens to our output (nothing published is lost)
+        if self._ack_pending is not None and self.pub.get_subscription_count() > 0:
+            from std_msgs.msg import String
+
+            self.pub_ack.publish(String(data=f"layout {self._ack_pending} {self.subject_id}"))
+            self._ack_pending = None
+
+    def _on_floor(self, msg: Any) -> None:
+        if self.filter is None or self.finished:
+            return
+        try:
+            out, gap = self.filter.step(from_msg(msg))
+        except InputError as exc:
+            self.fail(exc)
+            return
+        if gap is not None:
+            self.lost_samples += gap.samples
+            self.get_logger().warning(
+                f"{self.subject_id}: gap of {gap.samples} samples before sample {gap.first_sample_index + gap.samples} "
+                f"(dropped blocks; passed on, not filled; {self.lost_samples} lost so far)")
+            print(f"hems_vibration subject {self.subject_id} gap samples={gap.samples} "
+                  f"at={gap.first_sample_index}", flush=True)
+        self.pub.publish(to_msg(out))
+
+
+def main(args: list[str] | None = None) -> int:
+    return common.single_node_main(SubjectNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
