@@ -556,6 +556,8 @@ def load_model(path: str | Path, **kwargs: Any) -> VehicleModelFile:
     :func:`load_mat_model`.
     """
     p = Path(path)
+    if p.suffix in (".mat", ".npz", ".yaml", ".yml") and not p.is_file():
+        raise ModelFileError(f"{p}: no such model file")
     if p.suffix == ".mat":
         return load_mat_model(p, **kwargs)
     if p.suffix == ".npz":
