@@ -46,7 +46,7 @@ may write concurrently). This module does not import rclpy.
 from __future__ import annotations
 
 import threading
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
@@ -255,3 +255,24 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def message_counts(bags: Iterable[str | Path]) -> dict[str, int]:
+    """Messages per topic over consecutive bags (from each bag's metadata), e.g. a split log.
+
+    Raises :class:`InputError` naming the bag when one is missing or unreadable.
+    """
+    from rosbags.highlevel import AnyReader
+
+    total: dict[str, int] = {}
+    for bag in bags:
+        bag = Path(bag)
+        if not (bag / "metadata.yaml").is_file():
+            raise InputError(f"{bag}: not a complete rosbag2 bag (no metadata.yaml)")
+        try:
+            with AnyReader([bag], default_typestore=bagio.typestore()) as reader:
+                for c in reader.connections:
+                    total[c.topic] = total.get(c.topic, 0) + c.msgcount
+        except Exception as exc:
+            raise InputError(f"{bag}: cannot read bag: {exc}") from exc
+    return total

@@ -22,7 +22,7 @@ from rosbags.highlevel import AnyReader
 
 from hems_vibration import bagio
 from hems_vibration.errors import InputError
-from hems_vibration.recorder import Recorder, RecorderError, TopicQos
+from hems_vibration.recorder import Recorder, RecorderError, TopicQos, message_counts
 from hems_vibration.signal_block import Block, from_msg, to_bag_msg
 
 PROCS = Path(__file__).parent / "procs"
@@ -151,6 +151,9 @@ def test_recorder_split_by_size_and_time(tmp_path: Path) -> None:
     assert [b.name for b in bags] == ["size_000", "size_001", "size_002", "size_003"]
     seqs = [bag_sequences_rosbags(b, "/b") for b in bags]
     assert seqs == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9]]
+    assert message_counts(bags) == {"/b": 10}
+    with pytest.raises(InputError, match="size_009"):
+        message_counts([tmp_path / "size_009"])
     for b in bags:
         assert read_mcap(b)[0] == read_rosbags(b)[0]
 

@@ -81,6 +81,12 @@ def run(args: argparse.Namespace) -> int:
         if tty:
             sys.stdout.write("\n")
         return 0
+    except Exception:
+        # a signal shut the context down while the executor was building its wait set:
+        # rclpy raises RCLError instead of ExternalShutdownException; still a clean stop
+        if rclpy.ok():
+            raise
+        return 0
     finally:
         if node is not None:
             node.destroy_node()

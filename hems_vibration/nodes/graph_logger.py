@@ -207,6 +207,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down; an executor caught mid-wait then raises
+        # RCLError ("context is not valid") instead of ExternalShutdownException: a normal stop.
+        if rclpy.ok():
+            raise
     finally:
         if logger is not None:
             bags = logger.close()
