@@ -207,6 +207,9 @@ def resolve_callable(spec: str) -> Callable[..., Any]:
         raise InputError(f"{spec!r}: module {mod_name} has no {func!r}") from None
 
 
+_MODELS_CACHE: dict[tuple[str, bool], Models] = {}
+
+
 def load_models(spec: str, vehicle: bool = True, **kwargs: Any) -> Models:
     """Models from a spec string.
 
@@ -215,19 +218,86 @@ def load_models(spec: str, vehicle: bool = True, **kwargs: Any) -> Models:
     or ``"file.py:function"``: a function returning :class:`Models` (called with
     ``vehicle=False`` by nodes that need only the subjects, so it may skip the vehicle).
     """
-    kwargs["vehicle"] = vehicle
+    key = (spec, vehicle)
+    if not kwargs and key in _MODELS_CACHE:  # one process composing several nodes builds them once
+        return _MODELS_CACHE[key]
+    m = _load_models(spec, vehicle=vehicle, **kwargs)
+    if not kwargs:
+        _MODELS_CACHE[key] = m
+    return m
+
+
+def _load_models(spec: str, **kwargs: Any) -> Models:
     if spec in ("demo", "demo_modified"):
-        try:
-            demo = importlib.import_module("hems_vibration.vehicle.graph_models")
-        except ImportError:
-            raise InputError(
-                f"models {spec!r}: the demo helicopter and subject library are not available in this "
-                "build (hems_vibration.vehicle.graph_models missing); pass models='file.py:function'") from None
-        return demo.models(modified=spec == "demo_modified", **kwargs)
+        return demo_models(modified=spec == "demo_modified", **kwargs)
     models = resolve_callable(spec)(**kwargs)
     if not isinstance(models, Models):
         raise InputError(f"models {spec!r}: returned {type(models).__name__}, not pipeline.Models")
     return models
+
+
+def demo_models(modified: bool = False, vehicle: bool = True, cabin_path: str | Path | None = None) -> Models:
+    """The demo helicopter, the demo cabin's subjects and its candidate layouts.
+
+    Vehicle: :func:`hems_vibration.vehicle.demo_helicopter.demo_helicopter`; cabin and
+    layouts: ``config/cabin/demo_cabin.yaml`` through the layout enumerator; subject
+    elements: the subject library's builder for the cabin (``modified``: plus one
+    strut absorber per strut from the vehicle package).
+    """
+    from hems_vibration.layouts.cabin import load_cabin
+    from hems_vibration.layouts.enumerate import enumerate_layouts
+
+    path = Path(cabin_path) if cabin_path else _share_path("config/cabin/demo_cabin.yaml")
+    cabin = load_cabin(path)
+    layouts = enumerate_layouts(cabin)
+    roles = {s.subject_id: s.role for s in cabin.subjects} if hasattr(cabin.subjects[0], "subject_id") \
+        else {s.id: s.role for s in cabin.subjects}
+    cands = tuple(LayoutSpec.from_lists(lay.layout_id, list(lay.subject_ids), [roles[s] for s in lay.subject_ids],
+                                        [lay.location(s) for s in lay.subject_ids]) for lay in layouts)
+    builder = _demo_builder()
+    specs = {(s.subject_id if hasattr(s, "subject_id") else s.id): s for s in cabin.subjects}
+
+    def make(p: Placement) -> FeedbackElement:
+        return builder(cabin, specs[p.subject_id], p.points)
+
+    veh = None
+    plant: tuple[FeedbackElement, ...] = ()
+    if vehicle:
+        from hems_vibration.vehicle.demo_helicopter import demo_helicopter
+
+        veh = demo_helicopter()
+        if modified:
+            plant = _demo_absorbers(veh)
+    return Models(vehicle=veh, make_element=make, plant_elements=plant,  # type: ignore[arg-type]
+                  plant_id="modified" if modified else "nominal", candidates=cands)
+
+
+def _demo_builder() -> Callable[..., FeedbackElement]:
+    """The subject library's cabin element builder (named where it lands)."""
+    for mod, name in (("hems_vibration.subjects", "element_for_cabin"), ("hems_vibration.layouts.builder", "build_element"),
+                      ("hems_vibration.layouts.evaluate", "default_builder")):
+        try:
+            return getattr(importlib.import_module(mod), name)
+        except (ImportError, AttributeError):
+            continue
+    raise InputError("models 'demo': the subject library's element builder is not available in this build; "
+                     "use models='file.py:function'")
+
+
+def _demo_absorbers(vehicle: StateSpace) -> tuple[FeedbackElement, ...]:
+    try:
+        from hems_vibration.vehicle import absorbers  # type: ignore[attr-defined]
+
+        return tuple(absorbers.strut_absorbers(vehicle))
+    except (ImportError, AttributeError):
+        raise InputError("models 'demo_modified': the strut absorbers are not available in this build") from None
+
+
+def _share_path(rel: str) -> Path:
+    for base in (Path(__file__).resolve().parents[1], Path(sys.prefix) / "share" / "hems_vibration"):
+        if (base / rel).is_file():
+            return base / rel
+    raise InputError(f"{rel} not found in the source tree or {sys.prefix}/share/hems_vibration")
 
 
 # =============================================================== coupling and simulation
@@ -628,7 +698,9 @@ def comfort_labels(aw: float) -> str:
 class Metrics:
     """Running ISO 2631 metrics of one weighted channel (m/s^2, VDV m/s^1.75, A(8) m/s^2).
 
-    running_rms: exponential, tau = 1 s (ISO 2631-1 Eq. 3); mtvv: its maximum so far.
+    running_rms: exponential, tau = 1 s (ISO 2631-1 Eq. 3); mtvv: its maximum so far;
+    a8: daily exposure *projected* to an 8 h day at this a_w (SubjectRating.a8: equals a_w),
+    what the EU action/limit values are checked against while the flight goes on.
     """
 
     exposure_s: float
@@ -661,7 +733,7 @@ class OneChannelRater:
         r = self.rater.result("a")
         crest = r.crest_factor if math.isfinite(r.crest_factor) else 0.0
         return Metrics(exposure_s=r.exposure_s, aw=r.aw, running_rms=r.running_rms_exp, mtvv=r.mtvv_exp,
-                       vdv=r.vdv, crest_factor=crest, a8=r.a8, lost_s=r.gap_s,
+                       vdv=r.vdv, crest_factor=crest, a8=r.aw, lost_s=r.gap_s,
                        comfort="; ".join(r.comfort))
 
 

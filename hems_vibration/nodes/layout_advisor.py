@@ -50,6 +50,12 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
             self.logger = GraphLogger(self, self.p["record_dir"], split_bytes=self.p["split_bytes"] or None,
                                       split_seconds=self.p["split_seconds"] or None)
+        from std_msgs.msg import String
+
+        self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
+        self._ack_layout: str | None = None
+        if self.logger is not None:
+            self.create_timer(0.1, self._ack_recorder, callback_group=group)
         self.measured: float | None = None
         self.predicted: float | None = None
         self.stream_ended = False
@@ -67,7 +73,26 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             except InputError as exc:
                 self.get_logger().error(str(exc))
                 return
+            self._ack_layout = self.layout.layout_id
             self.predicted = self.advisor.predicted_vi(self.layout)
+
+    def recorder_topics(self) -> set[str]:
+        """Topics the log must hold before the stream starts (nothing published is missed)."""
+        t = {common.FLOOR, common.VI, common.LAYOUT}
+        if self.cfg.source != "floor_bag":
+            t.add(common.HUB)
+        for sid in self.layout.subject_ids:
+            t |= {common.subject_accel_topic(sid), common.subject_rating_topic(sid)}
+        return t
+
+    def _ack_recorder(self) -> None:
+        if self._ack_layout is None or self.logger is None:
+            return
+        if self.recorder_topics() <= set(self.logger.topics):
+            from std_msgs.msg import String
+
+            self.pub_ack.publish(String(data=f"layout {self._ack_layout} recorder"))
+            self._ack_layout = None
 
     def _on_block(self, msg: Any) -> None:
         try:

@@ -57,6 +57,7 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec("min_floor_subscribers", -1, "subscribers of /hems/floor_accel to wait for (-1 = one per subject)",
                   -1, 64),
         ParamSpec("min_hub_subscribers", 1, "subscribers of /hems/hub_loads to wait for (the advisor)", 0, 64),
+        ParamSpec("wait_for_recorder", False, "fast pacing: wait until the advisor's MCAP log records every topic"),
         ParamSpec("start_timeout_s", 60.0, "give up when the graph is not there after this wall time, s", 1.0, 3600.0),
         ParamSpec("exit_on_end", True, "exit after the end-of-stream block was acknowledged"),
     ),

@@ -71,7 +71,7 @@ class VehicleNode(common.GraphNodeMixin, Node):
 
     # ------------------------------------------------------------- callbacks
     def _expected_layout_acks(self) -> set[str]:
-        return {"rater", *self.layout.subject_ids}
+        return {"rater", *self.layout.subject_ids} | ({"recorder"} if self.p["wait_for_recorder"] else set())
 
     def _on_ack(self, msg: Any) -> None:
         parts = msg.data.split()

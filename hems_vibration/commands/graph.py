@@ -1,0 +1,106 @@
+"""``hems-vibration graph``: the whole node graph in one process (composition).
+
+Vehicle, one subject node per subject of the candidate layouts, rater and
+layout advisor share one rclpy context and a MultiThreadedExecutor (the MCAP
+logger has its own callback group). Configuration: the ROS params file of the
+graph (``--config``, default ``config/nodes/demo.yaml``) plus options. With a
+finite source it ends after the final ratings, VI and ranking, and prints them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from hems_vibration.commands.replay import (add_config_arguments, config_from_args, default_config,
+                                            format_results, write_json_atomic)
+
+HELP = "run the whole ROS 2 node graph in one process (vehicle, subjects, rater, layout advisor, MCAP log)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bag", type=Path, default=None, help="replay this bag (strut_bag unless --source)")
+    add_config_arguments(parser)
+    parser.add_argument("--pacing", choices=("fast", "realtime"), default=None)
+    parser.add_argument("--rate-factor", type=float, default=None, help="realtime pacing: data s per wall s")
+    parser.add_argument("--duration", type=float, default=None, help="model source: s of data (0 = endless)")
+    parser.add_argument("--record-dir", type=Path, default=None, help="write the MCAP log of every topic here")
+
+
+def run(args: argparse.Namespace) -> int:
+    from hems_vibration import pipeline as pl
+
+    cfg = config_from_args(args, args.bag)
+    if args.duration is not None:
+        cfg = pl.config_from_mapping({**{k: getattr(cfg, k) for k in pl.SCALAR_FIELDS}, "duration_s": args.duration})
+    if args.json is not None and args.json.exists():
+        args.json.unlink()
+    models = pl.load_models(cfg.models)
+    subject_ids: list[str] = []
+    for lay in models.candidates or (cfg.initial_layout(models),):
+        for s in lay.subject_ids:
+            if s not in subject_ids:
+                subject_ids.append(s)
+    path = args.config if args.config is not None else default_config()
+    ros_args = ["--ros-args", "--params-file", str(path)] if path is not None else []
+
+    from rclpy.parameter import Parameter
+
+    from hems_vibration.nodes import common
+    from hems_vibration.nodes.layout_advisor import LayoutAdvisorNode
+    from hems_vibration.nodes.rater import RaterNode
+    from hems_vibration.nodes.subject import SubjectNode
+    from hems_vibration.nodes.vehicle import VehicleNode
+
+    graph = [Parameter(k, value=getattr(cfg, k)) for k in pl.SCALAR_FIELDS]
+    veh = list(graph) + [Parameter("exit_on_end", value=True)]
+    if args.pacing is not None:
+        veh.append(Parameter("pacing", value=args.pacing))
+    if args.rate_factor is not None:
+        veh.append(Parameter("rate_factor", value=float(args.rate_factor)))
+    adv = list(graph)
+    if args.record_dir is not None:
+        adv.append(Parameter("record_dir", value=str(args.record_dir)))
+        veh.append(Parameter("wait_for_recorder", value=True))
+    nodes: dict[str, Any] = {}
+
+    def make() -> list[Any]:
+        nodes["advisor"] = LayoutAdvisorNode(parameter_overrides=adv)
+        nodes["rater"] = RaterNode(parameter_overrides=graph)
+        subs = [SubjectNode(subject_id=s, parameter_overrides=graph) for s in subject_ids]
+        nodes["vehicle"] = VehicleNode(parameter_overrides=veh)
+        return [nodes["advisor"], nodes["rater"], *subs, nodes["vehicle"]]
+
+    def done(ns: Any) -> bool:
+        if any(getattr(n, "exit_code", 0) for n in ns):
+            return True
+        return (nodes["vehicle"].finished and nodes["rater"].final is not None
+                and nodes["advisor"].final is not None)
+
+    print(f"hems-vibration graph: source {cfg.source}"
+          + (f" ({cfg.bag_path})" if cfg.source != "model" else f" ({cfg.duration_s:g} s of data)")
+          + f", {len(subject_ids)} subjects, models {cfg.models}", flush=True)
+    code = common.run_nodes(make, ros_args, multithreaded=True, until_finished=done)
+    rater, advisor = nodes.get("rater"), nodes.get("advisor")
+    if code == 0 and rater is not None and rater.final is not None:
+        fin = rater.final
+        ranking = advisor.final["ranking"] if advisor is not None and advisor.final else None
+        print(format_results(fin["ratings"], fin, ranking))
+        if advisor is not None and advisor.final:
+            a = advisor.final
+            print(f"active layout {a['active_layout']}: measured VI {a['measured_vi']:.6g}, "
+                  f"predicted {a['predicted_vi']:.6g} (Nb/rev harmonic, hub-force estimate)")
+        if args.json is not None:
+            write_json_atomic(args.json, {"final_vi": {k: fin[k] for k in ("layout_id", "cost_id", "vi",
+                                                                          "subject_ids", "aw")},
+                                          "ratings": fin["ratings"], "ranking": ranking,
+                                          "advisor": advisor.final if advisor else None})
+    if advisor is not None and advisor.logger is not None:
+        bags = advisor.logger.bag_paths
+        for b in bags:
+            print(f"MCAP log: {b}  (Foxglove: Open local file -> {b}/*.mcap; or `ros2 bag info {b}`)")
+    if code == 0 and (rater is None or rater.final is None):
+        print("hems-vibration graph: stopped before the end of the stream (no final ratings)")
+        return 0 if cfg.source == "model" and cfg.duration_s == 0 else 1
+    return code

@@ -1,0 +1,104 @@
+"""``hems-vibration replay BAG``: the offline twin of the node graph (no DDS).
+
+Reads strut elongations (``strut_bag``) or floor accelerations (``floor_bag``)
+from a rosbag2 bag and computes the same per-subject ratings, VI and layout
+ranking as the live graph, with a progress bar on stderr. ``--config`` takes
+the graph's ROS params file (``config/nodes/*.yaml``); options override it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+HELP = "rate a recorded bag offline exactly as the live node graph does (ratings, VI, ranking)"
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options shared with ``hems-vibration graph``."""
+    parser.add_argument("--config", type=Path, default=None,
+                        help="ROS params file of the graph (default: config/nodes/demo.yaml when present)")
+    parser.add_argument("--models", default=None, help="models spec: demo, demo_modified, module:function, file.py:function")
+    parser.add_argument("--layout-id", default=None, help="initial layout among the candidates")
+    parser.add_argument("--source", choices=("model", "strut_bag", "floor_bag"), default=None)
+    parser.add_argument("--topic", default=None, help="topic in the bag")
+    parser.add_argument("--block-s", type=float, default=None, help="block length, s of data")
+    parser.add_argument("--cost-id", default=None, help="cost matrix (equal, patient, two_crew, equipment)")
+    parser.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", type=Path, help="rosbag2 bag directory (MCAP or sqlite3)")
+    add_config_arguments(parser)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def default_config() -> Path | None:
+    for p in (Path("config/nodes/demo.yaml"), Path(sys.prefix) / "share/hems_vibration/config/nodes/demo.yaml"):
+        if p.is_file():
+            return p
+    return None
+
+
+def config_from_args(args: argparse.Namespace, bag: Path | None) -> Any:
+    from hems_vibration import pipeline as pl
+
+    path = args.config if args.config is not None else default_config()
+    cfg = pl.config_from_params_file(path) if path is not None else pl.GraphConfig()
+    over: dict[str, Any] = {}
+    for opt, field in (("models", "models"), ("layout_id", "layout_id"), ("source", "source"),
+                       ("topic", "bag_topic"), ("block_s", "block_s"), ("cost_id", "cost_id")):
+        v = getattr(args, opt, None)
+        if v is not None:
+            over[field] = v
+    if bag is not None:
+        over["bag_path"] = str(bag)
+        if over.get("source", cfg.source) == "model":
+            over["source"] = "strut_bag"
+    return pl.config_from_mapping({**{k: getattr(cfg, k) for k in pl.SCALAR_FIELDS}, **over},
+                                  str(path) if path else "options")
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write ``data`` to ``path`` via a temporary file, so a failed run never leaves a valid-looking file."""
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def format_results(ratings: list[dict], vi: dict, ranking: list[dict] | None) -> str:
+    lines = [f"{'subject':<10} {'role':<9} {'location':<8} {'W':<5} {'aw m/s2':>9} {'A(8)':>8} "
+             f"{'VDV':>8} {'MTVV':>8} {'exp s':>7} {'lost s':>7}  comfort"]
+    for r in ratings:
+        lines.append(f"{r['subject_id']:<10} {r['role']:<9} {r['location']:<8} {r['weighting']:<5} {r['aw']:9.4f} "
+                     f"{r['a8']:8.4f} {r['vdv']:8.4f} {r['mtvv']:8.4f} {r['exposure_s']:7.1f} "
+                     f"{r.get('lost_s', 0.0):7.3f}  {r['comfort']}")
+    lines.append(f"VI ({vi['cost_id']}) of layout {vi['layout_id']}: {vi['vi']:.6g} (m/s^2)^2")
+    if ranking:
+        lines.append(f"{'rank':<5} {'layout':<8} {'VI':>12} {'normalised':>11}")
+        for i, s in enumerate(ranking, 1):
+            lines.append(f"{i:<5} {s['layout_id']:<8} {s['vi']:12.6g} {s['vi_normalized']:11.4f}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hems_vibration import pipeline as pl
+
+    cfg = config_from_args(args, args.bag)
+    if args.json is not None and args.json.exists():
+        args.json.unlink()  # never leave a previous result that looks like this run's
+    res = pl.replay(args.bag, cfg, progress=not args.no_progress)
+    d = res.as_dict()
+    ratings = [r.as_dict() for r in res.ratings]
+    vi = {"layout_id": res.final_vi.layout_id, "cost_id": res.final_vi.cost_id, "vi": res.final_vi.vi,
+          "subject_ids": list(res.final_vi.subject_ids), "aw": list(res.final_vi.aw)}
+    print(format_results(ratings, vi, d["ranking"]))
+    if args.json is not None:
+        write_json_atomic(args.json, {"final_vi": vi, "ratings": ratings, "ranking": d["ranking"],
+                                      "vi_history": d["vi_history"]})
+    return 0
