@@ -21,6 +21,11 @@ Public API (used by the layout_advisor node and runnable standalone)::
 * All its callbacks are in one :class:`MutuallyExclusiveCallbackGroup` of its
   own; spin the host node with a ``MultiThreadedExecutor`` and ranking work in
   other groups never blocks logging.
+* The bag is ``output_dir/<bag_name>`` (default ``hems_graph_<UTC time>``); with
+  ``split_bytes``/``split_seconds`` consecutive bags ``<bag_name>_000``, ``_001``, ...
+  A latched message is recorded once, in the part that was open when it
+  arrived (later parts do not repeat it), so counts summed over the parts equal
+  what was published.
 * Bag timestamps are the node clock at reception (ROS time: data time when the
   node uses ``use_sim_time`` with a replay's ``/clock``), as ``ros2 bag record`` does.
 * Closing: the host node must call :meth:`GraphLogger.close` on the way out (a
@@ -57,8 +62,14 @@ from hems_vibration.recorder import Recorder, RecorderError, TopicQos
 DEFAULT_EXCLUDE: tuple[str, ...] = ("/parameter_events",)
 
 
-def default_bag_name() -> str:
-    return "hems_graph_" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+def default_bag_name(output_dir: Path) -> str:
+    """``hems_graph_<UTC time>``, with ``_<n>`` appended if a bag of that name is already there."""
+    base = "hems_graph_" + time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    name, n = base, 0
+    while list(output_dir.glob(name + "*")):
+        n += 1
+        name = f"{base}_{n}"
+    return name
 
 
 def message_class(msgtype: str) -> Any:
@@ -80,7 +91,7 @@ class GraphLogger:
                  discovery_period_s: float = 0.5) -> None:
         self.node = node
         self.output_dir = Path(output_dir)
-        self.recorder = Recorder(self.output_dir / (bag_name or default_bag_name()),
+        self.recorder = Recorder(self.output_dir / (bag_name or default_bag_name(self.output_dir)),
                                  split_bytes=split_bytes, split_seconds=split_seconds)
         self.callback_group = MutuallyExclusiveCallbackGroup()
         self._wanted: dict[str, str | None] | None
