@@ -336,12 +336,18 @@ def _decompose(A: np.ndarray) -> _ModalForm:
     if n == 0:
         z = np.zeros((0, 0), dtype=complex)
         return _ModalForm("empty", np.zeros(0, dtype=complex), z, z)
-    lam, V = np.linalg.eig(A)
-    cond = float(np.linalg.cond(V))
+    # diagonal balancing (exact powers of 2): states of very different scale
+    # (rotations vs translations, velocities of stiff modes) otherwise make
+    # the eigenvectors look ill-conditioned
+    Ab, (sc, _perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    lam, Vb = np.linalg.eig(Ab)
+    cond = float(np.linalg.cond(Vb))
     if np.isfinite(cond) and cond < MODAL_COND_LIMIT:
-        Vinv = np.linalg.inv(V)
+        Vbinv = np.linalg.inv(Vb)
+        V = sc[:, None] * Vb
+        Vinv = Vbinv / sc[None, :]
         # guard: the diagonal form must reproduce A to round-off
-        resid = np.linalg.norm(V @ (lam[:, None] * Vinv) - A) / max(1.0, np.linalg.norm(A))
+        resid = np.linalg.norm(Vb @ (lam[:, None] * Vbinv) - Ab) / max(1.0, np.linalg.norm(Ab))
         if resid < 1e-8:
             return _ModalForm("modal", lam, V, Vinv, cond=cond)
     T, Z = scipy.linalg.schur(A.astype(complex), output="complex")
