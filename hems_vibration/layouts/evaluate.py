@@ -50,6 +50,7 @@ __all__ = [
     "layout_elements",
     "closed_loop_aw",
     "closed_loop_floor_acc",
+    "closed_loop_model",
 ]
 
 #: builds the feedback element of a subject placed on some points
@@ -448,14 +449,20 @@ def layout_elements(cabin: Cabin, layout: Layout, builder: ElementBuilder) -> tu
     return tuple(builder(cabin, cabin.subject(s), pts) for s, pts in layout.placements)
 
 
+def closed_loop_model(plant: Plant, elements: Sequence[FeedbackElement]) -> StateSpace:
+    """Closed-loop state space of the plant (vehicle + its elements) with the
+    layout's subjects, rating outputs ``f"{element_id}/{output}"`` included."""
+    from hems_vibration.coupling import couple
+
+    return couple(plant.vehicle, tuple(plant.elements) + tuple(elements), with_rating=True)
+
+
 def closed_loop_floor_acc(
     plant: Plant, excitation: Excitation, elements: Sequence[FeedbackElement], dofs: Sequence[str]
 ) -> np.ndarray:
     """Floor acceleration at ``dofs`` [n_case x n_h x n_dofs] (m/s^2) from the
     closed-loop state space (vehicle + plant elements + subjects)."""
-    from hems_vibration.coupling import couple
-
-    cl = couple(plant.vehicle, tuple(plant.elements) + tuple(elements))
+    cl = closed_loop_model(plant, elements)
     H = cl.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(excitation.inputs)).freqresp(excitation.freqs_hz)
     return np.einsum("hij,chj->chi", H, excitation.amplitudes)
 
@@ -463,23 +470,20 @@ def closed_loop_floor_acc(
 def closed_loop_aw(
     plant: Plant, excitation: Excitation, cabin: Cabin, layout: Layout, builder: ElementBuilder
 ) -> np.ndarray:
-    """Reference a_w [n_case x n_cols] through :func:`hems_vibration.coupling.couple`,
-    the closed-loop frequency response and :func:`hems_vibration.iso2631.harmonic_aw`."""
+    """Reference a_w [n_case x n_cols]: rating outputs of the closed-loop state
+    space (:func:`hems_vibration.coupling.couple`), its frequency response, and
+    :func:`hems_vibration.iso2631.harmonic_aw`."""
     elements = layout_elements(cabin, layout, builder)
-    dofs = tuple(dict.fromkeys(d for e in elements for d in e.dofs))
-    acc = closed_loop_floor_acc(plant, excitation, elements, dofs)
-    pos = {d: i for i, d in enumerate(dofs)}
+    cl = closed_loop_model(plant, elements)
+    names, cols = [], []
+    for spec, el in zip(cabin.subjects, elements):
+        c, _ = rating_columns(spec, el)
+        cols.extend(c)
+        names.extend(f"{el.element_id}/{x.output}" for x in c)
+    H = cl.select(outputs=names, inputs=list(excitation.inputs)).freqresp(excitation.freqs_hz)
+    r = np.einsum("hij,chj->chi", H, excitation.amplitudes)  # [n_case x n_h x n_cols]
     f = excitation.freqs_hz
-    out = []
-    for c in range(excitation.n_cases):
-        row = []
-        for spec, el in zip(cabin.subjects, elements):
-            cols, _ = rating_columns(spec, el)
-            T = transmissibility(el, f)
-            a = acc[c][:, [pos[d] for d in el.dofs]]  # [n_h x d]
-            r = np.einsum("hrd,hd->hr", T, a)
-            for col in cols:
-                j = el.rating.outputs.index(col.output)  # type: ignore[union-attr]
-                row.append(float(harmonic_aw(f, r[:, j], col.weighting, col.k)))
-        out.append(row)
-    return np.array(out)
+    return np.array([
+        [float(harmonic_aw(f, r[c, :, j], col.weighting, col.k)) for j, col in enumerate(cols)]
+        for c in range(excitation.n_cases)
+    ])

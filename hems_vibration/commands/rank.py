@@ -1,0 +1,93 @@
+"""``hems-vibration rank``: rank the cabin layouts of a study on every plant and cost matrix."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from hems_vibration.errors import InputError
+
+HELP = "rank cabin layouts (rule-based enumeration, coupled harmonic rating, VI per cost matrix)"
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "cabin" / "demo_cabin.yaml"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG),
+                        help="study file: cabin, rules, vehicle plants, conditions, costs (default: %(default)s)")
+    parser.add_argument("--plants", help="comma-separated plant ids (default: all)")
+    parser.add_argument("--conditions", help="comma-separated flight condition ids (default: all)")
+    parser.add_argument("--costs", help="comma-separated cost ids (default: all)")
+    parser.add_argument("--baseline", help="normalising layout of the nominal plant, e.g. L3 (default: from the file)")
+    parser.add_argument("--phase-samples", type=int, help="sampled hub-load phase sets (default: from the file)")
+    parser.add_argument("--top", type=int, default=20, help="rows per table (default: %(default)s; 0 = all)")
+    parser.add_argument("--json", metavar="FILE", help="write the full result as JSON")
+    parser.add_argument("--csv", metavar="FILE", help="write one row per plant x condition x cost x layout")
+    parser.add_argument("--png-dir", metavar="DIR", help="write the four figures there")
+    parser.add_argument("--executor", choices=("serial", "process", "dask"), default="process",
+                        help="how chunks are evaluated (default: %(default)s; one-chunk runs stay in-process)")
+    parser.add_argument("--workers", type=int, help="worker processes / Dask threads")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (implies --executor dask)")
+    parser.add_argument("--chunk-size", type=int, default=16384, help="layouts per task (default: %(default)s)")
+    parser.add_argument("--quiet", action="store_true", help="no tables, no progress line")
+
+
+def _select(items, ids: str | None, attr: str, what: str):
+    if not ids:
+        return tuple(items)
+    want = [s.strip() for s in ids.split(",") if s.strip()]
+    have = {getattr(x, attr): x for x in items}
+    for w in want:
+        if w not in have:
+            raise InputError(f"--{what}: unknown id {w!r} (known: {', '.join(have)})")
+    return tuple(have[w] for w in want)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hems_vibration.layouts.executor import open_executor
+    from hems_vibration.layouts.report import format_report, write_csv, write_json
+    from hems_vibration.layouts.study import load_study, run_study
+
+    t0 = time.perf_counter()
+    cfg = Path(args.config)
+    if not cfg.is_file():
+        raise InputError(f"--config: study file {str(cfg)!r} does not exist")
+    if args.chunk_size < 1:
+        raise InputError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    if args.phase_samples is not None and args.phase_samples < 0:
+        raise InputError(f"--phase-samples must be >= 0, got {args.phase_samples}")
+    study = load_study(cfg)
+    plants = _select(study.plants, args.plants, "plant_id", "plants")
+    if args.plants and plants[0] is not study.plants[0]:
+        plants = (study.plants[0],) + tuple(p for p in plants if p is not study.plants[0])
+    changes = {
+        "plants": plants,
+        "conditions": _select(study.conditions, args.conditions, "condition_id", "conditions"),
+        "costs": _select(study.costs, args.costs, "cost_id", "costs"),
+    }
+    if args.baseline:
+        changes["baseline"] = study.layouts.index(int(args.baseline) if args.baseline.isdigit() else args.baseline)
+    study = dataclasses.replace(study, **changes)
+    with open_executor(args.executor, args.workers, args.scheduler) as ex:
+        result = run_study(study, ex, chunk_size=args.chunk_size, phase_samples=args.phase_samples,
+                           progress=not args.quiet)
+    if not args.quiet:
+        print(format_report(result, top=args.top or None))
+    written = []
+    if args.json:
+        written.append(write_json(result, args.json))
+    if args.csv:
+        written.append(write_csv(result, args.csv))
+    if args.png_dir:
+        from hems_vibration.layouts.figures import write_figures
+
+        written.extend(write_figures(result, args.png_dir).values())
+    for p in written:
+        print(f"wrote {p}", file=sys.stderr if args.quiet else sys.stdout)
+    if not args.quiet:
+        print(f"ranked {len(study.layouts)} layouts x {len(study.plants)} plants x {len(study.conditions)} "
+              f"conditions x {len(study.costs)} costs in {time.perf_counter() - t0:.1f} s")
+    return 0

@@ -1,0 +1,168 @@
+"""Glue between a study file and the vehicle / subject libraries.
+
+- :func:`load_vehicle`: the vehicle model of a study (the demo helicopter for
+  ``vehicle: {model: demo}``) with the geometry the layouts need;
+- :func:`build_plants`: the nominal plant and plants with extra feedback
+  elements (one tuned absorber per gearbox strut), never an edited vehicle;
+- :func:`default_builder`: the subject factory for a subject placed on given
+  points (spans from the point positions), cached per (model file, points).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hems_vibration.errors import InputError
+from hems_vibration.layouts._yaml import Where
+from hems_vibration.layouts.cabin import Cabin, SubjectSpec
+from hems_vibration.layouts.evaluate import Plant
+from hems_vibration.statespace import StateSpace
+from hems_vibration.subjects.base import FeedbackElement
+
+__all__ = [
+    "VehicleSetup",
+    "StrutInfo",
+    "load_vehicle",
+    "check_positions",
+    "build_plants",
+    "default_builder",
+    "POSITION_TOLERANCE_M",
+]
+
+POSITION_TOLERANCE_M = 1e-6
+
+
+@dataclass(frozen=True)
+class StrutInfo:
+    """A gearbox strut: its two axial DOFs and axial stiffness (N/m)."""
+
+    name: str
+    gbx_dof: str
+    af_dof: str
+    stiffness_n_per_m: float
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleSetup:
+    """A vehicle model plus what the study needs from it."""
+
+    model: StateSpace
+    source: str
+    positions: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+    struts: tuple[StrutInfo, ...] = ()
+    tow_kg: float | None = None
+    nb_rev_hz: float | None = None
+    gravity: float = 9.80665
+
+
+def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
+    """``vehicle: {model: demo, config: <yaml>}`` -> :class:`VehicleSetup`."""
+    m = w.mapping(data, ("model", "config"))
+    kind = (w / "model").string(w.required(m, "model"))
+    if kind != "demo":
+        raise (w / "model").error(f"unknown vehicle model {kind!r} (supported: demo)")
+    from hems_vibration.vehicle.demo_helicopter import load_demo_helicopter
+
+    cfg = None
+    if "config" in m:
+        cfg = Path((w / "config").string(m["config"]))
+        cfg = cfg if cfg.is_absolute() else (base_dir / cfg).resolve()
+        if not cfg.is_file():
+            raise (w / "config").error(f"vehicle config {str(cfg)!r} does not exist")
+    h = load_demo_helicopter(cfg)
+    struts = tuple(
+        StrutInfo(s.name, f"{s.gbx_point}.axial", f"{s.af_point}.axial", float(s.stiffness_n_per_m))
+        for s in h.struts
+    )
+    return VehicleSetup(
+        model=h.rom,
+        source=str(h.config_path),
+        positions={k: tuple(float(x) for x in v) for k, v in h.point_positions.items()},
+        struts=struts,
+        tow_kg=float(h.tow_kg),
+        nb_rev_hz=float(h.nb_rev_hz),
+        gravity=float(h.gravity_m_s2),
+    )
+
+
+def check_positions(cabin: Cabin, positions: Mapping[str, Sequence[float]]) -> None:
+    """Every cabin point must exist on the vehicle, at the same position."""
+    if not positions:
+        return
+    for p in cabin.points:
+        if p.label not in positions:
+            raise InputError(f"{cabin.source}: attachment point {p.label!r} is not on the vehicle model")
+        d = float(np.linalg.norm(np.subtract(p.position, positions[p.label])))
+        if d > POSITION_TOLERANCE_M:
+            raise InputError(
+                f"{cabin.source}: attachment point {p.label!r} at {list(p.position)} is "
+                f"{d:.3g} m from the vehicle's {list(positions[p.label])}"
+            )
+
+
+def build_plants(w: Where, data: Any, base_dir: Path, vehicle: VehicleSetup) -> tuple[Plant, ...]:
+    """Plants of a study; the first one is the nominal (normalising) plant."""
+    out = []
+    for i, item in enumerate(w.sequence(data)):
+        pw = w / i
+        pm = pw.mapping(item, ("id", "label", "absorbers"))
+        pid = (pw / "id").name(pw.required(pm, "id"))
+        label = (pw / "label").string(pm.get("label", pid))
+        elements: tuple[FeedbackElement, ...] = ()
+        if "absorbers" in pm:
+            elements = _absorbers(pw / "absorbers", pm["absorbers"], base_dir, vehicle)
+        out.append(Plant(plant_id=pid, vehicle=vehicle.model, elements=elements, label=label))
+    if not out:
+        raise w.error("needs at least one plant (the first is the nominal one)")
+    ids = [p.plant_id for p in out]
+    if len(set(ids)) != len(ids):
+        raise w.error(f"duplicate plant ids in {ids}")
+    return tuple(out)
+
+
+def _absorbers(w: Where, data: Any, base_dir: Path, vehicle: VehicleSetup) -> tuple[FeedbackElement, ...]:
+    from hems_vibration.subjects import absorber as ab
+
+    m = w.mapping(data, ("model", "struts"))
+    model = Path((w / "model").string(w.required(m, "model")))
+    model = model if model.is_absolute() else (base_dir / model).resolve()
+    if not model.is_file():
+        raise (w / "model").error(f"absorber parameter file {str(model)!r} does not exist")
+    names = m.get("struts", "all")
+    struts = vehicle.struts if names == "all" else tuple(
+        next((s for s in vehicle.struts if s.name == n), None) or _no_strut(w / "struts", n, vehicle)
+        for n in (w / "struts").names(names)
+    )
+    if not struts:
+        raise w.error("the vehicle model has no gearbox struts")
+    return tuple(
+        ab.absorber_from_file(model, element_id=f"absorber_{s.name}", gbx_dof=s.gbx_dof, af_dof=s.af_dof,
+                              strut_stiffness=s.stiffness_n_per_m)
+        for s in struts
+    )
+
+
+def _no_strut(w: Where, name: str, vehicle: VehicleSetup):
+    raise w.error(f"no strut {name!r} (struts: {', '.join(s.name for s in vehicle.struts)})")
+
+
+@functools.lru_cache(maxsize=4096)
+def _cached_element(model: str, role: str, subject_id: str, dofs: tuple[str, ...],
+                    positions: tuple[tuple[float, float, float], ...]) -> FeedbackElement:
+    from hems_vibration.subjects import factory
+
+    return factory.element_from_file(model, element_id=subject_id, role=role, dofs=dofs,
+                                     positions=positions)
+
+
+def default_builder(cabin: Cabin, spec: SubjectSpec, points: tuple[str, ...]) -> FeedbackElement:
+    """The subject's feedback element on ``points`` (from its parameter file)."""
+    dofs = tuple(cabin.dof(p) for p in points)
+    positions = tuple(tuple(float(x) for x in cabin.point(p).position) for p in points)
+    return _cached_element(spec.model, spec.role, spec.subject_id, dofs, positions)

@@ -1,0 +1,242 @@
+"""Ranking results as terminal tables, JSON and CSV."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hems_vibration.layouts.robustness import SPREAD_PERCENTILES
+from hems_vibration.layouts.study import Ranking, StudyResult
+
+__all__ = ["column_names", "result_to_dict", "write_json", "write_csv", "format_ranking", "format_report"]
+
+
+def column_names(result: StudyResult) -> list[str]:
+    """``subject`` for the VI's rating, ``subject:output(weighting)`` for the others."""
+    prim = set(result.primary)
+    return [
+        c.subject_id if i in prim else f"{c.subject_id}:{c.output.split(':')[0]}({c.weighting})"
+        for i, c in enumerate(result.columns)
+    ]
+
+
+def _num(x: float) -> float | None:
+    return None if not math.isfinite(x) else float(x)
+
+
+def _ranking_dict(result: StudyResult, r: Ranking, p: int, c: int) -> dict[str, Any]:
+    st = result.study
+    names = column_names(result)
+    aw = result.aw[p, c, 0]
+    viol = result.violations[p, c, 0]
+    rows = []
+    for rank, i in enumerate(r.order, start=1):
+        lay = st.layouts.layout(int(i))
+        row: dict[str, Any] = {
+            "rank": rank,
+            "layout_id": lay.layout_id,
+            "locations": {s: lay.location(s) for s in lay.subject_ids},
+            "vi": float(r.vi[i]),
+            "vi_normalized": float(r.vi_norm[i]),
+            "aw": {n: float(aw[i, j]) for j, n in enumerate(names)},
+            "feasible": bool(not viol[i].any()),
+            "violated_limits": [f"{lim.who}{':' + lim.output if lim.output else ''}<={lim.aw_max}"
+                                for lim, v in zip(st.limits, viol[i]) if v],
+            "pareto": bool(result.pareto[p, c, i]),
+        }
+        if r.robustness is not None:
+            row["p_best"] = float(r.robustness.p_best[i])
+            row["vi_normalized_spread"] = {
+                f"p{int(q)}": float(v) for q, v in zip(SPREAD_PERCENTILES, r.robustness.spread[i])
+            }
+            row["p_feasible"] = float(r.robustness.p_feasible[i])
+        rows.append(row)
+    return {
+        "plant_id": r.plant_id,
+        "condition_id": r.condition_id,
+        "cost_id": r.cost_id,
+        "baseline_layout_id": st.layouts.layout_id(st.baseline),
+        "baseline_vi": r.baseline_vi,
+        "best_layout_id": st.layouts.layout_id(r.best),
+        "phase_samples": 0 if r.robustness is None else r.robustness.n_samples,
+        "layouts": rows,
+        "sensitivity": [
+            {
+                "group": s.group,
+                "factor_low": _num(s.low),
+                "factor_high": _num(s.high),
+                "layout_below": None if s.below is None else st.layouts.layout_id(s.below),
+                "layout_above": None if s.above is None else st.layouts.layout_id(s.above),
+            }
+            for s in r.sensitivity
+        ],
+    }
+
+
+def result_to_dict(result: StudyResult) -> dict[str, Any]:
+    st = result.study
+    out: dict[str, Any] = {
+        "study": st.source,
+        "cabin": st.cabin.name,
+        "units": {"aw": "m/s^2", "vi": "m^2/s^4", "floor_acc": "m/s^2"},
+        "subjects": [{"id": s.subject_id, "role": s.role, "model": s.model, "mount": s.mount.pattern}
+                     for s in st.cabin.subjects],
+        "rating_columns": [
+            {"name": n, "subject_id": c.subject_id, "output": c.output, "weighting": c.weighting, "k": c.k,
+             "in_vi": i in result.primary}
+            for i, (n, c) in enumerate(zip(column_names(result), result.columns))
+        ],
+        "layouts": [{"layout_id": lay.layout_id, "placements": lay.as_dict()} for lay in st.layouts],
+        "baseline_layout_id": st.layouts.layout_id(st.baseline),
+        "plants": [{"id": p.plant_id, "label": p.label, "elements": [e.element_id for e in p.elements]}
+                   for p in st.plants],
+        "conditions": [{"id": e.condition_id, "freqs_hz": e.freqs_hz.tolist(),
+                        "inputs": list(e.inputs),
+                        "amplitude": np.abs(e.amplitudes[0]).tolist(),
+                        "phase_deg": np.degrees(np.angle(e.amplitudes[0])).tolist()} for e in st.conditions],
+        "costs": [{"id": k.cost_id, "label": k.label, "W": k.W.tolist()} for k in st.costs],
+        "limits": [{"who": lim.who, "output": lim.output, "aw_max": lim.aw_max} for lim in st.limits],
+        "groups": list(st.groups),
+        "rankings": [],
+        "free_floor_acc": {},
+    }
+    pid = {p.plant_id: i for i, p in enumerate(st.plants)}
+    cid = {e.condition_id: i for i, e in enumerate(st.conditions)}
+    for (p, c, _k), r in result.rankings.items():
+        out["rankings"].append(_ranking_dict(result, r, pid[p], cid[c]))
+    for (p, c), acc in result.free_floor_acc.items():
+        out["free_floor_acc"].setdefault(p, {})[c] = {
+            lab: [float(abs(acc[h, i])) for h in range(acc.shape[0])] for i, lab in enumerate(st.cabin.labels)
+        }
+    return out
+
+
+def write_json(result: StudyResult, path: str | Path) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(result_to_dict(result), indent=1) + "\n")
+    return p
+
+
+def write_csv(result: StudyResult, path: str | Path) -> Path:
+    """One row per plant x condition x cost x layout."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    names = column_names(result)
+    st = result.study
+    subs = st.cabin.subject_ids
+    with p.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["plant_id", "condition_id", "cost_id", "rank", "layout_id"] + [f"loc:{s}" for s in subs]
+                   + ["vi", "vi_normalized", "feasible", "pareto", "p_best"] + [f"aw:{n}" for n in names])
+        d = result_to_dict(result)
+        for r in d["rankings"]:
+            for row in r["layouts"]:
+                w.writerow([r["plant_id"], r["condition_id"], r["cost_id"], row["rank"], row["layout_id"]]
+                           + [row["locations"][s] for s in subs]
+                           + [repr(row["vi"]), repr(row["vi_normalized"]), int(row["feasible"]), int(row["pareto"]),
+                              "" if "p_best" not in row else repr(row["p_best"])]
+                           + [repr(row["aw"][n]) for n in names])
+    return p
+
+
+def _short_locations(result: StudyResult, i: int) -> str:
+    """Compact placements: groups of interchangeable subjects joined ('3R+4R')."""
+    st = result.study
+    lay = st.layouts.layout(i)
+    parts, done = [], set()
+    for s in lay.subject_ids:
+        if s in done:
+            continue
+        g = st.cabin.group_of(s)
+        if g:
+            parts.append("+".join(lay.location(m) for m in g))
+            done.update(g)
+        else:
+            parts.append(lay.location(s))
+            done.add(s)
+    return " ".join(parts)
+
+
+def _header_locations(result: StudyResult) -> str:
+    st = result.study
+    parts, done = [], set()
+    for s in st.cabin.subject_ids:
+        if s in done:
+            continue
+        g = st.cabin.group_of(s)
+        parts.append("+".join(g) if g else s)
+        done.update(g or (s,))
+    return " ".join(parts)
+
+
+def format_ranking(result: StudyResult, r: Ranking, top: int | None = None) -> str:
+    st = result.study
+    p = [x.plant_id for x in st.plants].index(r.plant_id)
+    c = [x.condition_id for x in st.conditions].index(r.condition_id)
+    names = column_names(result)
+    cost = next(k for k in st.costs if k.cost_id == r.cost_id)
+    plant = st.plants[p]
+    aw = result.aw[p, c, 0]
+    viol = result.violations[p, c, 0]
+    rob = r.robustness
+    loc_w = max(len(_header_locations(result)), max(len(_short_locations(result, i)) for i in range(len(st.layouts))))
+    lines = [
+        f"plant {plant.plant_id!r} ({plant.label}) | condition {r.condition_id!r} | cost {cost.cost_id!r} "
+        f"({cost.label}) | baseline {st.layouts.layout_id(st.baseline)} on {st.plants[0].plant_id!r}: "
+        f"VI0 = {r.baseline_vi:.4g} m^2/s^4"
+    ]
+    head = f"{'rank':>4} {'layout':<7} {_header_locations(result):<{loc_w}} {'VI/VI0':>8}"
+    if rob is not None:
+        head += f" {'P(best)':>7} {'VI/VI0 p5-p95':>15}"
+    head += " " + " ".join(f"{n:>{max(8, len(n))}}" for n in names) + "  flags"
+    lines.append(head)
+    lines.append("-" * len(head))
+    order = r.order if top is None else r.order[:top]
+    for rank, i in enumerate(order, start=1):
+        i = int(i)
+        s = f"{rank:>4} {st.layouts.layout_id(i):<7} {_short_locations(result, i):<{loc_w}} {r.vi_norm[i]:>8.4f}"
+        if rob is not None:
+            s += f" {rob.p_best[i]:>7.3f} {rob.spread[i, 1]:>7.3f}-{rob.spread[i, 3]:<7.3f}"
+        s += " " + " ".join(f"{aw[i, j]:>{max(8, len(n))}.4f}" for j, n in enumerate(names))
+        flags = []
+        if result.pareto[p, c, i]:
+            flags.append("pareto")
+        if viol[i].any():
+            flags.append("LIMIT")
+        s += "  " + ",".join(flags)
+        lines.append(s)
+    if top is not None and len(r.order) > top:
+        lines.append(f"     ... {len(r.order) - top} more layouts (see --json/--csv)")
+    best = st.layouts.layout_id(r.best)
+    for sn in r.sensitivity:
+        hi = "inf" if not math.isfinite(sn.high) else f"{sn.high:.3g}"
+        extra = []
+        if sn.below is not None:
+            extra.append(f"below: {st.layouts.layout_id(sn.below)}")
+        if sn.above is not None:
+            extra.append(f"above: {st.layouts.layout_id(sn.above)}")
+        lines.append(f"  sensitivity: {best} stays best for {sn.group} weights x [{sn.low:.3g}, {hi}]"
+                     + (f" ({', '.join(extra)})" if extra else ""))
+    return "\n".join(lines)
+
+
+def format_report(result: StudyResult, top: int | None = None) -> str:
+    st = result.study
+    names = column_names(result)
+    lines = [
+        f"{st.cabin.name}: {len(st.layouts)} feasible layouts from {len(st.cabin.rules)} rules "
+        f"({st.source}); a_w in m/s^2 ({', '.join(names)})",
+    ]
+    if st.limits:
+        lines.append("limits: " + ", ".join(f"{lim.who}{':' + lim.output if lim.output else ''} <= {lim.aw_max} m/s^2"
+                                            for lim in st.limits))
+    for r in result.rankings.values():
+        lines.append("")
+        lines.append(format_ranking(result, r, top))
+    return "\n".join(lines)
