@@ -1,0 +1,113 @@
+"""ZOH discretisation and the block-streaming simulator against scipy and analytic steady state."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from hems_vibration.errors import InputError
+from hems_vibration.simulate import StreamingSimulator, discretize_zoh, simulate
+from hems_vibration.statespace import StateSpace
+
+FS = 1000.0
+
+
+def _modal_model(seed: int = 3, n_pairs: int = 8, m: int = 2, p: int = 3, fast: bool = True) -> StateSpace:
+    """Lightly damped modes 2-150 Hz, plus very fast real poles (massless-node like)."""
+    # modal blocks in real (rotation) form
+    rng = np.random.default_rng(seed)
+    blocks = []
+    for f, z in zip(np.sort(rng.uniform(2, 150, n_pairs)), rng.uniform(0.01, 0.05, n_pairs)):
+        w = 2 * np.pi * f
+        wd = w * np.sqrt(1 - z * z)
+        blocks.append(np.array([[-z * w, wd], [-wd, -z * w]]))
+    if fast:
+        blocks += [np.array([[-3.0e4]]), np.array([[-2.0e5]]), np.array([[-800.0]])]
+    A0 = np.zeros((sum(b.shape[0] for b in blocks),) * 2)
+    i = 0
+    for b in blocks:
+        A0[i : i + b.shape[0], i : i + b.shape[0]] = b
+        i += b.shape[0]
+    n = A0.shape[0]
+    # orthogonal mixing keeps A normal, so expm (the dlsim reference) is itself
+    # accurate to round-off; companion-form blocks of norm w^2 would not be
+    T, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    A = T @ A0 @ T.T
+    return StateSpace(A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m)),
+                      tuple(f"u{k}" for k in range(m)), tuple(f"y{k}" for k in range(p)),
+                      ("N",) * m, ("m/s^2",) * p, name="modal")
+
+
+def test_zoh_matches_scipy_cont2discrete():
+    G = _modal_model()
+    d = discretize_zoh(G, FS)
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method="zoh")
+    np.testing.assert_allclose(d.Ad, Ad, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(d.Bd, Bd, rtol=1e-10, atol=1e-14)
+
+
+def test_streaming_equals_dlsim():
+    G = _modal_model()
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal((3000, G.n_inputs))
+    x0 = rng.standard_normal(G.n_states)
+    _, y_ref, x_ref = scipy.signal.dlsim(discretize_zoh(G, FS).as_scipy(), u, x0=x0)
+    sim = StreamingSimulator(G, FS, x0=x0)
+    y = np.concatenate([sim.step(u[a : a + 50]) for a in range(0, len(u), 50)])
+    scale = np.abs(y_ref).max()
+    assert np.abs(y - y_ref).max() <= 1e-9 * scale
+    # the state carried across blocks is the model's own state
+    Ad, Bd = discretize_zoh(G, FS).Ad, discretize_zoh(G, FS).Bd
+    x_next = Ad @ x_ref[-1] + Bd @ u[-1]
+    np.testing.assert_allclose(sim.state, x_next, rtol=0, atol=1e-9 * np.abs(x_next).max())
+    assert sim._nf > 0  # the fast-pole branch was exercised
+
+
+def test_block_boundaries_do_not_matter():
+    G = _modal_model(seed=5)
+    u = np.random.default_rng(2).standard_normal((1000, G.n_inputs))
+    whole = simulate(G, u, FS)
+    sizes = [1, 7, 50, 3, 64, 65, 200, 1, 609]
+    sim = StreamingSimulator(G, FS)
+    parts, a = [], 0
+    for s in sizes:
+        parts.append(sim.step(u[a : a + s]))
+        a += s
+    assert a == len(u)
+    np.testing.assert_allclose(np.concatenate(parts), whole, rtol=0, atol=1e-12 * np.abs(whole).max())
+    assert sim.samples_done == len(u)
+
+
+def test_sine_steady_state_rms_matches_frequency_response():
+    G = _modal_model(seed=7, fast=False).select(outputs=["y0"], inputs=["u0"])
+    f0, amp = 25.0, 3.0
+    t = np.arange(int(6 * FS)) / FS
+    u = (amp * np.sin(2 * np.pi * f0 * t))[:, None]
+    y = simulate(G, u, FS, block=50)[:, 0]
+    tail = y[-int(2 * FS):]  # after > 4 s every mode (>= 2 Hz, 1 %) has decayed
+    expected = np.abs(G.freqresp([f0])[0, 0, 0]) * amp / np.sqrt(2)
+    assert abs(np.sqrt(np.mean(tail**2)) / expected - 1) < 0.005
+
+
+def test_defective_model_falls_back_to_dense_recursion():
+    A = np.array([[-30.0, 1.0], [0.0, -30.0]])
+    G = StateSpace(A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.5]], ("u",), ("y",), ("N",), ("m",))
+    u = np.random.default_rng(0).standard_normal((400, 1))
+    _, y_ref, _ = scipy.signal.dlsim(discretize_zoh(G, FS).as_scipy(), u)
+    y = simulate(G, u, FS, block=37)
+    np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-12)
+
+
+def test_static_model_and_input_errors():
+    G = StateSpace(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), [[2.0, -1.0]],
+                   ("a", "b"), ("y",), ("N", "N"), ("m",))
+    u = np.arange(10.0).reshape(5, 2)
+    np.testing.assert_allclose(simulate(G, u, FS)[:, 0], 2 * u[:, 0] - u[:, 1])
+    sim = StreamingSimulator(_modal_model(), FS)
+    with pytest.raises(InputError, match="input block"):
+        sim.step(np.zeros((10, 5)))
+    with pytest.raises(InputError, match="sample_rate_hz"):
+        StreamingSimulator(G, 0.0)
+    with pytest.raises(InputError, match="x0"):
+        sim.reset(np.zeros(3))
