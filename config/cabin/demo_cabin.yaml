@@ -24,7 +24,7 @@ cabin:
     - {id: crew2, role: crew, model: ../subjects/seated.yaml, mount: single, label: rescue crew}
     - id: patient
       role: patient
-      model: ../subjects/recumbent.yaml
+      model: ../subjects/patient.yaml
       mount: lateral          # stretcher across the cabin, on both ends of one row
       ends: [head, feet]      # first point = the head end of the stretcher
       label: patient on stretcher
@@ -59,3 +59,36 @@ cabin:
       type: mutually_adjacent
       subjects: [crew1, crew2]
       text: the two crew sit adjacent to each other
+
+# ---------------------------------------------------------------- the study
+vehicle:
+  model: demo                         # the documented demo helicopter ROM (docs/demo_helicopter.md)
+  config: ../vehicle/demo_helicopter.yaml
+
+plants:                               # the first plant is the nominal one: it normalises every result
+  - id: nominal
+    label: nominal
+  - id: modified
+    label: strut absorbers
+    absorbers:                        # one tuned beater-mass absorber per gearbox strut, as feedback
+      model: ../subjects/absorber.yaml  # elements; the vehicle model itself is not edited
+      struts: all
+
+conditions:
+  - id: cruise
+    label: maximum-load forward flight
+    # paper Table 5: Nb/rev hub loads in % of the 6.5 t take-off weight; the
+    # phases were unknown and set to 0 (relative to the vertical force)
+    hub_loads:
+      hub.fx: {percent_tow: 3.6, phase_deg: 0}
+      hub.fy: {percent_tow: 1.4, phase_deg: 0}
+      hub.fz: {percent_tow: 16.4, phase_deg: 0}
+
+costs: ../costs.yaml                  # paper Table 6 plus user-defined matrices
+baseline: first                       # normalising layout of the nominal plant (or L3, or placements)
+
+robustness:                           # beyond the paper: the unknown phases sampled uniformly
+  phase_samples: 256
+  seed: 2020
+
+groups: [pilot, crew, patient, equipment]   # objectives of the Pareto set and the weight sensitivity

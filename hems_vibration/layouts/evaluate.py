@@ -33,7 +33,7 @@ from hems_vibration.iso2631 import harmonic_aw
 from hems_vibration.layouts.cabin import Cabin, SubjectSpec
 from hems_vibration.layouts.enumerate import Layout, LayoutSet
 from hems_vibration.statespace import StateSpace
-from hems_vibration.subjects.base import FeedbackElement, impedance, transmissibility
+from hems_vibration.subjects.base import FeedbackElement
 from hems_vibration.weighting import frequency_response
 
 __all__ = [
@@ -51,10 +51,67 @@ __all__ = [
     "closed_loop_aw",
     "closed_loop_floor_acc",
     "closed_loop_model",
+    "freqresp_dense",
+    "element_impedance",
+    "element_transmissibility",
 ]
 
 #: builds the feedback element of a subject placed on some points
 ElementBuilder = Callable[[Cabin, SubjectSpec, tuple[str, ...]], FeedbackElement]
+
+
+def freqresp_dense(model: StateSpace, freqs_hz: np.ndarray, refine: int = 2) -> np.ndarray:
+    """Frequency response by a balanced dense solve per frequency with
+    mixed-precision iterative refinement: complex [n_freq x n_out x n_in].
+
+    Used for the subject elements and the closed-loop reference instead of the
+    model's modal form: the stretcher model has stiff beam and massless-cushion
+    states (poles up to ~1e6 rad/s, ``|A|`` ~ 1e13), so its eigenvectors are
+    ill-conditioned and ``(jw I - A)`` has a condition number ~1e8 even after
+    diagonal balancing (``A_b = S^-1 A S``, exact powers of 2). A plain LU then
+    loses ~1e-9; ``refine`` steps with the residual in extended precision
+    (``np.clongdouble``) bring the solve back to ~1e-13.
+    """
+    import scipy.linalg
+
+    f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+    n = model.n_states
+    out = np.broadcast_to(model.D, (f.size,) + model.D.shape).astype(complex)
+    if n == 0 or model.n_outputs == 0 or model.n_inputs == 0:
+        return out
+    Ab, (sc, _) = scipy.linalg.matrix_balance(model.A, permute=False, separate=True)
+    Bb = model.B / sc[:, None]
+    Cb = model.C * sc[None, :]
+    Bl = Bb.astype(np.clongdouble)
+    Cl = Cb.astype(np.clongdouble)
+    eye = np.eye(n)
+    for k, fk in enumerate(f):
+        M = 2j * np.pi * fk * eye - Ab
+        lu = scipy.linalg.lu_factor(M, check_finite=False)
+        X = scipy.linalg.lu_solve(lu, Bb, check_finite=False)
+        if refine:
+            Ml = M.astype(np.clongdouble)
+            for _ in range(refine):
+                R = (Bl - Ml @ X.astype(np.clongdouble)).astype(complex)
+                X = X + scipy.linalg.lu_solve(lu, R, check_finite=False)
+        out[k] += (Cl @ X.astype(np.clongdouble)).astype(complex)
+    return out
+
+
+def element_impedance(element: FeedbackElement, freqs_hz: np.ndarray) -> np.ndarray:
+    """``Ks_disp + j w Ks_vel`` [n_freq x d x d] (N/m), as
+    :func:`hems_vibration.subjects.base.impedance` but via :func:`freqresp_dense`."""
+    f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+    H = freqresp_dense(element.ks, f)
+    d = element.n_dofs
+    return H[:, :, :d] + (2j * np.pi * f)[:, None, None] * H[:, :, d:]
+
+
+def element_transmissibility(element: FeedbackElement, freqs_hz: np.ndarray) -> np.ndarray:
+    """Rating transmissibility [n_freq x n_rating x d] via :func:`freqresp_dense`."""
+    if element.rating is None:
+        raise InputError(f"element {element.element_id!r} ({element.role}) has no rating point")
+    return freqresp_dense(element.rating, freqs_hz)
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,7 +260,7 @@ def _element_impedance_blocks(
     Z = np.zeros((freqs_hz.size, len(dofs), len(dofs)), dtype=complex)
     for e in elements:
         idx = [pos[d] for d in e.dofs]
-        Z[:, np.array(idx)[:, None], np.array(idx)[None, :]] += impedance(e, freqs_hz)
+        Z[:, np.array(idx)[:, None], np.array(idx)[None, :]] += element_impedance(e, freqs_hz)
     return Z
 
 
@@ -312,8 +369,8 @@ def subject_tables(
                 T = np.zeros((f.size, len(cands), len(cols), d), dtype=complex)
             elif [x.output for x in c_cols] != [x.output for x in cols]:
                 raise InputError(f"subject {spec.subject_id!r}: rating outputs change with placement")
-            Z[:, c] = impedance(el, f)
-            tr = transmissibility(el, f)  # [n_h x n_r_all x d]
+            Z[:, c] = element_impedance(el, f)
+            tr = element_transmissibility(el, f)  # [n_h x n_r_all x d]
             rows = [el.rating.outputs.index(x.output) for x in cols]  # type: ignore[union-attr]
             wk = np.stack([frequency_response(x.weighting, f) * x.k for x in cols], axis=1)  # [n_h x n_r]
             T[:, c] = tr[:, rows, :] * wk[:, :, None]
@@ -449,12 +506,12 @@ def layout_elements(cabin: Cabin, layout: Layout, builder: ElementBuilder) -> tu
     return tuple(builder(cabin, cabin.subject(s), pts) for s, pts in layout.placements)
 
 
-def closed_loop_model(plant: Plant, elements: Sequence[FeedbackElement]) -> StateSpace:
+def closed_loop_model(plant: Plant, elements: Sequence[FeedbackElement], with_rating: bool = False) -> StateSpace:
     """Closed-loop state space of the plant (vehicle + its elements) with the
-    layout's subjects, rating outputs ``f"{element_id}/{output}"`` included."""
+    layout's subjects (:func:`hems_vibration.coupling.couple`)."""
     from hems_vibration.coupling import couple
 
-    return couple(plant.vehicle, tuple(plant.elements) + tuple(elements), with_rating=True)
+    return couple(plant.vehicle, tuple(plant.elements) + tuple(elements), with_rating=with_rating)
 
 
 def closed_loop_floor_acc(
@@ -463,27 +520,36 @@ def closed_loop_floor_acc(
     """Floor acceleration at ``dofs`` [n_case x n_h x n_dofs] (m/s^2) from the
     closed-loop state space (vehicle + plant elements + subjects)."""
     cl = closed_loop_model(plant, elements)
-    H = cl.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(excitation.inputs)).freqresp(excitation.freqs_hz)
+    H = freqresp_dense(cl.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(excitation.inputs)),
+                       excitation.freqs_hz)
     return np.einsum("hij,chj->chi", H, excitation.amplitudes)
 
 
 def closed_loop_aw(
     plant: Plant, excitation: Excitation, cabin: Cabin, layout: Layout, builder: ElementBuilder
 ) -> np.ndarray:
-    """Reference a_w [n_case x n_cols]: rating outputs of the closed-loop state
-    space (:func:`hems_vibration.coupling.couple`), its frequency response, and
-    :func:`hems_vibration.iso2631.harmonic_aw`."""
+    """Reference a_w [n_case x n_cols]: the floor accelerations of the
+    closed-loop state space (:func:`hems_vibration.coupling.couple`, frequency
+    response by :func:`freqresp_dense`), each subject's transmissibility in
+    series, and :func:`hems_vibration.iso2631.harmonic_aw`.
+
+    The transmissibility is applied as a separate series block (as the subject
+    nodes do) rather than as extra closed-loop states: the stretcher's rating
+    model is stiff, and solving it inside the large closed-loop system loses
+    ~1e-9 to round-off, more than the tolerance this reference is used for.
+    """
     elements = layout_elements(cabin, layout, builder)
-    cl = closed_loop_model(plant, elements)
-    names, cols = [], []
-    for spec, el in zip(cabin.subjects, elements):
-        c, _ = rating_columns(spec, el)
-        cols.extend(c)
-        names.extend(f"{el.element_id}/{x.output}" for x in c)
-    H = cl.select(outputs=names, inputs=list(excitation.inputs)).freqresp(excitation.freqs_hz)
-    r = np.einsum("hij,chj->chi", H, excitation.amplitudes)  # [n_case x n_h x n_cols]
+    dofs = tuple(dict.fromkeys(d for e in elements for d in e.dofs))
+    acc = closed_loop_floor_acc(plant, excitation, elements, dofs)
+    pos = {d: i for i, d in enumerate(dofs)}
     f = excitation.freqs_hz
-    return np.array([
-        [float(harmonic_aw(f, r[c, :, j], col.weighting, col.k)) for j, col in enumerate(cols)]
-        for c in range(excitation.n_cases)
-    ])
+    out = np.zeros((excitation.n_cases, 0))
+    for spec, el in zip(cabin.subjects, elements):
+        cols, _ = rating_columns(spec, el)
+        T = element_transmissibility(el, f)  # [n_h x n_r x d]
+        r = np.einsum("hrd,chd->chr", T, acc[:, :, [pos[d] for d in el.dofs]])
+        rows = [el.rating.outputs.index(c.output) for c in cols]  # type: ignore[union-attr]
+        aw = np.array([[float(harmonic_aw(f, r[c, :, j], col.weighting, col.k)) for j, col in zip(rows, cols)]
+                       for c in range(excitation.n_cases)])
+        out = np.concatenate([out, aw], axis=1)
+    return out

@@ -59,12 +59,13 @@ def plot_vi_per_layout(result: StudyResult, path: str | Path, cost_index: int = 
         r = result.ranking(plant.plant_id, cond.condition_id, cost.cost_id)
         bars = ax.bar(x + (p - (n_p - 1) / 2) * width, r.vi_norm, width, label=plant.label or plant.plant_id)
         ax.bar_label(bars, fmt="%.2f", fontsize=7, padding=1)
-        best = r.best
-        ax.plot(x[best] + (p - (n_p - 1) / 2) * width, r.vi_norm[best] * 1.06, "v", color="k", ms=6)
+        bars[r.best].set_edgecolor("k")
+        bars[r.best].set_linewidth(1.5)
+        bars[r.best].set_hatch("//")
     ax.axhline(1.0, color="0.5", lw=0.8, ls="--")
     ax.set_ylabel(f"VI / VI(nominal {st.layouts.layout_id(st.baseline)})")
     ax.set_title(f"Vibration index per layout — cost '{cost.cost_id}' ({cost.label}), condition '{cond.condition_id}'"
-                 "\n▼ best layout per plant", fontsize=10)
+                 "\nhatched: best layout per plant", fontsize=10)
     ax.legend(fontsize=8)
     markers = ["o", "s", "^", "D", "v", "P", "X", "*"]
     subs = st.cabin.subjects
@@ -154,8 +155,9 @@ def _draw_cabin(ax, st, layout=None, values=None, title="", cmap=None, vmax=None
 
                 t.set_transform(mtrans.Affine2D().rotate_deg(ang).translate(u1, v1) + ax.transData)
                 ax.add_patch(t)
-                ax.annotate(sid, ((u1 + u2) / 2, (v1 + v2) / 2), ha="center", va="center", fontsize=7,
-                            color="w", zorder=4)
+                rot = ang if -90 < ang <= 90 else ang - 180
+                ax.annotate(sid, ((u1 + u2) / 2, (v1 + v2) / 2), ha="center", va="center", fontsize=6.5,
+                            color="w", zorder=4, rotation=rot)
                 if spec.ends:
                     ax.plot([u1], [v1], "o", ms=9, mfc="w", mec="k", zorder=4)
                     ax.annotate(spec.ends[0], (u1, v1), xytext=(0, 8), textcoords="offset points",
@@ -176,7 +178,7 @@ def plot_cabin_best(result: StudyResult, path: str | Path, cost_index: int = 0, 
     cost = st.costs[cost_index]
     cond = st.conditions[condition_index]
     n_p = len(st.plants)
-    fig, axes = plt.subplots(1, n_p, figsize=(4.2 * n_p, 6.0), squeeze=False)
+    fig, axes = plt.subplots(1, n_p, figsize=(4.2 * n_p, 6.2), squeeze=False, layout="constrained")
     for p, plant in enumerate(st.plants):
         r = result.ranking(plant.plant_id, cond.condition_id, cost.cost_id)
         lay = st.layouts.layout(r.best)
@@ -184,7 +186,6 @@ def plot_cabin_best(result: StudyResult, path: str | Path, cost_index: int = 0, 
                     title=f"{plant.label or plant.plant_id}: best {lay.layout_id}\n"
                           f"cost '{cost.cost_id}', VI/VI0 = {r.vi_norm[r.best]:.3f}")
     fig.suptitle("Cabin top view (nose up): best layout", fontsize=10)
-    fig.tight_layout()
     out = Path(path)
     fig.savefig(out, dpi=110)
     plt.close(fig)
@@ -202,7 +203,7 @@ def plot_floor_map(result: StudyResult, path: str | Path, condition_index: int =
         acc = result.free_floor_acc[(plant.plant_id, cond.condition_id)][harmonic]
         maps.append({lab: float(abs(acc[i])) for i, lab in enumerate(labels)})
     vmax = max(max(m.values()) for m in maps)
-    fig, axes = plt.subplots(1, n_p, figsize=(4.2 * n_p + 1.0, 6.0), squeeze=False)
+    fig, axes = plt.subplots(1, n_p, figsize=(4.2 * n_p + 1.2, 6.2), squeeze=False, layout="constrained")
     sc = None
     f = cond.freqs_hz[harmonic]
     for p, plant in enumerate(st.plants):

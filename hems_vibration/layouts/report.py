@@ -17,10 +17,11 @@ __all__ = ["column_names", "result_to_dict", "write_json", "write_csv", "format_
 
 
 def column_names(result: StudyResult) -> list[str]:
-    """``subject`` for the VI's rating, ``subject:output(weighting)`` for the others."""
+    """``subject`` for the VI's rating, ``subject.point(weighting)`` for the others
+    (``patient.head(Wj)``)."""
     prim = set(result.primary)
     return [
-        c.subject_id if i in prim else f"{c.subject_id}:{c.output.split(':')[0]}({c.weighting})"
+        c.subject_id if i in prim else f"{c.subject_id}.{c.output.split(':')[0].split('.')[0]}({c.weighting})"
         for i, c in enumerate(result.columns)
     ]
 
@@ -145,34 +146,22 @@ def write_csv(result: StudyResult, path: str | Path) -> Path:
     return p
 
 
-def _short_locations(result: StudyResult, i: int) -> str:
-    """Compact placements: groups of interchangeable subjects joined ('3R+4R')."""
+def _location_groups(result: StudyResult) -> list[tuple[str, tuple[str, ...]]]:
+    """(header, members): interchangeable subjects share one column ('crew1+crew2')."""
     st = result.study
-    lay = st.layouts.layout(i)
-    parts, done = [], set()
-    for s in lay.subject_ids:
-        if s in done:
-            continue
-        g = st.cabin.group_of(s)
-        if g:
-            parts.append("+".join(lay.location(m) for m in g))
-            done.update(g)
-        else:
-            parts.append(lay.location(s))
-            done.add(s)
-    return " ".join(parts)
-
-
-def _header_locations(result: StudyResult) -> str:
-    st = result.study
-    parts, done = [], set()
+    out, done = [], set()
     for s in st.cabin.subject_ids:
         if s in done:
             continue
-        g = st.cabin.group_of(s)
-        parts.append("+".join(g) if g else s)
-        done.update(g or (s,))
-    return " ".join(parts)
+        g = st.cabin.group_of(s) or (s,)
+        out.append(("+".join(g), g))
+        done.update(g)
+    return out
+
+
+def _location_cells(result: StudyResult, i: int) -> list[str]:
+    lay = result.study.layouts.layout(i)
+    return ["+".join(lay.location(m) for m in members) for _, members in _location_groups(result)]
 
 
 def format_ranking(result: StudyResult, r: Ranking, top: int | None = None) -> str:
@@ -185,13 +174,16 @@ def format_ranking(result: StudyResult, r: Ranking, top: int | None = None) -> s
     aw = result.aw[p, c, 0]
     viol = result.violations[p, c, 0]
     rob = r.robustness
-    loc_w = max(len(_header_locations(result)), max(len(_short_locations(result, i)) for i in range(len(st.layouts))))
+    groups = _location_groups(result)
+    cells = {int(i): _location_cells(result, int(i)) for i in r.order}
+    widths = [max([len(h)] + [len(c[g]) for c in cells.values()]) for g, (h, _) in enumerate(groups)]
     lines = [
         f"plant {plant.plant_id!r} ({plant.label}) | condition {r.condition_id!r} | cost {cost.cost_id!r} "
         f"({cost.label}) | baseline {st.layouts.layout_id(st.baseline)} on {st.plants[0].plant_id!r}: "
         f"VI0 = {r.baseline_vi:.4g} m^2/s^4"
     ]
-    head = f"{'rank':>4} {'layout':<7} {_header_locations(result):<{loc_w}} {'VI/VI0':>8}"
+    head = f"{'rank':>4} {'layout':<7} " + " ".join(f"{h:<{w}}" for (h, _), w in zip(groups, widths)) \
+        + f" {'VI/VI0':>8}"
     if rob is not None:
         head += f" {'P(best)':>7} {'VI/VI0 p5-p95':>15}"
     head += " " + " ".join(f"{n:>{max(8, len(n))}}" for n in names) + "  flags"
@@ -200,7 +192,8 @@ def format_ranking(result: StudyResult, r: Ranking, top: int | None = None) -> s
     order = r.order if top is None else r.order[:top]
     for rank, i in enumerate(order, start=1):
         i = int(i)
-        s = f"{rank:>4} {st.layouts.layout_id(i):<7} {_short_locations(result, i):<{loc_w}} {r.vi_norm[i]:>8.4f}"
+        s = f"{rank:>4} {st.layouts.layout_id(i):<7} " + " ".join(
+            f"{c:<{w}}" for c, w in zip(cells[i], widths)) + f" {r.vi_norm[i]:>8.4f}"
         if rob is not None:
             s += f" {rob.p_best[i]:>7.3f} {rob.spread[i, 1]:>7.3f}-{rob.spread[i, 3]:<7.3f}"
         s += " " + " ".join(f"{aw[i, j]:>{max(8, len(n))}.4f}" for j, n in enumerate(names))
