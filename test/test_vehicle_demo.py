@@ -225,3 +225,27 @@ def test_port_names_and_units_follow_the_contract(heli):
 def test_demo_helicopter_function_is_cached(heli):
     assert demo_helicopter() is demo_helicopter()
     assert demo_helicopter() is heli.rom
+
+
+# ----------------------------------------------------------------- modified plant
+
+def test_modified_plant_adds_one_tuned_absorber_per_strut(heli):
+    from hems_vibration.subjects.absorber import tuned_spring_stiffness
+    from hems_vibration.vehicle.modified import modified_plant
+    from hems_vibration.vehicle.sources import table5_hub_loads
+
+    A_before = heli.rom.A.copy()
+    mp = modified_plant()
+    assert mp.nominal is heli.rom and np.array_equal(heli.rom.A, A_before)  # vehicle model untouched
+    assert [e.element_id for e in mp.absorbers] == [f"absorber_{s.name}" for s in heli.struts]
+    for e, s in zip(mp.absorbers, heli.struts):
+        assert e.dofs == (f"{s.name}_gbx.axial", f"{s.name}_af.axial")
+        k = tuned_spring_stiffness(10.0, heli.nb_rev_hz, s.stiffness_n_per_m)
+        assert f"k1=k2={k:.6g}" in e.description
+    cl = mp.closed_loop()
+    cl.check_stable("modified plant")
+    loads = table5_hub_loads(heli.tow_kg, heli.nb_rev_hz)
+    outs = [f"{p.label}.z:acc" for p in heli.points]
+    a0 = np.abs(heli.rom.select(outputs=outs, inputs=list(loads.channels)).freqresp([25.0])[0] @ loads.phasors[0])
+    a1 = np.abs(cl.select(outputs=outs, inputs=list(loads.channels)).freqresp([25.0])[0] @ loads.phasors[0])
+    assert np.all(a1 < a0)  # the absorbers reduce the Nb/rev floor vibration everywhere

@@ -40,6 +40,7 @@ import yaml
 
 from hems_vibration.errors import InputError
 from hems_vibration.statespace import StateSpace
+from hems_vibration.vehicle.matfile import read_mat
 from hems_vibration.vehicle.modal import modal_state_space
 
 __all__ = [
@@ -278,61 +279,11 @@ _IU_KEYS = ("input_units", "InputUnit")
 _OU_KEYS = ("output_units", "OutputUnit")
 
 
-def _mat_strings(val: Any, src: str, key: str) -> list[str]:
-    """Names from a scipy.io cell array / char array / string."""
-    if isinstance(val, str):
-        return [val]
-    arr = np.asarray(val)
-    if arr.dtype.kind in "US":
-        if arr.ndim <= 1:
-            return [str(s).strip() for s in arr.reshape(-1)]
-        return ["".join(r).strip() for r in arr.reshape(arr.shape[0], -1)]
-    if arr.dtype == object:
-        out = []
-        for e in arr.reshape(-1, order="F"):
-            e = np.asarray(e)
-            if e.dtype.kind in "US":
-                out.append("".join(str(x) for x in e.reshape(-1)).strip())
-            elif e.size == 0:
-                out.append("")
-            else:
-                raise ModelFileError(f"{src}: variable {key!r}: entries must be strings, got {e!r}")
-        return out
-    raise ModelFileError(f"{src}: variable {key!r} must be a cell array of strings or a char matrix")
-
-
 def _pick(d: Mapping[str, Any], keys: Sequence[str]) -> tuple[str | None, Any]:
     for k in keys:
         if k in d:
             return k, d[k]
     return None, None
-
-
-def _h5_read(f: Any, obj: Any, src: str, key: str) -> Any:
-    """MATLAB v7.3 dataset -> numpy array (transposed back) or list of strings."""
-    import h5py
-
-    cls = obj.attrs.get("MATLAB_class", b"")
-    cls = cls.decode() if isinstance(cls, bytes) else str(cls)
-    if obj.attrs.get("MATLAB_empty", 0):
-        return np.zeros((0, 0)) if cls != "cell" else []
-    data = obj[()]
-    if cls == "cell" or data.dtype == h5py.ref_dtype or data.dtype.kind == "O":
-        out = []
-        for ref in np.asarray(data).T.reshape(-1):
-            sub = f[ref]
-            s = np.asarray(sub[()])
-            out.append("".join(chr(int(c)) for c in s.T.reshape(-1) if int(c) != 0).strip())
-        return out
-    if cls == "char":
-        a = np.asarray(data).T  # MATLAB rows
-        if a.ndim == 1:
-            a = a.reshape(1, -1)
-        return ["".join(chr(int(c)) for c in row if int(c) != 0).strip() for row in a]
-    arr = np.asarray(data)
-    if arr.dtype.names and {"real", "imag"} <= set(arr.dtype.names):
-        raise ModelFileError(f"{src}: variable {key!r} is complex; A, B, C, D must be real")
-    return arr.T
 
 
 def load_mat_model(path: str | Path, name: str | None = None) -> VehicleModelFile:
@@ -341,36 +292,13 @@ def load_mat_model(path: str | Path, name: str | None = None) -> VehicleModelFil
     src = str(p)
     if not p.is_file():
         raise ModelFileError(f"{src}: no such model file")
-    variables: dict[str, Any] = {}
-    import h5py
-
-    if h5py.is_hdf5(p):
-        try:
-            with h5py.File(p, "r") as f:
-                for k in f.keys():
-                    if k.startswith("#"):
-                        continue
-                    obj = f[k]
-                    if isinstance(obj, h5py.Dataset):
-                        variables[k] = _h5_read(f, obj, src, k)
-        except ModelFileError:
-            raise
-        except Exception as exc:
-            raise ModelFileError(f"{src}: cannot read MATLAB v7.3 (HDF5) file: {exc}") from None
-        strings = {k: v for k, v in variables.items() if isinstance(v, list)}
-    else:
-        import scipy.io
-
-        try:
-            raw = scipy.io.loadmat(p, squeeze_me=False, chars_as_strings=True)
-        except Exception as exc:
-            raise ModelFileError(f"{src}: not a readable MATLAB .mat file: {exc}") from None
-        variables = {k: v for k, v in raw.items() if not k.startswith("__")}
-        strings = {}
-        for keys in (_IN_KEYS, _OUT_KEYS, _IU_KEYS, _OU_KEYS):
-            k, v = _pick(variables, keys)
-            if k is not None:
-                strings[k] = _mat_strings(v, src, k)
+    try:
+        variables = read_mat(p)
+    except ModelFileError:
+        raise
+    except InputError as exc:
+        raise ModelFileError(str(exc)) from None
+    strings = {k: v for k, v in variables.items() if isinstance(v, list)}
     mats = {}
     for k in ("A", "B", "C", "D"):
         if k not in variables:
