@@ -129,11 +129,9 @@ def user_element(
         raise InputError(f"{where}: missing 'ks' mapping with A, B, C, D")
     w_ks = f"{where}: ks"
     A, B, C, D = (_matrix(ksd, k, w_ks) for k in ("A", "B", "C", "D"))
-    n = A.shape[0] if A.size else 0
     nd = len(file_dofs)
-    A = A.reshape(n, n)
-    B = B.reshape(n, 2 * nd) if B.size or n == 0 else B
-    C = C.reshape(nd, n) if C.size or n == 0 else C
+    if A.size == 0:  # a static element (pure stiffness/damping)
+        A, B, C = np.zeros((0, 0)), np.zeros((0, 2 * nd)), np.zeros((nd, 0))
     for key, want in (("inputs", ks_input_names(file_dofs)), ("outputs", ks_output_names(file_dofs))):
         given = ksd.get(key)
         if given is not None and tuple(given) != want:
@@ -160,11 +158,11 @@ def user_element(
         outs = rd.get("outputs")
         if not outs:
             raise InputError(f"{w_r}: 'outputs' must name the rating outputs, e.g. [seat.z:acc]")
-        nr = Ar.shape[0] if Ar.size else 0
+        if Ar.size == 0:
+            Ar, Br, Cr = np.zeros((0, 0)), np.zeros((0, nd)), np.zeros((len(outs), 0))
         try:
             rating = StateSpace(
-                Ar.reshape(nr, nr), Br.reshape(nr, nd) if nr else np.zeros((0, nd)),
-                Cr.reshape(len(outs), nr) if nr else np.zeros((len(outs), 0)), Dr.reshape(len(outs), nd),
+                Ar, Br, Cr, Dr,
                 inputs=rating_input_names(target),
                 outputs=tuple(str(o) for o in outs),
                 input_units=("m/s^2",) * nd,
