@@ -66,10 +66,11 @@ def run(args: argparse.Namespace) -> int:
     nodes: dict[str, Any] = {}
 
     def make() -> list[Any]:
+        # the vehicle first: a bad source fails before any log file exists
+        nodes["vehicle"] = VehicleNode(parameter_overrides=veh)
         nodes["advisor"] = LayoutAdvisorNode(parameter_overrides=adv)
         nodes["rater"] = RaterNode(parameter_overrides=graph)
         subs = [SubjectNode(subject_id=s, parameter_overrides=graph) for s in subject_ids]
-        nodes["vehicle"] = VehicleNode(parameter_overrides=veh)
         return [nodes["advisor"], nodes["rater"], *subs, nodes["vehicle"]]
 
     def done(ns: Any) -> bool:
@@ -97,9 +98,15 @@ def run(args: argparse.Namespace) -> int:
                                           "ratings": fin["ratings"], "ranking": ranking,
                                           "advisor": advisor.final if advisor else None})
     if advisor is not None and advisor.logger is not None:
-        bags = advisor.logger.bag_paths
-        for b in bags:
-            print(f"MCAP log: {b}  (Foxglove: Open local file -> {b}/*.mcap; or `ros2 bag info {b}`)")
+        for b in advisor.logger.bag_paths:
+            if code != 0 and b.exists():
+                # a failed run's log must not look like a complete one
+                bad = b.with_name(b.name + ".incomplete")
+                b.rename(bad)
+                print(f"MCAP log of the failed run kept as {bad}")
+                continue
+            print(f"MCAP log: {b}\n  open it in Foxglove: Open local file -> {next(b.glob('*.mcap'), b)}"
+                  f"\n  (or: ros2 bag info {b})")
     if code == 0 and (rater is None or rater.final is None):
         print("hems-vibration graph: stopped before the end of the stream (no final ratings)")
         return 0 if cfg.source == "model" and cfg.duration_s == 0 else 1

@@ -76,7 +76,12 @@ class SubjectNode(common.GraphNodeMixin, Node):
         if self.filter is None or self.finished:
             return
         try:
-            out, gap = self.filter.step(from_msg(msg))
+            b = from_msg(msg)
+            if self.filter.gaps.next_index is not None and b.first_sample_index < self.filter.gaps.next_index:
+                self.get_logger().info(f"{self.subject_id}: a new stream starts (sample {b.first_sample_index}); "
+                                       "filter reset")
+                self.filter = pl.SubjectFilter(self.filter.element)
+            out, gap = self.filter.step(b)
         except InputError as exc:
             self.fail(exc)
             return

@@ -95,7 +95,9 @@ class VehicleNode(common.GraphNodeMixin, Node):
     def _graph_present(self) -> bool:
         want_floor = self.p["min_floor_subscribers"]
         if want_floor < 0:
-            want_floor = len(self.layout.placements)
+            # one per subject; in floor_bag mode the advisor estimates from the floor too
+            want_floor = len(self.layout.placements) + (
+                self.p["min_hub_subscribers"] if self.cfg.source == "floor_bag" else 0)
         ok = self.pub_floor.get_subscription_count() >= want_floor
         if self.cfg.source != "floor_bag":
             ok = ok and self.pub_hub.get_subscription_count() >= self.p["min_hub_subscribers"]
