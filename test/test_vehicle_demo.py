@@ -249,3 +249,11 @@ def test_modified_plant_adds_one_tuned_absorber_per_strut(heli):
     a0 = np.abs(heli.rom.select(outputs=outs, inputs=list(loads.channels)).freqresp([25.0])[0] @ loads.phasors[0])
     a1 = np.abs(cl.select(outputs=outs, inputs=list(loads.channels)).freqresp([25.0])[0] @ loads.phasors[0])
     assert np.all(a1 < a0)  # the absorbers reduce the Nb/rev floor vibration everywhere
+
+
+def test_mass_item_with_unknown_key_is_rejected():
+    data, src = read_config()
+    bad = copy.deepcopy(data)
+    bad["masses"][0]["ECS)"] = None  # what an unquoted "name: a (b, c)" in a flow mapping parses to
+    with pytest.raises(InputError, match=r"masses\[0\].*unknown key"):
+        build_fe(bad, src)

@@ -128,16 +128,16 @@ geometry:
       R: {y_m: -0.90, section: roof_rail, stations: [S2, S3, S4, S5, S6, S7, S8, S9, S10, S11, S12]}
     transverse_sections: {default: roof_beam, S5: roof_main_frame, S9: roof_main_frame}
   nodes:
-    B0: {xyz_m: [-3.10, 0.0, 0.85], group: tail_boom}   # tail-boom root
-    B1: {xyz_m: [-3.90, 0.0, 0.87], group: tail_boom}
-    B2: {xyz_m: [-4.70, 0.0, 0.89], group: tail_boom}
-    B3: {xyz_m: [-5.50, 0.0, 0.91], group: tail_boom}
-    B4: {xyz_m: [-6.30, 0.0, 0.93], group: tail_boom}
-    B5: {xyz_m: [-7.10, 0.0, 0.95], group: tail_boom}
-    B6: {xyz_m: [-7.90, 0.0, 0.97], group: tail_boom}   # horizontal stabiliser
-    B7: {xyz_m: [-8.70, 0.0, 0.99], group: tail_boom}   # intermediate gearbox, fin root
-    FN1: {xyz_m: [-9.05, 0.0, 1.70], group: fin}
-    FN2: {xyz_m: [-9.40, 0.0, 2.45], group: fin}        # tail-rotor gearbox (TR hub ~2.5 m up)
+    B0: {xyz_m: [-3.10, 0.0, 0.85], group: tail}   # tail-boom root
+    B1: {xyz_m: [-3.90, 0.0, 0.87], group: tail}
+    B2: {xyz_m: [-4.70, 0.0, 0.89], group: tail}
+    B3: {xyz_m: [-5.50, 0.0, 0.91], group: tail}
+    B4: {xyz_m: [-6.30, 0.0, 0.93], group: tail}
+    B5: {xyz_m: [-7.10, 0.0, 0.95], group: tail}
+    B6: {xyz_m: [-7.90, 0.0, 0.97], group: tail}   # horizontal stabiliser
+    B7: {xyz_m: [-8.70, 0.0, 0.99], group: tail}   # intermediate gearbox, fin root
+    FN1: {xyz_m: [-9.05, 0.0, 1.70], group: tail}
+    FN2: {xyz_m: [-9.40, 0.0, 2.45], group: tail}        # tail-rotor gearbox (TR hub ~2.5 m up)
   posts:                          # [station, side, section]: side-frame posts floor -> roof
     - [S2, L, frame_post]         # windshield/cockpit-door frame
     - [S2, R, frame_post]
@@ -232,12 +232,12 @@ masses:
   - {name: tail rotor and gearbox, kg: 80.0, cg_m: [-9.45, 0.30, 2.45], nodes: [FN2]}
   - {name: intermediate gearbox, kg: 25.0, cg_m: [-8.80, 0.0, 1.05], nodes: [B7]}
   - {name: horizontal stabiliser, kg: 35.0, cg_m: [-7.90, 0.0, 0.97], nodes: [B6], inertia_kgm2: [12.0, 1.0, 12.0]}
-  - {name: roof systems (hydraulics, ECS), kg: 250.0, cg_m: [1.30, 0.0, 1.60], nodes: [R_S3_L, R_S3_R, R_S4_L, R_S4_R]}
+  - {name: "roof systems (hydraulics, ECS)", kg: 250.0, cg_m: [1.30, 0.0, 1.60], nodes: [R_S3_L, R_S3_R, R_S4_L, R_S4_R]}
   - {name: HEMS fixed interior, kg: 160.0, cg_m: [0.00, 0.0, 0.40], nodes: [F_S4_C, F_S6_C, F_S8_C, F_S10_C]}
   - {name: furnishing and soundproofing, kg: 135.0, cg_m: [0.40, 0.0, 0.80], nodes: [R_S4_L, R_S4_R, R_S8_L, R_S8_R, F_S4_L, F_S4_R, F_S8_L, F_S8_R]}
   - {name: batteries and electrical, kg: 120.0, cg_m: [2.90, 0.0, 0.35], nodes: [F_S0_C, F_S1_C]}
   - {name: rescue hoist, kg: 50.0, cg_m: [1.30, -1.05, 1.55], nodes: [R_S4_R]}
-  - {name: oil, fluids, unusable fuel, kg: 37.5, cg_m: [-0.30, 0.0, 0.90], nodes: [R_S9_DL, R_S9_DR, R_S7_DL, R_S7_DR]}
+  - {name: "oil, fluids, unusable fuel", kg: 37.5, cg_m: [-0.30, 0.0, 0.90], nodes: [R_S9_DL, R_S9_DR, R_S7_DL, R_S7_DR]}
 
 attachment_points:                # paper Fig. 9: pilots 1L/1R, cabin rows 2..5, L = +y (left)
   1L: {node: F_S2_L, row: 1, side: L}

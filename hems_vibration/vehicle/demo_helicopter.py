@@ -429,12 +429,12 @@ def build_fe(config: Mapping, src: str = "<config>") -> tuple[DemoFE, dict]:
 
     # --- main gearbox + rotor: one rigid body on struts and an anti-torque plate
     gb = cfg.sub("gearbox")
-    b.node("gbx", gb.vec("cg_m"), "gearbox", src)
+    b.node("gbx", gb.vec("cg_m"), "pylon", src)
     b.masses.append(fe.PointMass("gbx", gb.num("mass_kg", positive=True), tuple(gb.vec("cg_m")),
                                  _inertia(gb, "inertia_kgm2"), name="main gearbox"))
     rotor = cfg.sub("rotor")
     hub = rotor.vec("hub_m")
-    b.node("hub", hub, "gearbox", src)
+    b.node("hub", hub, "pylon", src)
     b.links.append(fe.RigidLink("gbx", "hub"))
     b.masses.append(fe.PointMass("hub", rotor.num("mass_kg", positive=True), tuple(hub),
                                  _inertia(rotor, "inertia_kgm2"), name="main rotor"))
@@ -449,7 +449,7 @@ def build_fe(config: Mapping, src: str = "<config>") -> tuple[DemoFE, dict]:
         p_gbx = s.vec("gbx_end_m")
         k = s.num("stiffness_n_per_m", positive=True)
         gname, aname = f"{sname}_gbx", f"{sname}_af"
-        b.node(gname, p_gbx, "gearbox", src)
+        b.node(gname, p_gbx, "pylon", src)
         b.node(aname, p_af, b.groups[af_node], src)
         b.links.append(fe.RigidLink("gbx", gname))
         b.links.append(fe.RigidLink(af_node, aname))
@@ -465,7 +465,7 @@ def build_fe(config: Mapping, src: str = "<config>") -> tuple[DemoFE, dict]:
     pl_node = str(pl.raw("af_node"))
     if pl_node not in b.nodes:
         raise pl.err("af_node", f"unknown node {pl_node!r}")
-    b.node("plate_gbx", b.nodes[pl_node], "gearbox", src)
+    b.node("plate_gbx", b.nodes[pl_node], "pylon", src)
     b.links.append(fe.RigidLink("gbx", "plate_gbx"))
     b.bushings.append(fe.Bushing("plate_gbx", pl_node, tuple(pl.vec("stiffness", 6)), name="anti-torque plate"))
 
@@ -474,6 +474,11 @@ def build_fe(config: Mapping, src: str = "<config>") -> tuple[DemoFE, dict]:
     if not isinstance(ml, list):
         raise cfg.err("masses", "must be a list")
     for i, item in enumerate(ml):
+        if not isinstance(item, dict):
+            raise cfg.err(f"masses[{i}]", f"must be a mapping, got {item!r}")
+        unknown = set(item) - {"name", "kg", "cg_m", "nodes", "inertia_kgm2"}
+        if unknown:
+            raise cfg.err(f"masses[{i}]", f"unknown key(s) {sorted(map(str, unknown))} (quote names with commas)")
         mc = _Cfg(item, src, f"masses[{i}]")
         at = mc.raw("nodes")
         at = [at] if isinstance(at, str) else list(at)
@@ -632,7 +637,7 @@ def _describe(dfe: DemoFE, phi: np.ndarray) -> str:
         d = dir_group[g]
         trans = d[:3]
         rot = d[3:]
-        if g == "gearbox" and rot.sum() > trans.sum():
+        if g == "pylon" and rot.sum() > trans.sum():
             motion = names[3 + int(np.argmax(rot))]
         else:
             motion = names[int(np.argmax(trans))]
