@@ -1,5 +1,6 @@
 """ament_python package hems_vibration (ROS 2 Jazzy)."""
 
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -15,6 +16,18 @@ NODES = {
     "layout_advisor_node": "hems_vibration.nodes.layout_advisor:main",
 }
 
+
+
+def tree(src: str, patterns: tuple[str, ...]) -> list[tuple[str, list[str]]]:
+    """data_files entries installing ``src`` under share/<pkg>/<src>, subfolders kept."""
+    entries: dict[str, list[str]] = {}
+    for pattern in patterns:
+        for f in sorted(glob(os.path.join(src, "**", pattern), recursive=True)):
+            if os.path.isfile(f):
+                entries.setdefault(os.path.join("share", PACKAGE, os.path.dirname(f)), []).append(f)
+    return sorted(entries.items())
+
+
 setup(
     name=PACKAGE,
     version="0.1.0",
@@ -23,9 +36,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(f for f in glob("config/**/*.yaml", recursive=True))),
-        (f"share/{PACKAGE}/bags", sorted(glob("bags/*"))),
-        (f"share/{PACKAGE}/msg_defs/msg", sorted(glob("msg_defs/msg/*.msg"))),
+        *tree("config", ("*.yaml", "*.yml", "*.csv")),
+        *tree("bags", ("*",)),
+        *tree("msg_defs", ("*.msg",)),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
