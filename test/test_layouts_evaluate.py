@@ -205,3 +205,88 @@ def test_limits_exclude_layouts_and_the_ranking_skips_them(toy):
                            float(vi[0]))
     assert rob.p_best.sum() == pytest.approx(1.0)
     assert np.all(rob.spread[:, 0] <= rob.spread[:, 2]) and np.all(rob.spread[:, 2] <= rob.spread[:, 4])
+
+
+# ----------------------------------------------------------------------------- the demo helicopter
+@pytest.fixture(scope="module")
+def demo():
+    from hems_vibration.layouts.study import load_study
+
+    return load_study(DEMO)
+
+
+def test_demo_fast_path_equals_closed_loop_every_layout_both_plants(demo):
+    exc = demo.conditions[0].with_sampled_phases(2, seed=11)
+    dofs = [demo.cabin.dof(p) for p in demo.cabin.labels]
+    tables = ev.subject_tables(demo.layouts, exc.freqs_hz, demo.builder)
+    assert [p.plant_id for p in demo.plants] == ["nominal", "modified"]
+    for plant in demo.plants:
+        aw = ev.evaluate_choice(ev.plant_compliance(plant, dofs, exc), tables, demo.layouts.choice)
+        for i, lay in enumerate(demo.layouts):
+            ref = ev.closed_loop_aw(plant, exc, demo.cabin, lay, demo.builder)
+            np.testing.assert_allclose(aw[:, i], ref, rtol=1e-9, atol=0, err_msg=f"{plant.plant_id} {lay.layout_id}")
+    # the patient's head-alone rating (Wj) is reported beside the paper's mean-cushion Wk rating
+    cols = [c for t in tables for c in t.columns]
+    assert [(c.output, c.weighting) for c in cols if c.subject_id == "patient"] == [
+        ("mean.z:acc", "Wk"), ("head.z:acc", "Wj")]
+
+
+def test_demo_modified_plant_is_absorbers_as_feedback_elements(demo):
+    nominal, modified = demo.plants
+    assert modified.vehicle is nominal.vehicle and not nominal.elements
+    assert [e.role for e in modified.elements] == ["absorber"] * 4
+    assert {d for e in modified.elements for d in e.dofs} == {
+        f"strut{i}_{end}.axial" for i in range(1, 5) for end in ("gbx", "af")}
+    from hems_vibration.layouts.study import run_study
+
+    res = run_study(demo, phase_samples=0, progress=False)
+    r_n = res.ranking("nominal", "cruise", "equal")
+    r_m = res.ranking("modified", "cruise", "equal")
+    # same layouts, same normalisation (the nominal baseline), different numbers
+    assert r_n.baseline_vi == r_m.baseline_vi and r_n.vi_norm[demo.baseline] == pytest.approx(1.0)
+    assert np.all(np.abs(r_m.vi / r_n.vi - 1) > 1e-3)
+    # and the absorbers alone, coupled by the dynamics core, reproduce them
+    from hems_vibration.coupling import couple
+
+    folded = ev.Plant("folded", couple(nominal.vehicle, modified.elements))
+    exc = demo.conditions[0]
+    dofs = [demo.cabin.dof(p) for p in demo.cabin.labels]
+    tables = ev.subject_tables(demo.layouts, exc.freqs_hz, demo.builder)
+    aw_f = ev.evaluate_choice(ev.plant_compliance(folded, dofs, exc), tables, demo.layouts.choice)
+    np.testing.assert_allclose(aw_f[0], res.aw[1, 0, 0], rtol=1e-9)
+
+
+def test_demo_harmonic_rating_equals_time_domain_rating_of_best_layout(demo):
+    """Closed loop with rating outputs, simulated by the streaming simulator from
+    the discrete steady state, rated by the streaming ISO rater."""
+    import scipy.linalg
+
+    from hems_vibration.layouts.study import run_study
+    from hems_vibration.rating_stream import StreamingRater
+    from hems_vibration.simulate import StreamingSimulator, discretize_zoh
+
+    res = run_study(demo, phase_samples=0, progress=False)
+    r = res.ranking("nominal", "cruise", "equal")
+    lay = demo.layouts.layout(r.best)
+    exc = demo.conditions[0]
+    elements = ev.layout_elements(demo.cabin, lay, demo.builder)
+    cl = ev.closed_loop_model(demo.plants[0], elements, with_rating=True)
+    names = [f"{c.subject_id}/{c.output}" for c in res.columns]
+    sys_ = cl.select(outputs=names, inputs=list(exc.inputs))
+    fs, f0 = 2000.0, float(exc.freqs_hz[0])
+    F = exc.amplitudes[0, 0]  # complex peak loads at Nb/rev
+    d = discretize_zoh(sys_, fs)
+    z = np.exp(2j * np.pi * f0 / fs)
+    # discrete steady state (balanced: the stretcher's stiff states scale the matrix badly)
+    Ab, (sc, _) = scipy.linalg.matrix_balance(d.Ad, permute=False, separate=True)
+    X = sc * np.linalg.solve(z * np.eye(Ab.shape[0]) - Ab, (d.Bd @ F) / sc)
+    sim = StreamingSimulator(sys_, fs, x0=X.real, max_block=256)
+    n = int(6 * fs)
+    t = np.arange(n) / fs
+    u = (F[None, :] * np.exp(2j * np.pi * f0 * t)[:, None]).real
+    rater = StreamingRater(names, fs, [c.weighting for c in res.columns], [c.k for c in res.columns],
+                           settle_s=2.0)
+    for a in range(0, n, 500):  # blocks, as a node would stream them
+        rater.update(sim.step(u[a : a + 500]))
+    aw_time = np.array([x.aw for x in rater.results()])
+    np.testing.assert_allclose(aw_time, res.aw[0, 0, 0, r.best], rtol=5e-3)

@@ -153,16 +153,20 @@ def _no_strut(w: Where, name: str, vehicle: VehicleSetup):
 
 
 @functools.lru_cache(maxsize=4096)
-def _cached_element(model: str, role: str, subject_id: str, dofs: tuple[str, ...],
+def _cached_element(model: str, role: str, dofs: tuple[str, ...],
                     positions: tuple[tuple[float, float, float], ...]) -> FeedbackElement:
     from hems_vibration.subjects.factory import element_from_file
 
-    return element_from_file(model, element_id=subject_id, role=role, dofs=dofs, positions=positions)
+    return element_from_file(model, element_id=role, role=role, dofs=dofs, positions=positions)
 
 
 def default_builder(cabin: Cabin, spec: SubjectSpec, points: tuple[str, ...]) -> FeedbackElement:
     """The subject's feedback element on ``points`` (from its parameter file),
-    spans from the point positions; cached per (file, subject, points)."""
+    spans from the point positions. Built once per (file, role, points) and
+    renamed per subject: the crew and the pilots share one model."""
+    import dataclasses
+
     dofs = tuple(cabin.dof(p) for p in points)
     positions = tuple(tuple(float(x) for x in cabin.point(p).position) for p in points)
-    return _cached_element(spec.model, spec.role, spec.subject_id, dofs, positions)
+    el = _cached_element(spec.model, spec.role, dofs, positions)
+    return el if el.element_id == spec.subject_id else dataclasses.replace(el, element_id=spec.subject_id)

@@ -292,8 +292,11 @@ def plant_compliance(plant: Plant, dofs: Sequence[str], excitation: Excitation) 
     for name in excitation.inputs:
         if not vehicle.has_input(name):
             raise InputError(f"vehicle model {vehicle.name!r} has no load input {name!r}")
-    outs = [f"{d}:disp" for d in E]
-    H = vehicle.select(outputs=outs, inputs=[f"{d}:force" for d in E] + list(excitation.inputs)).freqresp(f)
+    # full response of the (cached) vehicle model, then the rows/columns needed:
+    # a selected sub-model would redo the eigendecomposition
+    rows = vehicle.output_index([f"{d}:disp" for d in E])
+    cols = vehicle.input_index([f"{d}:force" for d in E] + list(excitation.inputs))
+    H = vehicle.freqresp(f)[:, rows[:, None], cols[None, :]]
     nE = len(E)
     H_EE, H_Eh = H[:, :, :nE], H[:, :, nE:]
     # u0 for every load case: [n_h x nE x n_case]
@@ -347,6 +350,7 @@ def subject_tables(
     f = np.asarray(freqs_hz, dtype=float)
     dof_pos = {cabin.dof(p): i for i, p in enumerate(cabin.labels)}
     out = []
+    memo: dict = {}
     for s, spec in enumerate(cabin.subjects):
         cands = layouts.candidates[s]
         d = spec.mount.n_points
@@ -358,6 +362,7 @@ def subject_tables(
         primary = 0
         for c in used:
             el = builder(cabin, spec, cands[int(c)])
+            key = (spec.model, spec.role, spec.rating, cands[int(c)])
             if el.n_dofs != d or el.dofs != tuple(cabin.dof(p) for p in cands[int(c)]):
                 raise InputError(
                     f"subject {spec.subject_id!r}: element DOFs {el.dofs} do not match its placement "
@@ -369,11 +374,12 @@ def subject_tables(
                 T = np.zeros((f.size, len(cands), len(cols), d), dtype=complex)
             elif [x.output for x in c_cols] != [x.output for x in cols]:
                 raise InputError(f"subject {spec.subject_id!r}: rating outputs change with placement")
-            Z[:, c] = element_impedance(el, f)
-            tr = element_transmissibility(el, f)  # [n_h x n_r_all x d]
-            rows = [el.rating.outputs.index(x.output) for x in cols]  # type: ignore[union-attr]
-            wk = np.stack([frequency_response(x.weighting, f) * x.k for x in cols], axis=1)  # [n_h x n_r]
-            T[:, c] = tr[:, rows, :] * wk[:, :, None]
+            if key not in memo:  # identical subjects (pilots, crew) on the same points: computed once
+                tr = element_transmissibility(el, f)  # [n_h x n_r_all x d]
+                rows = [el.rating.outputs.index(x.output) for x in cols]  # type: ignore[union-attr]
+                wk = np.stack([frequency_response(x.weighting, f) * x.k for x in cols], axis=1)  # [n_h x n_r]
+                memo[key] = (element_impedance(el, f), tr[:, rows, :] * wk[:, :, None])
+            Z[:, c], T[:, c] = memo[key]
         assert T is not None
         out.append(SubjectTable(spec.subject_id, spec.role, dof_index, Z, T, cols, primary))
     return tuple(out)

@@ -59,7 +59,7 @@ class SerialExecutor(cf.Executor):
 
 @contextlib.contextmanager
 def open_executor(kind: str = "process", workers: int | None = None,
-                  scheduler: str | None = None) -> Iterator[cf.Executor]:
+                  scheduler: str | None = None, connect_timeout_s: float = 10.0) -> Iterator[cf.Executor]:
     """Context manager yielding an executor of ``kind`` (see module doc)."""
     if scheduler is not None:
         kind = "dask"
@@ -91,8 +91,8 @@ def open_executor(kind: str = "process", workers: int | None = None,
             else:
                 address = scheduler
             try:
-                client = stack.enter_context(Client(address, timeout=10))
-            except OSError as exc:
+                client = stack.enter_context(Client(address, timeout=connect_timeout_s))
+            except (OSError, TimeoutError) as exc:
                 raise InputError(f"--scheduler {address!r}: cannot connect to a Dask scheduler ({exc})") from None
             yield client.get_executor()
 
