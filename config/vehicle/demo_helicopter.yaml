@@ -33,9 +33,11 @@ mass_budget:
     - {item: medical equipment, kg: 150.0}  # paper Table 4
   # Centre of gravity of the airframe model alone (no payload), m. It is a
   # stated design value that the mass distribution below reproduces (checked
-  # by test_vehicle_demo.py): a few cm ahead of the rotor shaft and ~1 m above
-  # the floor, as for a hover-trimmed medium helicopter whose heavy dynamic
-  # components (rotor, MGB, engines) sit on the roof and fuel under the floor.
+  # by test_vehicle_demo.py): 14 cm aft of the rotor shaft (with the pilots'
+  # ~150 kg ahead the loaded CG is ~8 cm aft, inside the usual +-0.2 m CG
+  # envelope of a medium helicopter) and ~0.9 m above the floor, as expected
+  # when the heavy dynamic components (rotor, MGB, engines) sit on the roof and
+  # the fuel under the floor.
   expected_airframe_cg_m: [-0.14, 0.00, 0.91]
   cg_tolerance_m: 0.02
 
@@ -57,7 +59,10 @@ materials:
     G_pa: 26.9e+9
 
 # Beam sections. Semi-monocoque structure is idealised as beams carrying the
-# skin, stringers and frames they stand for ("equivalent" sections); mass_per_m
+# skin, stringers and frames they stand for ("equivalent" sections). The
+# stiffnesses were scaled as groups (floor, roof, side frames) so the first
+# fuselage/tail-boom bending modes fall at 6-8 Hz and no mode lies within
+# +-7 % of Nb/rev (frequency placement); see docs/demo_helicopter.md. mass_per_m
 # is structure plus smeared fasteners, sealant, paint, wiring runs.
 # I_v: bending in the plane that contains the member's orientation vector
 # (vertical plane for floor/roof members), I_h: the other bending plane, J: torsion.
@@ -127,6 +132,10 @@ geometry:
       DR: {y_m: -0.50, section: deck_beam, stations: [S5, S7, S9, S10, S11]}
       R: {y_m: -0.90, section: roof_rail, stations: [S2, S3, S4, S5, S6, S7, S8, S9, S10, S11, S12]}
     transverse_sections: {default: roof_beam, S5: roof_main_frame, S9: roof_main_frame}
+  # Tail boom: 0.8 m elements from the boom root 0.7 m aft of the tail-cone
+  # root to x = -8.70 (overall length ~12.8 m nose to tail-rotor hub, as for a
+  # 13-14 m-rotor medium twin), rising 2.5 cm/m so the tail rotor clears the
+  # ground; fin swept back 0.7 m over 1.45 m height.
   nodes:
     B0: {xyz_m: [-3.10, 0.0, 0.85], group: tail}   # tail-boom root
     B1: {xyz_m: [-3.90, 0.0, 0.87], group: tail}
@@ -136,7 +145,7 @@ geometry:
     B5: {xyz_m: [-7.10, 0.0, 0.95], group: tail}
     B6: {xyz_m: [-7.90, 0.0, 0.97], group: tail}   # horizontal stabiliser
     B7: {xyz_m: [-8.70, 0.0, 0.99], group: tail}   # intermediate gearbox, fin root
-    FN1: {xyz_m: [-9.05, 0.0, 1.70], group: tail}
+    FN1: {xyz_m: [-9.05, 0.0, 1.70], group: tail}   # mid fin
     FN2: {xyz_m: [-9.40, 0.0, 2.45], group: tail}        # tail-rotor gearbox (TR hub ~2.5 m up)
   posts:                          # [station, side, section]: side-frame posts floor -> roof
     - [S2, L, frame_post]         # windshield/cockpit-door frame
@@ -201,7 +210,9 @@ gearbox:
     # Four inclined struts from the main-frame deck fittings to the upper MGB
     # housing (a common medium-helicopter arrangement). Effective axial
     # stiffness includes the strut (Ti tube ~50 mm, 0.78 m: EA/L ~ 6e7 N/m) in
-    # series with the housing lug and the roof-fitting compliance.
+    # series with the housing lug and the roof-fitting compliance. With the
+    # deck flexibility this puts the pylon roll/pitch/bounce modes at 20, 22
+    # and 31 Hz, clear of Nb/rev = 25 Hz.
     strut1: {af_node: R_S5_DL, gbx_end_m: [0.30, 0.28, 2.05], stiffness_n_per_m: 2.1e+7, mass_kg: 3.0}  # front left
     strut2: {af_node: R_S5_DR, gbx_end_m: [0.30, -0.28, 2.05], stiffness_n_per_m: 2.1e+7, mass_kg: 3.0} # front right
     strut3: {af_node: R_S9_DL, gbx_end_m: [-0.30, 0.28, 2.05], stiffness_n_per_m: 2.1e+7, mass_kg: 3.0} # rear left
@@ -218,25 +229,45 @@ masses:
   # Lumped items of the empty HEMS-equipped helicopter plus mission fuel.
   # kg: item mass; cg_m: its centre of gravity; nodes: the structural nodes that
   # carry it (mass shared equally, each share rigidly attached at cg_m).
+  # ~1300 kg mission fuel (AW139-class capacity ~1250-1600 kg) in sub-floor bladders
   - {name: fuel fwd tank, kg: 400.0, cg_m: [0.94, 0.0, -0.30], nodes: [F_S4_L, F_S4_C, F_S4_R, F_S5_L, F_S5_C, F_S5_R]}
+  # centre tank under the shaft: the CG moves little as fuel burns
   - {name: fuel centre tank, kg: 500.0, cg_m: [0.19, 0.0, -0.30], nodes: [F_S6_L, F_S6_C, F_S6_R, F_S7_L, F_S7_C, F_S7_R]}
+  # aft tank bay ahead of the main-gear sponsons
   - {name: fuel aft tank, kg: 400.0, cg_m: [-0.56, 0.0, -0.30], nodes: [F_S8_L, F_S8_C, F_S8_R, F_S9_L, F_S9_C, F_S9_R]}
+  # 1.1-1.3 MW turboshaft ~180 kg dry + accessories, mounts, exhaust
   - {name: engine left, kg: 210.0, cg_m: [-1.25, 0.45, 1.85], nodes: [R_S10_DL, R_S11_DL], inertia_kgm2: [8.0, 25.0, 25.0]}
+  # twin-engine (HEMS is operated under performance class 1)
   - {name: engine right, kg: 210.0, cg_m: [-1.25, -0.45, 1.85], nodes: [R_S10_DR, R_S11_DR], inertia_kgm2: [8.0, 25.0, 25.0]}
+  # radar, autopilot computers, radios of an IFR-certified twin
   - {name: nose avionics bay, kg: 200.0, cg_m: [3.00, 0.0, 0.45], nodes: [F_S0_C, F_S1_L, F_S1_C, F_S1_R]}
+  # glass cockpit displays, panel structure, pedals, collective/cyclic
   - {name: instrument panel and consoles, kg: 120.0, cg_m: [2.55, 0.0, 0.75], nodes: [F_S1_L, F_S1_R, R_S2_L, R_S2_R]}
+  # 2 cockpit doors, 2 sliding cabin doors, windshield, windows
   - {name: doors and transparencies, kg: 150.0, cg_m: [0.70, 0.0, 0.85], nodes: [R_S2_L, R_S2_R, R_S3_L, R_S3_R, R_S5_L, R_S5_R, R_S9_L, R_S9_R]}
+  # retractable main gear leg + wheel + actuator in the sponson
   - {name: main landing gear left, kg: 90.0, cg_m: [-1.30, 1.15, -0.15], nodes: [F_S10_L, F_S11_L]}
+  # mirror of the left leg
   - {name: main landing gear right, kg: 90.0, cg_m: [-1.30, -1.15, -0.15], nodes: [F_S10_R, F_S11_R]}
+  # steerable nose leg
   - {name: nose landing gear, kg: 55.0, cg_m: [2.60, 0.0, -0.35], nodes: [F_S1_C]}
+  # 4-blade tail rotor ~35 kg + TGB ~45 kg at the fin tip, offset to the left
   - {name: tail rotor and gearbox, kg: 80.0, cg_m: [-9.45, 0.30, 2.45], nodes: [FN2]}
+  # 42-degree gearbox at the fin root
   - {name: intermediate gearbox, kg: 25.0, cg_m: [-8.80, 0.0, 1.05], nodes: [B7]}
+  # ~2.5 m span stabiliser with end plates
   - {name: horizontal stabiliser, kg: 35.0, cg_m: [-7.90, 0.0, 0.97], nodes: [B6], inertia_kgm2: [12.0, 1.0, 12.0]}
+  # two hydraulic systems, air conditioning pack, roof wiring
   - {name: "roof systems (hydraulics, ECS)", kg: 250.0, cg_m: [1.30, 0.0, 1.60], nodes: [R_S3_L, R_S3_R, R_S4_L, R_S4_R]}
+  # medical floor rails, oxygen system, suction, medical power outlets
   - {name: HEMS fixed interior, kg: 160.0, cg_m: [0.00, 0.0, 0.40], nodes: [F_S4_C, F_S6_C, F_S8_C, F_S10_C]}
+  # trim panels, blankets, lighting
   - {name: furnishing and soundproofing, kg: 135.0, cg_m: [0.40, 0.0, 0.80], nodes: [R_S4_L, R_S4_R, R_S8_L, R_S8_R, F_S4_L, F_S4_R, F_S8_L, F_S8_R]}
+  # main and standby batteries, power distribution in the nose
   - {name: batteries and electrical, kg: 120.0, cg_m: [2.90, 0.0, 0.35], nodes: [F_S0_C, F_S1_C]}
+  # external hoist on the right side above the door
   - {name: rescue hoist, kg: 50.0, cg_m: [1.30, -1.05, 1.55], nodes: [R_S4_R]}
+  # engine and gearbox oil, hydraulic fluid, unusable fuel
   - {name: "oil, fluids, unusable fuel", kg: 37.5, cg_m: [-0.30, 0.0, 0.90], nodes: [R_S9_DL, R_S9_DR, R_S7_DL, R_S7_DR]}
 
 attachment_points:                # paper Fig. 9: pilots 1L/1R, cabin rows 2..5, L = +y (left)
