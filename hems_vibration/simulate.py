@@ -203,6 +203,7 @@ class StreamingSimulator:
             self._z = self._Vinv @ x.astype(complex)
         self._samples = 0
         self._pieces = 0
+        self._view_cache: dict[int, tuple] = {}
 
     @property
     def state(self) -> np.ndarray:
@@ -219,9 +220,10 @@ class StreamingSimulator:
     # ------------------------------------------------------------ stepping
     def step(self, u: np.ndarray) -> np.ndarray:
         """Advance by one block: ``u [samples x n_inputs]`` -> ``y [samples x n_outputs]``."""
-        u = np.asarray(u, dtype=float)
-        if u.ndim == 1 and self._m == 1:
-            u = u[:, None]
+        if not (type(u) is np.ndarray and u.dtype == np.float64 and u.ndim == 2):
+            u = np.asarray(u, dtype=float)
+            if u.ndim == 1 and self._m == 1:
+                u = u[:, None]
         if u.ndim != 2 or u.shape[1] != self._m:
             raise InputError(
                 f"simulator {self.model.name!r}: input block must be [samples x {self._m}], got {u.shape}"
@@ -238,6 +240,15 @@ class StreamingSimulator:
         self._samples += N
         return y
 
+    def _views(self, N: int) -> tuple:
+        """Slices of the work buffers and tables for a piece of N samples (cached)."""
+        v = self._view_cache.get(N)
+        if v is None:
+            S = self._S[: N + 1]
+            v = (S, S[1:], S[:N].view(float), self._ipow[:N], self._pow[: N + 1], self._Y[:N])
+            self._view_cache[N] = v
+        return v
+
     def _step_piece(self, u: np.ndarray) -> np.ndarray:
         N = u.shape[0]
         if self._n == 0:
@@ -253,18 +264,19 @@ class StreamingSimulator:
             return X @ self._CT + u @ self._DT
         ns, nf = self._ns, self._nf
         W = (u @ self._Bt2).view(complex)  # (N, nc): w[k] = Bt u[k]
-        Y = self._Y[:N]
-        np.matmul(u, self._DT, out=Y)
+        S, S1, Sf, ipow, pow_, Y = self._views(N)
         z = self._z
         if ns:
             # z[k] = ld^k (z0 + sum_{j<k} ld^-(j+1) w[j]): one prefix sum per block
-            S = self._S[: N + 1]
             S[0] = z[:ns]
-            np.multiply(W[:, :ns], self._ipow[:N], out=S[1:])
+            np.multiply(W[:, :ns] if nf else W, ipow, out=S1)
             np.cumsum(S, axis=0, out=S)
-            np.multiply(S, self._pow[: N + 1], out=S)
-            Y += S[:N].view(float) @ self._Cs
+            np.multiply(S, pow_, out=S)
+            np.matmul(Sf, self._Cs, out=Y)
+            Y += u @ self._DT
             z[:ns] = S[N]
+        else:
+            np.matmul(u, self._DT, out=Y)
         if nf:
             # fast modes forget within `taps` samples (|ld|^taps < 1e-17): truncated
             # exact recursion z[k] = ld^k z0 + sum_{l<min(k,taps)} ld^l w[k-1-l]
