@@ -1184,6 +1184,20 @@ def config_from_params_file(path: str | Path, nodes: Sequence[str] = ("vehicle",
 
 # =============================================================== offline twin
 
+def check_source(cfg: GraphConfig) -> None:
+    """Fail early, naming bag and topic, for a missing/unreadable bag or a topic of the wrong type."""
+    if cfg.source == "model":
+        return
+    from hems_vibration import bagio
+
+    have = bagio.topics(cfg.bag_path)
+    if cfg.topic not in have:
+        raise InputError(f"{cfg.bag_path}: no topic {cfg.topic!r} in the bag (topics: {', '.join(sorted(have)) or 'none'})")
+    if have[cfg.topic] != bagio.SIGNAL_BLOCK:
+        raise InputError(f"{cfg.bag_path}: topic {cfg.topic!r} has message type {have[cfg.topic]}, "
+                         f"expected {bagio.SIGNAL_BLOCK}")
+
+
 def hub_blocks(cfg: GraphConfig, models: Models, layout: LayoutSpec) -> tuple[Iterator[Block], Any]:
     """Source blocks for ``cfg`` and the converter state (StrutToHub or None).
 
@@ -1375,6 +1389,7 @@ def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None 
     if bag_path is not None:
         cfg = replace(cfg, bag_path=str(bag_path),
                       source=cfg.source if cfg.source != "model" else "strut_bag")
+    check_source(cfg)
     models = models if models is not None else load_models(cfg.models)
     pipe = Pipeline(cfg, models)
     blocks, _state = hub_blocks(cfg, models, pipe.layout)

@@ -29,9 +29,13 @@ __all__ = [
     "as_name_tuple",
 ]
 
-#: Eigenvector condition number above which the modal form is not trusted:
-#: its relative round-off is about cond(V) * eps, so 1e7 keeps ~1e-9 accuracy.
-MODAL_COND_LIMIT = 1.0e7
+#: Eigenvector condition number (after balancing) above which the modal form
+#: is not trusted and the Schur form is used. The modal form's relative
+#: round-off is at most about cond(V) * eps (usually far less): 1e10 bounds it
+#: near 1e-6 while keeping models that are stiff but diagonalisable (a vehicle
+#: with a patient's stretcher FE attached reaches ~1e7) on the fast path; a
+#: defective A (Jordan block) has cond(V) ~ 1e16 and always falls back.
+MODAL_COND_LIMIT = 1.0e10
 
 
 class UnstableModelError(InputError):

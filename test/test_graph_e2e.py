@@ -116,7 +116,7 @@ def test_graph_on_bag_equals_replay_twice(ros_procs, tmp_path: Path) -> None:
         assert len(rec["floor"]) == 6 and [f["seq"] for f in rec["floor"]] == list(range(6))
 
 
-def test_bad_bags_fail_clearly_without_valid_looking_output(tmp_path: Path) -> None:
+def test_bad_bags_fail_clearly_without_valid_looking_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = strut_bag(tmp_path, seconds=1.0)
     trunc = tmp_path / "trunc"
     shutil.copytree(bag, trunc)
@@ -130,13 +130,16 @@ def test_bad_bags_fail_clearly_without_valid_looking_output(tmp_path: Path) -> N
         w.write(c, 1, bagio.typestore().serialize_cdr(F64(data=1.0), "std_msgs/msg/Float64"))
     cases = {trunc: "truncated or corrupt|cannot read bag", wrong: "message type std_msgs/msg/Float64",
              tmp_path / "missing": "no such bag"}
+    from hems_vibration.cli import main
+
     for b, msg in cases.items():
         params = write_params(tmp_path, source="strut_bag", bag_path=str(b))
         out = tmp_path / f"{b.name}.json"
-        res = replay_cli(b, params, out)
-        assert res.returncode == 2 and msg.split("|")[0].split()[0] in res.stderr or \
-            any(m in res.stderr for m in msg.split("|")), res.stderr
+        assert main(["replay", str(b), "--config", str(params), "--json", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert any(m in err for m in msg.split("|")), err
         assert not out.exists() and not out.with_name(out.name + ".partial").exists()
+        # the graph (a real process): clear error, exit 2, no result and no log that looks complete
         rec = tmp_path / f"rec_{b.name}"
         res = subprocess.run([str(BIN / "hems-vibration"), "graph", "--config", str(params), "--bag", str(b),
                               "--record-dir", str(rec), "--json", str(out)],
@@ -144,7 +147,6 @@ def test_bad_bags_fail_clearly_without_valid_looking_output(tmp_path: Path) -> N
         assert res.returncode == 2, res.stdout + res.stderr
         assert any(m in res.stderr for m in msg.split("|")), res.stderr
         assert not out.exists()
-        # no log that looks like a complete bag (a failed run's log, if any, is marked incomplete)
         assert not [p for p in rec.glob("*") if (p / "metadata.yaml").exists() and not p.name.endswith(".incomplete")]
 
 

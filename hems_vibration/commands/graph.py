@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = pl.config_from_mapping({**{k: getattr(cfg, k) for k in pl.SCALAR_FIELDS}, "duration_s": args.duration})
     if args.json is not None and args.json.exists():
         args.json.unlink()
+    pl.check_source(cfg)
     models = pl.load_models(cfg.models)
     subject_ids: list[str] = []
     for lay in models.candidates or (cfg.initial_layout(models),):

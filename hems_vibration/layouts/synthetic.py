@@ -21,14 +21,17 @@ from hems_vibration.statespace import StateSpace
 __all__ = ["modal_floor", "grid_points", "generated_cabin"]
 
 
-def grid_points(n_rows: int, sides: Sequence[str], pitch_m: float = 0.75, width_m: float = 1.8,
+def grid_points(n_rows: int, sides: Sequence[str], pitch_m: float = 0.75, side_pitch_m: float = 1.8,
                 first_row: int = 1) -> list[dict]:
-    """Attachment points ``{row}{side}`` on a rectangular grid (x aft with row, y left to right)."""
+    """Attachment points ``{row}{side}`` on a rectangular grid: rows ``pitch_m``
+    apart (x decreasing aft), sides ``side_pitch_m`` apart (a stretcher spans
+    two neighbouring sides, so this is about its length)."""
     out = []
     ns = len(sides)
+    width_m = side_pitch_m * (ns - 1)
     for r in range(n_rows):
         for j, s in enumerate(sides):
-            y = width_m / 2 - (width_m * j / (ns - 1) if ns > 1 else 0.0)
+            y = width_m / 2 - side_pitch_m * j
             out.append({"label": f"{first_row + r}{s}", "position": [round(2.25 - pitch_m * r, 6), round(y, 6), 0.0],
                         "row": first_row + r, "side": s})
     return out
@@ -102,7 +105,8 @@ def modal_floor(
 
 def generated_cabin(path: str | Path, models: dict[str, str], n_rows: int = 10,
                     sides: Sequence[str] = ("A", "B", "C", "D"), crew_pairs: int = 0) -> Path:
-    """Write a large benchmark cabin (``n_rows`` x ``len(sides)`` points).
+    """Write a large benchmark cabin (``n_rows`` x ``len(sides)`` points, 1.8 m
+    between neighbouring sides so that a stretcher fits between them).
 
     Subjects: two pilots fixed at the front row, two patients on lateral
     stretchers (head end named), two pieces of equipment (longitudinal), four

@@ -50,6 +50,17 @@ def latched_qos() -> Any:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def flush_publishers(pubs: Sequence[Any], timeout_s: float = 5.0) -> None:
+    """Wait until every matched reader acknowledged what ``pubs`` (reliable) published."""
+    from rclpy.duration import Duration
+
+    for p in pubs:
+        try:
+            p.wait_for_all_acked(Duration(seconds=timeout_s))
+        except Exception:  # noqa: BLE001 - best effort on the way out
+            pass
+
+
 def ready_line(name: str) -> None:
     """The readiness handshake the tests and tools wait for."""
     print(f"hems_vibration {name} ready", flush=True)

@@ -133,6 +133,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self.get_logger().info(f"active layout {self.layout.layout_id}: measured VI {self.measured} vs "
                                f"predicted {self.predicted}")
         print("hems_vibration layout_advisor final " + json.dumps(self.final), flush=True)
+        common.flush_publishers([self.pub_rank])
         if self.p["exit_on_end"]:
             self.finished = True
 

@@ -162,6 +162,8 @@ class RaterNode(common.GraphNodeMixin, Node):
                       "ratings": [r.as_dict() for r in ratings]}
         print("hems_vibration rater final " + json.dumps(self.final), flush=True)
         if self.p["exit_on_end"]:
+            # reliable delivery of the last messages (the vehicle waits for the last ack) before exiting
+            common.flush_publishers([self.pub_ack, self.pub_vi, *self.pub_rating.values()])
             self.finished = True
 
     def _publish_diagnostics(self, stamp_ns: int | None = None) -> None:

@@ -29,6 +29,7 @@ class VehicleNode(common.GraphNodeMixin, Node):
     def __init__(self, name: str = "vehicle", **kw: Any) -> None:
         super().__init__(name, **kw)
         self.cfg, self.p = params.read_config(self, "vehicle")
+        pl.check_source(self.cfg)
         self.models = pl.load_models(self.cfg.models)
         self.layout = self.cfg.initial_layout(self.models)
         from hems_vibration_msgs.msg import CabinLayout, SignalBlock
@@ -128,6 +129,7 @@ class VehicleNode(common.GraphNodeMixin, Node):
         if self.ended:
             if self.acked >= self.published or not self.fast:
                 self.get_logger().info(f"end of stream after {self.published + 1} blocks")
+                common.flush_publishers([self.pub_floor, self.pub_hub])
                 self.finished = True
             return
         budget = 64
