@@ -181,7 +181,13 @@ class StreamingSimulator:
             mag = np.clip(np.abs(ld[ns:]), 1e-300, 1.0 - 1e-16)
             taps = int(np.clip(np.ceil(np.log(1e-17) / np.log(mag)).max(), 1, L))
             self._taps = taps
-            self._fpow = ld[ns:][None, :] ** np.arange(taps + 1)[:, None]  # (taps+1, nf)
+            fpow = ld[ns:][None, :] ** np.arange(taps + 1)[:, None]  # (taps+1, nf)
+            # powers below 1e-200 contribute nothing at double precision; as
+            # subnormals they would slow every pass that touches them ~10x
+            fpow[np.abs(fpow) < 1e-200] = 0.0
+            self._fpow = fpow
+            self._fpow_rev = np.ascontiguousarray(fpow[:taps][::-1].T)  # (nf, taps): lag taps-1 .. 0
+            self._Wpad = np.zeros((L + taps, nf), dtype=complex)
         else:
             self._taps = 0
 
@@ -202,7 +208,6 @@ class StreamingSimulator:
         else:
             self._z = self._Vinv @ x.astype(complex)
         self._samples = 0
-        self._pieces = 0
         self._view_cache: dict[int, tuple] = {}
 
     @property
@@ -246,6 +251,10 @@ class StreamingSimulator:
         if v is None:
             S = self._S[: N + 1]
             v = (S, S[1:], S[:N].view(float), self._ipow[:N], self._pow[: N + 1], self._Y[:N])
+            if self._nf:
+                Wpad = self._Wpad[: N + self._taps]
+                win = np.lib.stride_tricks.sliding_window_view(Wpad, self._taps, axis=0)  # (N+1, nf, taps)
+                v = v + (Wpad[self._taps :], win)
             self._view_cache[N] = v
         return v
 
@@ -264,7 +273,7 @@ class StreamingSimulator:
             return X @ self._CT + u @ self._DT
         ns, nf = self._ns, self._nf
         W = (u @ self._Bt2).view(complex)  # (N, nc): w[k] = Bt u[k]
-        S, S1, Sf, ipow, pow_, Y = self._views(N)
+        S, S1, Sf, ipow, pow_, Y = self._views(N)[:6]
         z = self._z
         if ns:
             # z[k] = ld^k (z0 + sum_{j<k} ld^-(j+1) w[j]): one prefix sum per block
@@ -279,22 +288,23 @@ class StreamingSimulator:
             np.matmul(u, self._DT, out=Y)
         if nf:
             # fast modes forget within `taps` samples (|ld|^taps < 1e-17): truncated
-            # exact recursion z[k] = ld^k z0 + sum_{l<min(k,taps)} ld^l w[k-1-l]
-            F = self._F[: N + 1]
+            # exact recursion z[k] = ld^k z0 + sum_{l<min(k,taps)} ld^l w[k-1-l],
+            # evaluated as one windowed product (rows of Wpad: w[-taps .. N-1],
+            # the past being summarised by z0)
+            Wnew, win = self._views(N)[6:]
+            Wnew[:] = W[:, ns:]
+            F = np.einsum("kij,ij->ki", win, self._fpow_rev)
             kk = min(self._taps, N) + 1
-            np.multiply(self._fpow[:kk], z[ns:], out=F[:kk])
-            F[kk:] = 0.0
-            Wf = W[:, ns:]
-            for lag in range(min(self._taps, N)):
-                F[lag + 1 :] += self._fpow[lag] * Wf[: N - lag]
+            F[:kk] += self._fpow[:kk] * z[ns:]
             Y += F[:N].view(float) @ self._Cf
             z[ns:] = F[N]
-        self._pieces += 1
-        if self._pieces % 16 == 0:
-            # flush values far below any physical scale before they become
-            # subnormal (a decaying free response would, and subnormals slow
-            # every later floating-point pass ~10x)
-            z[(np.abs(z.real) < 1e-200) & (np.abs(z.imag) < 1e-200)] = 0.0
+        # Flush states far below any physical scale: multiplied by ld^k (down to
+        # e^-300 within a piece) they would otherwise become subnormal, and
+        # subnormals slow every floating-point pass that touches them ~10x.
+        # (A state of 1e-150 of a unit-scaled response is below round-off.)
+        tiny = np.abs(z) < 1e-150
+        if tiny.any():
+            z[tiny] = 0.0
         return Y.copy()
 
 
