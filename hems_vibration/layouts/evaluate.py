@@ -386,20 +386,6 @@ def subject_tables(
 
 
 # ---------------------------------------------------------------------------- fast path
-def _block_impedance(tables: Sequence[SubjectTable], slots: Sequence[int], choice_row: np.ndarray,
-                     h: int) -> np.ndarray:
-    """Block-diagonal impedance of ``slots`` at one placement each: [n x n]."""
-    blocks = [tables[s].Z[h, int(choice_row[s])] for s in slots]
-    n = sum(b.shape[0] for b in blocks)
-    Z = np.zeros((n, n), dtype=complex)
-    o = 0
-    for b in blocks:
-        d = b.shape[0]
-        Z[o : o + d, o : o + d] = b
-        o += d
-    return Z
-
-
 #: layouts per batched solve: small enough that the batch stays in cache
 BLOCK_LAYOUTS = 2048
 
@@ -416,93 +402,166 @@ def evaluate_choice(
     (m/s^2), columns in subject order (each subject's ``columns``).
     """
     choice = np.asarray(choice, dtype=np.intp)
-    if choice.shape[0] <= block:
-        return _evaluate_block(comp, tables, choice)
+    if choice.ndim != 2 or choice.shape[1] != len(tables):
+        raise InputError(f"choice has shape {choice.shape}; expected [layouts x {len(tables)} subjects]")
+    # the split into outer/inner subjects is chosen once, on the first block
+    outer = _split_outer(tables, choice[:block], len(comp.dofs)) if choice.shape[0] > 1 else []
     return np.concatenate(
-        [_evaluate_block(comp, tables, choice[i : i + block]) for i in range(0, choice.shape[0], block)],
+        [_evaluate_block(comp, tables, choice[i : i + block], outer) for i in range(0, max(choice.shape[0], 1), block)],
         axis=1,
     )
 
 
+def _compress(key: np.ndarray, col: np.ndarray) -> np.ndarray:
+    """Group index of (key, col) pairs, 0..G-1 (keys stay small: no overflow)."""
+    _, inv = np.unique(key * (int(col.max()) + 1) + col, return_inverse=True)
+    return inv.reshape(-1)
+
+
+def _split_outer(tables: Sequence[SubjectTable], choice: np.ndarray, na: int) -> list[int]:
+    """Subjects to condense per group of identical outer placements (see
+    :func:`_evaluate_block`), by greedy forward selection on a cost model in
+    microseconds fitted to numpy on one core: a group condensation costs
+    ``~5e-4 na^2 nP``, a layout's batched LU ``~0.2 + 0.014 nR^2`` plus the
+    outer back-substitution. Only speed depends on the choice, never numbers
+    beyond round-off.
+    """
+    L = choice.shape[0]
+    n_all = sum(t.n_dofs for t in tables)
+
+    def cost(G: int, nP: int) -> float:
+        nR = n_all - nP
+        return (G * 5e-4 * na * na * nP if nP else 0.0) + L * ((0.2 if nR else 0.0) + 0.014 * nR * nR + 0.001 * nP * nR)
+
+    chosen: list[int] = []
+    key = np.zeros(L, dtype=np.int64)
+    nP = 0
+    best, best_cost = [], cost(1, 0)
+    left = list(range(len(tables)))
+    while left:
+        trials = []
+        for s in left:
+            k = _compress(key, choice[:, s])
+            trials.append((cost(int(k.max()) + 1, nP + tables[s].n_dofs), s, k))
+        c, s, key = min(trials, key=lambda x: (x[0], x[1]))
+        chosen.append(s)
+        left.remove(s)
+        nP += tables[s].n_dofs
+        if c < best_cost:
+            best, best_cost = list(chosen), c
+    return sorted(best)
+
+
+def _block_diag(blocks: Sequence[np.ndarray], n: int) -> np.ndarray:
+    """Stack of block-diagonal matrices from [G x d_i x d_i] blocks: [G x n x n]."""
+    G = blocks[0].shape[0] if blocks else 0
+    out = np.zeros((G, n, n), dtype=complex)
+    o = 0
+    for b in blocks:
+        d = b.shape[1]
+        out[:, o : o + d, o : o + d] = b
+        o += d
+    return out
+
+
 def _evaluate_block(
-    comp: PlantCompliance, tables: Sequence[SubjectTable], choice: np.ndarray
+    comp: PlantCompliance, tables: Sequence[SubjectTable], choice: np.ndarray, outer: Sequence[int]
 ) -> np.ndarray:
     """a_w of every rating column for a batch of layouts.
 
     ``choice`` [L x n_subjects] candidate indices; returns [n_case x L x n_cols]
     (m/s^2), columns in subject order (each subject's ``columns``).
 
-    Subjects placed identically in the whole batch (the fixed pilots) are
-    condensed into the plant first, exactly: with them attached the compliance
-    is ``K' = K - K_:F Z_F (I + K_FF Z_F)^-1 K_F:`` (same for ``u0``), and
-    their own floor motion follows as ``u_F = u0'_F - K'_FR Z_R u_R``. The
-    per-layout system then only holds the DOFs that vary.
+    Two-level elimination, exact: the subjects are split into *outer* ones
+    (few distinct placements in the batch: the fixed pilots, the stretchers
+    and equipment of a sorted layout list) and *inner* ones. For each distinct
+    placement g of the outer subjects the plant is condensed once with them
+    attached: ``K_g = K - K_:P Z_P (I + K_PP Z_P)^-1 K_P:`` (same for ``u0``).
+    Each layout then solves only its inner DOFs, ``(I + K_g,RR Z_R) u_R =
+    u0_g,R``, and the outer subjects' floor motion follows as ``u_P = u0_g,P -
+    K_g,PR Z_R u_R``.
     """
-    choice = np.asarray(choice, dtype=np.intp)
     L, n_sub = choice.shape
-    if n_sub != len(tables):
-        raise InputError(f"choice has {n_sub} columns for {len(tables)} subjects")
     n_case = comp.n_cases
     ncols = sum(len(t.columns) for t in tables)
     col0 = np.cumsum([0] + [len(t.columns) for t in tables])
     if L == 0:
         return np.zeros((n_case, 0, ncols))
-    fixed = [s for s in range(n_sub) if np.all(choice[:, s] == choice[0, s])] if L > 1 else []
-    free = [s for s in range(n_sub) if s not in fixed]
-    # varying subjects: single-DOF ones first so their impedance scaling is one slice
-    free = [s for s in free if tables[s].n_dofs == 1] + [s for s in free if tables[s].n_dofs > 1]
-    n_single = sum(1 for s in free if tables[s].n_dofs == 1)
-    offs = dict(zip(free, np.cumsum([0] + [tables[s].n_dofs for s in free])[:-1].tolist()))
-    n = sum(tables[s].n_dofs for s in free)
-    fidx = (np.concatenate([tables[s].dof_index[choice[0, s]] for s in fixed])
-            if fixed else np.zeros(0, dtype=np.intp))
-    foffs = dict(zip(fixed, np.cumsum([0] + [tables[s].n_dofs for s in fixed])[:-1].tolist()))
-    idx = (np.concatenate([tables[s].dof_index[choice[:, s]] for s in free], axis=1)
-           if free else np.zeros((L, 0), dtype=np.intp))  # [L x n]
     na = len(comp.dofs)
-    flat = idx[:, :, None] * na + idx[:, None, :]
-    diag = np.arange(n)
+    outer = list(outer) if L > 1 else []
+    inner = [s for s in range(n_sub) if s not in outer]
+    # inner subjects: single-DOF ones first so their impedance scaling is one slice
+    inner = [s for s in inner if tables[s].n_dofs == 1] + [s for s in inner if tables[s].n_dofs > 1]
+    n_single = sum(1 for s in inner if tables[s].n_dofs == 1)
+    offR = dict(zip(inner, np.cumsum([0] + [tables[s].n_dofs for s in inner])[:-1].tolist()))
+    offP = dict(zip(outer, np.cumsum([0] + [tables[s].n_dofs for s in outer])[:-1].tolist()))
+    nR = sum(tables[s].n_dofs for s in inner)
+    nP = sum(tables[s].n_dofs for s in outer)
+    if outer:
+        gi = np.zeros(L, dtype=np.int64)
+        for s in outer:
+            gi = _compress(gi, choice[:, s])
+        first = np.zeros(int(gi.max()) + 1, dtype=np.intp)
+        first[gi[::-1]] = np.arange(L - 1, -1, -1)  # first layout of each group
+        gchoice = choice[first][:, outer]
+        idxP = np.concatenate([tables[s].dof_index[gchoice[:, j]] for j, s in enumerate(outer)], axis=1)
+    else:
+        gchoice, gi = np.zeros((1, 0), dtype=np.intp), np.zeros(L, dtype=np.intp)
+        idxP = np.zeros((1, 0), dtype=np.intp)
+    G = gchoice.shape[0]
+    idxR = (np.concatenate([tables[s].dof_index[choice[:, s]] for s in inner], axis=1)
+            if inner else np.zeros((L, 0), dtype=np.intp))  # [L x nR]
+    gbase = gi * (na * na)
+    flatRR = gbase[:, None, None] + idxR[:, :, None] * na + idxR[:, None, :]
+    rowsR = gi[:, None] * na + idxR  # rows of u0_g stacked [G*na x n_case]
+    if nP:
+        idxP_l = idxP[gi]  # [L x nP]
+        flatPR = gbase[:, None, None] + idxP_l[:, :, None] * na + idxR[:, None, :]
+        rowsP = gi[:, None] * na + idxP_l
+    diag = np.arange(nR)
     power = np.zeros((L, ncols, n_case))
     for h in range(comp.freqs_hz.size):
         K, u0 = comp.K[h], comp.u0[h]
-        if fixed:
-            ZF = _block_impedance(tables, fixed, choice[0], h)
-            X = np.linalg.solve(np.eye(fidx.size) + K[np.ix_(fidx, fidx)] @ ZF,
-                                np.concatenate([K[fidx, :], u0[fidx, :]], axis=1))
-            KZ = K[:, fidx] @ ZF
-            K = K - KZ @ X[:, :na]
-            u0 = u0 - KZ @ X[:, na:]
-        if n:
-            M = np.take(K.ravel(), flat)  # K_RR [L x n x n]
+        if nP:
+            ZP = _block_diag([tables[s].Z[h, gchoice[:, j]] for j, s in enumerate(outer)], nP)  # [G x nP x nP]
+            A = np.take(K.ravel(), idxP[:, :, None] * na + idxP[:, None, :]) @ ZP
+            A[:, np.arange(nP), np.arange(nP)] += 1.0
+            X = np.linalg.solve(A, np.concatenate([K[idxP], u0[idxP]], axis=2))  # [G x nP x (na + nc)]
+            KZ = K[:, idxP].transpose(1, 0, 2) @ ZP  # [G x na x nP]
+            Kg = K[None] - KZ @ X[:, :, :na]
+            u0g = u0[None] - KZ @ X[:, :, na:]
+        else:
+            Kg, u0g = K[None], u0[None]
+        u0s = u0g.reshape(G * na, n_case)
+        if nR:
+            M = np.take(Kg.ravel(), flatRR)  # K_g,RR [L x nR x nR]
             if n_single:
-                z = np.stack([tables[s].Z[h, choice[:, s], 0, 0] for s in free[:n_single]], axis=1)
+                z = np.stack([tables[s].Z[h, choice[:, s], 0, 0] for s in inner[:n_single]], axis=1)
                 M[:, :, :n_single] *= z[:, None, :]
-            for s in free[n_single:]:
-                o, d = offs[s], tables[s].n_dofs
+            for s in inner[n_single:]:
+                o, d = offR[s], tables[s].n_dofs
                 M[:, :, o : o + d] = M[:, :, o : o + d] @ tables[s].Z[h, choice[:, s]]
             M[:, diag, diag] += 1.0
-            u = np.linalg.solve(M, u0[idx])  # [L x n x n_case]
+            uR = np.linalg.solve(M, u0s[rowsR])  # [L x nR x n_case]
         else:
-            u = np.zeros((L, 0, n_case), dtype=complex)
-        w2 = comp.omega[h] ** 2
-        if fixed:
-            # force the floor applies to the varying subjects: Z_R u_R
-            f = u.copy()
-            if n_single:
-                f[:, :n_single, :] *= z[:, :, None]
-            for s in free[n_single:]:
-                o, d = offs[s], tables[s].n_dofs
-                f[:, o : o + d, :] = tables[s].Z[h, choice[:, s]] @ u[:, o : o + d, :]
-            KFR = K[fidx][:, idx].transpose(1, 0, 2)  # [L x nF x n]
-            uF = u0[fidx][None, :, :] - KFR @ f  # [L x nF x n_case]
+            uR = np.zeros((L, 0, n_case), dtype=complex)
+        if nP:
+            uP = u0s[rowsP]  # [L x nP x n_case]
+            if nR:
+                f = uR.copy()  # force on the inner subjects, Z_R u_R
+                if n_single:
+                    f[:, :n_single, :] *= z[:, :, None]
+                for s in inner[n_single:]:
+                    o, d = offR[s], tables[s].n_dofs
+                    f[:, o : o + d, :] = tables[s].Z[h, choice[:, s]] @ uR[:, o : o + d, :]
+                uP = uP - np.take(Kg.ravel(), flatPR) @ f
+        w4 = 0.5 * comp.omega[h] ** 4
         for s, t in enumerate(tables):
             d, nr = t.n_dofs, len(t.columns)
-            if s in offs:
-                us = u[:, offs[s] : offs[s] + d, :]
-            else:
-                us = uF[:, foffs[s] : foffs[s] + d, :]
-            r = t.T[h, choice[:, s]] @ us  # [L x n_r x n_case], displacement-based
-            power[:, col0[s] : col0[s] + nr, :] += (0.5 * w2 * w2) * (r.real**2 + r.imag**2)
+            us = uR[:, offR[s] : offR[s] + d, :] if s in offR else uP[:, offP[s] : offP[s] + d, :]
+            Ts = t.T[h, choice[:, s]]  # [L x n_r x d], on displacement (acceleration = -w^2 u)
+            r = Ts * us if d == 1 else Ts @ us  # [L x n_r x n_case]
+            power[:, col0[s] : col0[s] + nr, :] += w4 * (r.real**2 + r.imag**2)
     return np.sqrt(power).transpose(2, 0, 1)
 
 
