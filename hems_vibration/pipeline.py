@@ -24,9 +24,9 @@ Channel names follow the naming contract: floor accelerations ``3L.z:acc``,
 hub forces ``hub.fx``, strut elongations ``strut1:elongation``, rating points
 ``seat.z:acc``. Time is data time: sample ``n`` is at ``n / sample_rate_hz``.
 
-Adapter: while ``hems_vibration.coupling.couple`` is not available, a small
-stand-in closed loop (marked ``ADAPTER``) is used; discretisation is a
-first-order hold (see :func:`discretise`).
+Discretisation is a first-order hold (see :func:`discretise`). Rotor phase:
+hub-load blocks carry a ``rotor.phase`` channel (Nb/rev phase, rad) next to
+the forces, so phasor estimates downstream follow rotor-speed changes.
 """
 
 from __future__ import annotations
@@ -52,6 +52,8 @@ from hems_vibration.subjects.base import FeedbackElement
 
 G0 = 9.80665
 HUB_FORCES = ("hub.fx", "hub.fy", "hub.fz")
+PHASE = "rotor.phase"   # Nb/rev phase, rad
+SPEED = "rotor.speed"   # rotor speed, rad/s (recorded with strut data)
 EU_ACTION = 0.5
 EU_LIMIT = 1.15
 SOURCES = ("model", "strut_bag", "floor_bag")
@@ -166,6 +168,17 @@ class Models:
     plant_id: str = "nominal"
     candidates: tuple[LayoutSpec, ...] = ()
     _elements: dict = field(default_factory=dict, repr=False)
+    _coupled: dict = field(default_factory=dict, repr=False)
+
+    def coupled(self, layout: LayoutSpec) -> StateSpace:
+        """The closed loop of the vehicle with ``layout``'s subjects and the plant elements (cached)."""
+        key = tuple((p.subject_id, p.role, p.points) for p in layout.placements)
+        T = self._coupled.get(key)
+        if T is None:
+            T = couple_elements(self.vehicle, layout_elements(self, layout))
+            T.modal_form  # decompose once: every sub-model selected from T shares it
+            self._coupled[key] = T
+        return T
 
     def element(self, p: Placement) -> FeedbackElement:
         """The (cached) feedback element of a placement."""
@@ -175,6 +188,8 @@ class Models:
             e = self.make_element(p)
             if e.element_id != p.subject_id:
                 raise InputError(f"element factory returned id {e.element_id!r} for subject {p.subject_id!r}")
+            if e.rating is not None:
+                e.rating.modal_form  # shared by every selection of the rating model
             self._elements[key] = e
         return e
 
@@ -239,58 +254,40 @@ def _load_models(spec: str, **kwargs: Any) -> Models:
 def demo_models(modified: bool = False, vehicle: bool = True, cabin_path: str | Path | None = None) -> Models:
     """The demo helicopter, the demo cabin's subjects and its candidate layouts.
 
-    Vehicle: :func:`hems_vibration.vehicle.demo_helicopter.demo_helicopter`; cabin and
-    layouts: ``config/cabin/demo_cabin.yaml`` through the layout enumerator; subject
-    elements: the subject library's builder for the cabin (``modified``: plus one
-    strut absorber per strut from the vehicle package).
+    Vehicle: :func:`hems_vibration.vehicle.demo_helicopter.load_demo_helicopter`; cabin:
+    ``config/cabin/demo_cabin.yaml``, candidates from the layout enumerator (the
+    paper's eight), elements from :func:`hems_vibration.layouts.elements.default_builder`;
+    ``modified``: plus one tuned absorber per strut (:mod:`hems_vibration.vehicle.modified`).
     """
     from hems_vibration.layouts.cabin import load_cabin
+    from hems_vibration.layouts.elements import default_builder
     from hems_vibration.layouts.enumerate import enumerate_layouts
 
-    path = Path(cabin_path) if cabin_path else _share_path("config/cabin/demo_cabin.yaml")
-    cabin = load_cabin(path)
-    layouts = enumerate_layouts(cabin)
-    roles = {s.subject_id: s.role for s in cabin.subjects} if hasattr(cabin.subjects[0], "subject_id") \
-        else {s.id: s.role for s in cabin.subjects}
-    cands = tuple(LayoutSpec.from_lists(lay.layout_id, list(lay.subject_ids), [roles[s] for s in lay.subject_ids],
-                                        [lay.location(s) for s in lay.subject_ids]) for lay in layouts)
-    builder = _demo_builder()
-    specs = {(s.subject_id if hasattr(s, "subject_id") else s.id): s for s in cabin.subjects}
+    cabin = load_cabin(Path(cabin_path) if cabin_path else _share_path("config/cabin/demo_cabin.yaml"))
+    specs = {s.subject_id: s for s in cabin.subjects}
+    cands = tuple(LayoutSpec.from_lists(lay.layout_id, list(lay.subject_ids),
+                                        [specs[s].role for s in lay.subject_ids],
+                                        [lay.location(s) for s in lay.subject_ids])
+                  for lay in enumerate_layouts(cabin))
 
     def make(p: Placement) -> FeedbackElement:
-        return builder(cabin, specs[p.subject_id], p.points)
+        if p.subject_id not in specs:
+            raise InputError(f"subject {p.subject_id!r} is not in the demo cabin ({', '.join(specs)})")
+        return default_builder(cabin, specs[p.subject_id], p.points)
 
     veh = None
     plant: tuple[FeedbackElement, ...] = ()
     if vehicle:
-        from hems_vibration.vehicle.demo_helicopter import demo_helicopter
+        from hems_vibration.vehicle.demo_helicopter import load_demo_helicopter
 
-        veh = demo_helicopter()
+        heli = load_demo_helicopter()
+        veh = heli.rom
         if modified:
-            plant = _demo_absorbers(veh)
+            from hems_vibration.vehicle.modified import strut_absorbers
+
+            plant = strut_absorbers(heli)
     return Models(vehicle=veh, make_element=make, plant_elements=plant,  # type: ignore[arg-type]
                   plant_id="modified" if modified else "nominal", candidates=cands)
-
-
-def _demo_builder() -> Callable[..., FeedbackElement]:
-    """The subject library's cabin element builder (named where it lands)."""
-    for mod, name in (("hems_vibration.subjects", "element_for_cabin"), ("hems_vibration.layouts.builder", "build_element"),
-                      ("hems_vibration.layouts.evaluate", "default_builder")):
-        try:
-            return getattr(importlib.import_module(mod), name)
-        except (ImportError, AttributeError):
-            continue
-    raise InputError("models 'demo': the subject library's element builder is not available in this build; "
-                     "use models='file.py:function'")
-
-
-def _demo_absorbers(vehicle: StateSpace) -> tuple[FeedbackElement, ...]:
-    try:
-        from hems_vibration.vehicle import absorbers  # type: ignore[attr-defined]
-
-        return tuple(absorbers.strut_absorbers(vehicle))
-    except (ImportError, AttributeError):
-        raise InputError("models 'demo_modified': the strut absorbers are not available in this build") from None
 
 
 def _share_path(rel: str) -> Path:
@@ -303,71 +300,14 @@ def _share_path(rel: str) -> Path:
 # =============================================================== coupling and simulation
 
 def couple_elements(G: StateSpace, elements: Sequence[FeedbackElement]) -> StateSpace:
-    """Closed loop of ``G`` with ``elements``; states stacked ``[vehicle, element 1, ...]``.
+    """Closed loop of ``G`` with ``elements`` (:func:`hems_vibration.coupling.couple`).
 
-    Uses ``hems_vibration.coupling.couple`` when present (its state order must be
-    the same stacking), else the ADAPTER below.
+    States are stacked ``[vehicle, element 1, element 2, ...]``, which is what lets
+    :class:`VehicleStream` carry states across a layout change.
     """
-    try:
-        from hems_vibration.coupling import couple  # type: ignore[attr-defined]
-    except ImportError:
-        return _couple_adapter(G, elements)
-    T = couple(G, list(elements))
-    if T.n_states != G.n_states + sum(e.ks.n_states for e in elements):
-        raise InputError("coupling.couple: unexpected state count (state stacking assumed)")
-    return T
+    from hems_vibration.coupling import couple
 
-
-def _couple_adapter(G: StateSpace, elements: Sequence[FeedbackElement]) -> StateSpace:
-    """ADAPTER: feedback interconnection ``f = f_v - f_s``, ``f_s = Ks [disp; vel]``."""
-    if not elements:
-        return G
-    n_v = G.n_states
-    ks_in: list[str] = []
-    for e in elements:
-        ks_in.extend(e.ks.inputs)
-    force_in: list[str] = []
-    for e in elements:
-        for d in e.dofs:
-            for q in (f"{d}:disp", f"{d}:vel"):
-                if q not in G.outputs:
-                    raise InputError(f"element {e.element_id!r}: vehicle {G.name!r} has no output {q!r}")
-            if f"{d}:force" not in G.inputs:
-                raise InputError(f"element {e.element_id!r}: vehicle {G.name!r} has no input {d}:force")
-            if f"{d}:force" not in force_in:
-                force_in.append(f"{d}:force")
-    iy = G.output_index(ks_in)
-    isf = G.input_index(force_in)
-    ext_in = [n for n in G.inputs if n not in set(force_in)]
-    iv = G.input_index(ext_in)
-    Ae = scipy.linalg.block_diag(*[e.ks.A for e in elements])
-    Be = scipy.linalg.block_diag(*[e.ks.B for e in elements])
-    Ce = scipy.linalg.block_diag(*[e.ks.C for e in elements])
-    De = scipy.linalg.block_diag(*[e.ks.D for e in elements])
-    S = np.zeros((len(force_in), Ce.shape[0]))  # element force outputs -> vehicle force inputs
-    row = 0
-    for e in elements:
-        for d in e.dofs:
-            S[force_in.index(f"{d}:force"), row] = 1.0
-            row += 1
-    Cy, Dyv, Dys = G.C[iy], G.D[np.ix_(iy, iv)], G.D[np.ix_(iy, isf)]
-    M = np.linalg.inv(np.eye(len(iy)) + Dys @ S @ De)
-    # vehicle force inputs u_s = Kx x + Kz z + Kf f_v
-    SDe = S @ De
-    Kx = -SDe @ M @ Cy
-    Kz = -S @ Ce + SDe @ M @ Dys @ S @ Ce
-    Kf = -SDe @ M @ Dyv
-    Bv, Bs = G.B[:, iv], G.B[:, isf]
-    A = np.block([[G.A + Bs @ Kx, Bs @ Kz],
-                  [Be @ M @ Cy, Ae - Be @ M @ Dys @ S @ Ce]])
-    B = np.vstack([Bv + Bs @ Kf, Be @ M @ Dyv])
-    Cv, Dvv, Dvs = G.C, G.D[:, iv], G.D[:, isf]
-    C = np.hstack([Cv + Dvs @ Kx, Dvs @ Kz])
-    D = Dvv + Dvs @ Kf
-    assert A.shape[0] == n_v + Ae.shape[0]
-    return StateSpace(A, B, C, D, inputs=tuple(ext_in), outputs=G.outputs,
-                      input_units=tuple(G.input_units[i] for i in iv), output_units=G.output_units,
-                      name=f"{G.name}+{'+'.join(e.element_id for e in elements)}")
+    return couple(G, list(elements)) if elements else G
 
 
 @dataclass(frozen=True, eq=False)
@@ -440,8 +380,8 @@ def table5_loads(tow_kg: float = 6500.0, frequency_hz: float = 25.0, **kw: Any) 
 
 
 def model_source(loads: HarmonicLoads, sample_rate_hz: float, duration_s: float,
-                 block_s: float) -> Iterator[Block]:
-    """Hub-force blocks ``hub.fx/fy/fz`` of the harmonic loads; last block ends the stream."""
+                 block_s: float, stream_start_ns: int = 0) -> Iterator[Block]:
+    """Hub-force blocks ``hub.fx/fy/fz`` (+ ``rotor.phase``) of the harmonic loads; last block ends the stream."""
     n_total = int(round(duration_s * sample_rate_hz))
     nb = max(1, int(round(block_s * sample_rate_hz)))
     rng = np.random.default_rng(loads.seed)
@@ -458,70 +398,147 @@ def model_source(loads: HarmonicLoads, sample_rate_hz: float, duration_s: float,
         F = A[None, :] * np.cos(phi[:, None] + ph[None, :])
         if loads.noise_fraction:
             F = F + rng.standard_normal(F.shape) * loads.noise_fraction * A[2]
-        yield Block(F, HUB_FORCES, ("N",) * 3, sample_rate_hz, first_sample_index=s, sequence=seq,
-                    end_of_stream=s + nb >= n_total)
+        yield Block(np.column_stack([F, phi]), HUB_FORCES + (PHASE,), ("N",) * 3 + ("rad",), sample_rate_hz,
+                    first_sample_index=s, sequence=seq, end_of_stream=s + nb >= n_total,
+                    stream_start_ns=stream_start_ns)
         seq += 1
 
 
 def harmonic_fit(t: np.ndarray, x: np.ndarray, frequency_hz: float) -> np.ndarray:
-    """Least-squares phasors at one frequency: ``x ~ c + Re(P e^{j w t})``.
+    """Least-squares phasors at one fixed frequency: ``x ~ c + Re(P e^{j w t})``, P [channels]."""
+    from hems_vibration.vehicle.sources import harmonic_phasors
 
-    t: [samples] s; x: [samples x channels]; returns complex P [channels].
+    return harmonic_phasors(x, 2 * np.pi * frequency_hz * np.asarray(t, dtype=float))[0]
+
+
+class RotorPhase:
+    """Nb/rev phase (rad) of each sample of a stream.
+
+    From a ``rotor.phase`` channel as it is; from a ``rotor.speed`` channel (rad/s)
+    by trapezoidal integration carried across blocks (``blades`` turns the nominal
+    Nb/rev frequency into the nominal rotor speed); else the nominal
+    ``2 pi nb_rev_hz t``. A gap restarts the integration as if the speed had been
+    constant over it.
     """
-    w = 2 * np.pi * frequency_hz
-    X = np.column_stack([np.ones_like(t), np.cos(w * t), np.sin(w * t)])
-    coef, *_ = np.linalg.lstsq(X, x, rcond=None)
-    return coef[1] - 1j * coef[2]
+
+    def __init__(self, nb_rev_hz: float, blades: int = 5) -> None:
+        self.nb_rev_hz = float(nb_rev_hz)
+        self.omega0 = 2 * np.pi * nb_rev_hz / blades
+        self._next: int | None = None
+        self._last: tuple[float, float] | None = None  # (speed ratio, phase) of the last sample
+
+    def __call__(self, block: Block) -> np.ndarray:
+        n = block.first_sample_index + np.arange(block.samples)
+        fs = block.sample_rate_hz
+        if PHASE in block.channels:
+            return np.array(block.channel(PHASE))
+        if SPEED not in block.channels:
+            return 2 * np.pi * self.nb_rev_hz * n / fs
+        r = np.asarray(block.channel(SPEED)) / self.omega0
+        if np.any(~np.isfinite(r)) or np.any(r <= 0):
+            raise InputError(f"{SPEED}: rotor speed must be finite and > 0 (block {block.sequence})")
+        w = 2 * np.pi * self.nb_rev_hz / fs
+        if self._last is None or self._next != block.first_sample_index:
+            r_prev, ph_prev = r[0], w * r[0] * (n[0] - 1)
+        else:
+            r_prev, ph_prev = self._last
+        rr = np.concatenate([[r_prev], r])
+        ph = ph_prev + np.cumsum(0.5 * (rr[1:] + rr[:-1]) * w)
+        self._last = (float(r[-1]), float(ph[-1]))
+        self._next = block.next_sample_index
+        return ph
+
+
+class _Window:
+    """The last ``window_s`` of samples and phases (restarted by a gap)."""
+
+    def __init__(self, window_s: float) -> None:
+        self.window_s = window_s
+        self.x: np.ndarray | None = None
+        self.ph = np.zeros(0)
+        self.next: int | None = None
+        self.fs = 0.0
+
+    def add(self, x: np.ndarray, ph: np.ndarray, block: Block) -> None:
+        keep = max(2, int(round(self.window_s * block.sample_rate_hz)))
+        if self.x is None or self.next != block.first_sample_index or self.x.shape[1] != x.shape[1]:
+            self.x, self.ph = np.zeros((0, x.shape[1])), np.zeros(0)
+        self.x = np.vstack([self.x, x])[-keep:]
+        self.ph = np.concatenate([self.ph, ph])[-keep:]
+        self.next = block.next_sample_index
+        self.fs = block.sample_rate_hz
+
+    @property
+    def duration_s(self) -> float:
+        return 0.0 if self.x is None else self.x.shape[0] / self.fs
+
+    def frequency_hz(self) -> float:
+        """Mean Nb/rev frequency over the window (phase slope)."""
+        return float((self.ph[-1] - self.ph[0]) / (len(self.ph) - 1) * self.fs / (2 * np.pi))
+
+    def phasors(self) -> np.ndarray:
+        from hems_vibration.vehicle.sources import harmonic_phasors
+
+        assert self.x is not None
+        return harmonic_phasors(self.x, self.ph)[0]
 
 
 class StrutToHub:
     """Strut elongations -> equivalent hub forces, block by block.
 
     Over the last ``window_s`` of data (block included) the Nb/rev phasor of every
-    strut channel is estimated by least squares, the hub-force phasors follow by
-    least squares through the model's strut-elongation response at Nb/rev
-    (``H [struts x 3]``), and the block's hub forces are synthesised from them.
-    Moments are not estimated (four axial struts do not determine them well).
+    strut channel is estimated by least squares against the rotor phase, the
+    hub-force phasors follow by least squares through the coupled model's strut
+    response at the window's Nb/rev frequency
+    (:func:`hems_vibration.vehicle.sources.equivalent_hub_loads`, forces only: four
+    axial struts do not determine the moments well), and the block's hub forces
+    are synthesised from them along the rotor phase. Output channels
+    ``hub.fx/fy/fz`` and ``rotor.phase``.
     """
 
-    def __init__(self, H: np.ndarray, strut_channels: Sequence[str], frequency_hz: float,
-                 window_s: float) -> None:
-        self.H = np.asarray(H, dtype=complex)
+    def __init__(self, model: StateSpace, strut_channels: Sequence[str], scale: Sequence[float],
+                 nb_rev_hz: float, window_s: float, blades: int = 5) -> None:
+        self.model = model
         self.channels = tuple(strut_channels)
-        self.frequency_hz = frequency_hz
-        self.window_s = window_s
-        self._hist_t = np.zeros(0)
-        self._hist_x = np.zeros((0, len(self.channels)))
-        s = np.linalg.svd(self.H, compute_uv=False)
-        if s.size < 3 or s[-1] <= 1e-9 * s[0]:
-            raise InputError("strut_bag: the strut elongations do not determine the three hub forces "
-                             f"(singular values of the strut response {s})")
+        self.scale = np.asarray(scale, dtype=float)
+        self.phase = RotorPhase(nb_rev_hz, blades)
+        self.window = _Window(window_s)
         self.phasors = np.zeros(3, dtype=complex)
-        self._next: int | None = None
+        self.frequency_hz = nb_rev_hz
+        self._H: dict[float, np.ndarray] = {}
+        self._check(nb_rev_hz)
+
+    def _check(self, f: float) -> None:
+        from hems_vibration.vehicle.sources import equivalent_hub_loads
+
+        equivalent_hub_loads(self.model, np.ones((1, len(self.channels))), [f], self.channels, moments=(),
+                             warn=False)
 
     def __call__(self, block: Block) -> Block:
-        x = block.select(self.channels)
-        t = (block.first_sample_index + np.arange(block.samples)) / block.sample_rate_hz
-        keep = int(round(self.window_s * block.sample_rate_hz))
-        if self._next != block.first_sample_index:
-            # a gap: the window restarts, lost samples are never filled
-            self._hist_t, self._hist_x = np.zeros(0), np.zeros((0, len(self.channels)))
-        self._next = block.next_sample_index
-        self._hist_t = np.concatenate([self._hist_t, t])[-keep:]
-        self._hist_x = np.vstack([self._hist_x, x])[-keep:]
-        P = harmonic_fit(self._hist_t, self._hist_x, self.frequency_hz)
-        F, *_ = np.linalg.lstsq(self.H, P, rcond=None)
-        self.phasors = F
-        w = 2 * np.pi * self.frequency_hz
-        hub = np.real(F[None, :] * np.exp(1j * w * t)[:, None])
-        return replace(block, data=hub, channels=HUB_FORCES, units=("N",) * 3)
+        from hems_vibration.vehicle.sources import equivalent_hub_loads
+
+        x = block.select(self.channels) * self.scale[None, :]
+        ph = self.phase(block)
+        self.window.add(x, ph, block)
+        f = self.window.frequency_hz()
+        est = equivalent_hub_loads(self.model, self.window.phasors()[None, :], [f], self.channels,
+                                   moments=(), warn=False)
+        F = est.loads.phasors[0]
+        self.phasors, self.frequency_hz = F, f
+        hub = np.real(F[None, :] * np.exp(1j * ph)[:, None])
+        return replace(block, data=np.column_stack([hub, ph]), channels=HUB_FORCES + (PHASE,),
+                       units=("N",) * 3 + ("rad",))
+
+
+def strut_model(models: Models, layout: LayoutSpec, strut_channels: Sequence[str]) -> StateSpace:
+    """The coupled model of ``layout`` restricted to hub forces -> strut elongations."""
+    return models.coupled(layout).select(outputs=list(strut_channels), inputs=list(HUB_FORCES))
 
 
 def strut_response(models: Models, layout: LayoutSpec, strut_channels: Sequence[str],
                    frequency_hz: float) -> np.ndarray:
     """Strut elongation per hub force at ``frequency_hz`` of the coupled model, [struts x 3]."""
-    T = couple_elements(models.vehicle, layout_elements(models, layout))
-    return T.select(outputs=list(strut_channels), inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
+    return strut_model(models, layout, strut_channels).freqresp([frequency_hz])[0]
 
 
 def unit_factor(unit: str, quantity: str, where: str) -> float:
@@ -540,19 +557,15 @@ def strut_channels_of(block: Block, where: str) -> tuple[str, ...]:
     return chans
 
 
-def to_si(block: Block, quantity: str, where: str) -> Block:
-    f = np.array([unit_factor(u, quantity, f"{where}: channel {c!r}") for c, u in zip(block.channels, block.units)])
-    if np.all(f == 1.0):
-        return block
-    si = "m" if quantity == "length" else "m/s^2"
-    return replace(block, data=block.data * f[None, :], units=(si,) * len(block.channels))
-
-
 def floor_channels(block: Block) -> Block:
-    """Recorded floor block with channels named ``<dof>:acc`` in m/s^2."""
-    b = to_si(block, "acc", "floor_bag")
-    names = tuple(c if c.endswith(":acc") else f"{c}:acc" for c in b.channels)
-    return b if names == b.channels else replace(b, channels=names)
+    """Recorded floor block with channels named ``<dof>:acc`` in m/s^2 (``rotor.*`` kept as they are)."""
+    f = np.array([1.0 if c.startswith("rotor.") else unit_factor(u, "acc", f"floor_bag: channel {c!r}")
+                  for c, u in zip(block.channels, block.units)])
+    names = tuple(c if c.startswith("rotor.") or c.endswith(":acc") else f"{c}:acc" for c in block.channels)
+    units = tuple(u if c.startswith("rotor.") else "m/s^2" for c, u in zip(block.channels, block.units))
+    if np.all(f == 1.0) and names == block.channels and units == block.units:
+        return block
+    return replace(block, data=block.data * f[None, :], channels=names, units=units)
 
 
 # =============================================================== vehicle stream
@@ -589,7 +602,7 @@ class VehicleStream:
     def set_layout(self, layout: LayoutSpec) -> None:
         """Re-couple for ``layout``; vehicle states and those of unchanged subjects carry on."""
         elems = layout_elements(self.models, layout)
-        T = couple_elements(self.models.vehicle, elems)
+        T = self.models.coupled(layout)
         self.dofs = used_dofs(self.models, layout)
         self.channels = tuple(f"{d}:acc" for d in self.dofs)
         sub = T.select(outputs=list(self.channels), inputs=list(self.inputs))
@@ -954,9 +967,8 @@ def predict_aw(models: Models, layout: LayoutSpec, hub_phasors: np.ndarray, freq
 
     ``a_w = |W(f) k T(jw) a_floor| / sqrt(2)`` with the floor response of the coupled model.
     """
-    elems = layout_elements(models, layout)
     dofs = used_dofs(models, layout)
-    T = couple_elements(models.vehicle, elems)
+    T = models.coupled(layout)
     H = T.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
     a_floor = dict(zip(dofs, H @ np.asarray(hub_phasors, dtype=complex)))
     out = []
@@ -988,40 +1000,37 @@ def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: 
 
 
 class PhasorEstimator:
-    """Nb/rev phasors of a block stream over a sliding window of data (``window_s``)."""
+    """Nb/rev phasors of a block stream over a sliding window of data (``window_s``).
 
-    def __init__(self, frequency_hz: float, window_s: float) -> None:
-        self.frequency_hz = frequency_hz
-        self.window_s = window_s
-        self._t = np.zeros(0)
-        self._x: np.ndarray | None = None
+    The rotor phase comes from the block (``rotor.phase`` / ``rotor.speed``) or is
+    the nominal one; those channels are not estimated themselves.
+    """
+
+    def __init__(self, frequency_hz: float, window_s: float, blades: int = 5) -> None:
+        self.window = _Window(window_s)
+        self.phase = RotorPhase(frequency_hz, blades)
         self.channels: tuple[str, ...] = ()
 
     def add(self, block: Block) -> None:
-        keep = max(1, int(round(self.window_s * block.sample_rate_hz)))
-        t = (block.first_sample_index + np.arange(block.samples)) / block.sample_rate_hz
-        if self._x is None or block.channels != self.channels:
-            self._t, self._x, self.channels = np.zeros(0), np.zeros((0, len(block.channels))), block.channels
-        self._t = np.concatenate([self._t, t])[-keep:]
-        self._x = np.vstack([self._x, block.data])[-keep:]
+        chans = tuple(c for c in block.channels if c not in (PHASE, SPEED))
+        self.window.add(block.select(chans), self.phase(block), block)
+        self.channels = chans
 
     @property
     def full(self) -> bool:
-        return self._x is not None and self._t.size > 0 and \
-            (self._t[-1] - self._t[0]) >= self.window_s * 0.999 - 1.0 / max(1.0, self._rate())
+        return self.window.x is not None and self.window.duration_s >= self.window.window_s * (1 - 1e-9)
 
-    def _rate(self) -> float:
-        return 1.0 / (self._t[1] - self._t[0]) if self._t.size > 1 else 1.0
+    def frequency_hz(self) -> float:
+        return self.window.frequency_hz()
 
     def phasors(self) -> np.ndarray:
-        assert self._x is not None
-        return harmonic_fit(self._t, self._x, self.frequency_hz)
+        return self.window.phasors()
 
 
 def hub_phasors_from_floor(models: Models, layout: LayoutSpec, floor_phasors: np.ndarray,
                            channels: Sequence[str], frequency_hz: float) -> np.ndarray:
     """Least-squares hub-force phasors from floor acceleration phasors through the coupled model."""
-    T = couple_elements(models.vehicle, layout_elements(models, layout))
+    T = models.coupled(layout)
     H = T.select(outputs=list(channels), inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
     F, *_ = np.linalg.lstsq(H, np.asarray(floor_phasors, dtype=complex), rcond=None)
     return F
@@ -1034,7 +1043,7 @@ class Advisor:
                  window_s: float, threshold: float, cost: Mapping[str, float], cost_id: str) -> None:
         self.models = models
         self.candidates = tuple(candidates)
-        self.frequency_hz = frequency_hz
+        self.frequency_hz = frequency_hz   # of the latest estimate (the window's Nb/rev)
         self.threshold = threshold
         self.cost, self.cost_id = dict(cost), cost_id
         self.estimator = PhasorEstimator(frequency_hz, window_s)
@@ -1047,16 +1056,17 @@ class Advisor:
         if not self.estimator.full:
             return None
         P = self.estimator.phasors()
+        f = self.estimator.frequency_hz()
         if all(c in self.estimator.channels for c in HUB_FORCES):
             F = P[[self.estimator.channels.index(c) for c in HUB_FORCES]]
         else:
-            F = hub_phasors_from_floor(self.models, layout, P, self.estimator.channels, self.frequency_hz)
+            F = hub_phasors_from_floor(self.models, layout, P, self.estimator.channels, f)
         if self.ranked_for is not None:
             move = np.linalg.norm(F - self.ranked_for) / max(np.linalg.norm(self.ranked_for), 1e-300)
             if move <= self.threshold:
                 return None
-        self.ranked_for = F
-        self.ranking = rank_layouts(self.models, self.candidates, F, self.frequency_hz, self.cost, self.cost_id)
+        self.ranked_for, self.frequency_hz = F, f
+        self.ranking = rank_layouts(self.models, self.candidates, F, f, self.cost, self.cost_id)
         return self.ranking
 
     def predicted_vi(self, layout: LayoutSpec) -> float | None:
@@ -1216,12 +1226,15 @@ def hub_blocks(cfg: GraphConfig, models: Models, layout: LayoutSpec) -> tuple[It
     state: dict[str, Any] = {}
 
     def convert() -> Iterator[Block]:
+        where = f"{cfg.bag_path}: topic {topic!r}"
         for b in raw:
-            b = to_si(b, "length", f"{cfg.bag_path}: topic {topic!r}")
             if "conv" not in state:
-                chans = strut_channels_of(b, f"{cfg.bag_path}: topic {topic!r}")
-                H = strut_response(models, layout, chans, cfg.nb_rev_hz)
-                state["conv"] = StrutToHub(H, chans, cfg.nb_rev_hz, cfg.hub_window_s)
+                # the equivalent hub forces are those of the cabin flown: the initial layout
+                chans = strut_channels_of(b, where)
+                scale = [unit_factor(b.units[b.channels.index(c)], "length", f"{where}: channel {c!r}")
+                         for c in chans]
+                state["conv"] = StrutToHub(strut_model(models, layout, chans), chans, scale, cfg.nb_rev_hz,
+                                           cfg.hub_window_s)
             yield state["conv"](b)
     return convert(), state
 

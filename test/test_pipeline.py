@@ -176,17 +176,22 @@ def test_rater_bank_block_boundaries_do_not_matter(models: pl.Models) -> None:
 
 def test_strut_to_hub_recovers_hub_forces(models: pl.Models) -> None:
     chans = tuple(f"strut{i}:elongation" for i in range(1, 5))
-    H = pl.strut_response(models, gm.L1, chans, 25.0)
+    Hm = pl.strut_model(models, gm.L1, chans)
     F = np.array([2300.0 * np.exp(0.3j), 900.0, 10450.0 * np.exp(-0.2j)])
-    E = H @ F
+    # rotor 1.5 % fast, recorded speed channel: the estimate must follow the true Nb/rev
+    ratio, omega0 = 1.015, 2 * np.pi * 5.0
+    E = Hm.freqresp([25.0 * ratio])[0] @ F
     t = np.arange(3000) / FS
-    x = np.real(E[None, :] * np.exp(2j * np.pi * 25.0 * t)[:, None])
+    x = np.real(E[None, :] * np.exp(2j * np.pi * 25.0 * ratio * t)[:, None])
     rng = np.random.default_rng(1)
     x_noisy = x + 0.01 * np.abs(E).max() * rng.standard_normal(x.shape)
-    conv = pl.StrutToHub(H, chans, 25.0, 1.0)
-    out = [conv(b) for b in split_record(x_noisy, chans, ("m",) * 4, FS, 500)]
-    assert out[-1].channels == pl.HUB_FORCES
+    rec = np.column_stack([x_noisy * 1e3, np.full(t.size, ratio * omega0)])
+    conv = pl.StrutToHub(Hm, chans, [1e-3] * 4, 25.0, 1.0)
+    out = [conv(b) for b in split_record(rec, chans + (pl.SPEED,), ("mm",) * 4 + ("rad/s",), FS, 500)]
+    assert out[-1].channels == pl.HUB_FORCES + (pl.PHASE,)
+    assert math.isclose(conv.frequency_hz, 25.0 * ratio, rel_tol=1e-9)
     assert np.max(np.abs(conv.phasors - F)) <= 0.02 * np.abs(F).max()
+    np.testing.assert_allclose(out[-1].channel(pl.PHASE), 2 * np.pi * 25.0 * ratio * t[2500:], rtol=1e-12)
 
 
 def test_ranking_matches_time_domain(models: pl.Models) -> None:
