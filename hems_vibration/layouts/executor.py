@@ -11,8 +11,9 @@ computations and gives identical numbers:
   ``scheduler`` is its address (``tcp://host:8786``); without one an
   in-process cluster on 127.0.0.1 is started.
 
-A sweep that fits in one chunk runs in-process whatever the executor: there
-is nothing to parallelise and starting workers would dominate.
+A sweep whose whole work (tasks x layouts) fits in one chunk runs in-process
+whatever the executor: starting workers would dominate. The chunks, and so
+the numbers, are the same either way.
 """
 
 from __future__ import annotations
@@ -168,8 +169,8 @@ def sweep(
     L = choice.shape[0]
     starts = list(range(0, L, chunk_size)) or [0]
     n_chunks = len(tasks) * len(starts)
-    if executor is None or n_chunks == 1:
-        executor = SerialExecutor()
+    if executor is None or len(tasks) * L <= chunk_size:
+        executor = SerialExecutor()  # all the work fits in one chunk: workers would only add start-up
     tick = progress.update if isinstance(progress, Progress) else progress
     results: dict[tuple[int, int], np.ndarray] = {}
     futures = {}

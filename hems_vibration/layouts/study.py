@@ -270,8 +270,10 @@ def load_study(path: str | Path, builder: ElementBuilder | None = None,
 
 
 # ---------------------------------------------------------------------------- running
-def study_tasks(study: Study, phase_samples: int | None = None) -> tuple[list[SweepTask], list[tuple[int, int]]]:
-    """One sweep task per plant x condition (with sampled phases appended)."""
+def study_tasks(study: Study, phase_samples: int | None = None,
+                tick=None) -> tuple[list[SweepTask], list[tuple[int, int]]]:
+    """One sweep task per plant x condition (with sampled phases appended);
+    ``tick()`` is called after each."""
     n_ph = study.phase_samples if phase_samples is None else phase_samples
     dofs = [study.cabin.dof(p) for p in study.cabin.labels]
     tasks, keys = [], []
@@ -281,6 +283,8 @@ def study_tasks(study: Study, phase_samples: int | None = None) -> tuple[list[Sw
         for p, plant in enumerate(study.plants):
             tasks.append(SweepTask(plant_compliance(plant, dofs, exc), tables))
             keys.append((p, c))
+            if tick is not None:
+                tick()
     return tasks, keys
 
 
@@ -292,11 +296,14 @@ def run_study(
     progress: bool = True,
 ) -> StudyResult:
     """Evaluate every layout on every plant and condition, then rank per cost."""
-    tasks, keys = study_tasks(study, phase_samples)
-    n_chunks = len(tasks) * max(1, -(-len(study.layouts) // chunk_size))
-    prog = Progress(n_chunks, "ranking", enabled=progress)
-    aw_flat = sweep(tasks, study.layouts.choice, executor, chunk_size, prog)
-    prog.close()
+    n_tasks = len(study.plants) * len(study.conditions)
+    n_chunks = n_tasks * max(1, -(-len(study.layouts) // chunk_size))
+    prog = Progress(n_tasks + n_chunks, "ranking", enabled=progress)  # set-up steps + chunks
+    try:
+        tasks, keys = study_tasks(study, phase_samples, tick=prog.update)
+        aw_flat = sweep(tasks, study.layouts.choice, executor, chunk_size, prog)
+    finally:
+        prog.close()
     P, C = len(study.plants), len(study.conditions)
     aw = np.empty((P, C) + aw_flat.shape[1:])
     for (p, c), a in zip(keys, aw_flat):
