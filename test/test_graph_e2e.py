@@ -31,8 +31,9 @@ FINAL = r"hems_vibration rater final (\{.*\})"
 
 
 def write_params(tmp: Path, **graph) -> Path:
+    graph = {"block_s": 0.5, **graph}
     lines = ["/**:", "  ros__parameters:", f"    models: {HERE / 'graph_models.py'}:small_models",
-             "    block_s: 0.5", "    advisor_window_s: 1.0"]
+             "    advisor_window_s: 1.0"]
     lines += [f"    {k}: {json.dumps(v)}" for k, v in graph.items()]
     # subjects + the probe (+ the advisor, which listens to the floor in floor_bag mode)
     n_floor = len(SUBJECTS) + 1 + (graph.get("source") == "floor_bag")
@@ -97,9 +98,14 @@ def assert_same(final: dict, ref: dict, rtol: float = 1e-6) -> None:
             assert math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-15), (a["subject_id"], k, a[k], b[k])
 
 
-def test_graph_on_bag_equals_replay_twice(ros_procs, tmp_path: Path) -> None:
-    bag = strut_bag(tmp_path)
-    params = write_params(tmp_path, source="strut_bag", bag_path=str(bag))
+SHIPPED = HERE.parent / "bags" / "synthetic_flight_struts.mcap"
+
+
+@pytest.mark.skipif(not SHIPPED.exists(), reason="shipped strut bag not in this checkout")
+def test_graph_on_shipped_bag_equals_replay_twice(ros_procs, tmp_path: Path) -> None:
+    # the shipped bag (30 s of struts + rotor speed, 0.1 s blocks) through the small models, 1 s blocks
+    bag = SHIPPED
+    params = write_params(tmp_path, source="strut_bag", bag_path=str(bag), block_s=1.0)
     res = replay_cli(bag, params, tmp_path / "replay.json")
     assert res.returncode == 0, res.stderr
     assert "replay [" in res.stderr and "VI (equal) of layout S1" in res.stdout
@@ -110,10 +116,12 @@ def test_graph_on_bag_equals_replay_twice(ros_procs, tmp_path: Path) -> None:
         # what came out on /hems/vi and the rating topics, not only what the rater printed
         last_vi = max(rec["vi"], key=lambda v: v["stamp"])
         assert math.isclose(last_vi["vi"], ref["final_vi"]["vi"], rel_tol=1e-6)
-        assert [v["stamp"] for v in rec["vi"]][:3] == [1_700_000_000_000_000_000 + k * 10 ** 9 for k in (1, 2, 3)]
+        # VI once per second of data, stamped with data time (the bag starts at 0 ns)
+        assert [v["stamp"] for v in rec["vi"]][:3] == [k * 10 ** 9 for k in (1, 2, 3)]
+        assert len(rec["vi"]) >= 30
         for s, r in zip(SUBJECTS, ref["ratings"]):
             assert math.isclose(rec["ratings"][s][-1]["aw"], r["aw"], rel_tol=1e-6)
-        assert len(rec["floor"]) == 6 and [f["seq"] for f in rec["floor"]] == list(range(6))
+        assert len(rec["floor"]) == 30 and [f["seq"] for f in rec["floor"]] == list(range(30))
 
 
 def test_bad_bags_fail_clearly_without_valid_looking_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -72,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         nodes["advisor"] = LayoutAdvisorNode(parameter_overrides=adv)
         nodes["rater"] = RaterNode(parameter_overrides=graph)
         subs = [SubjectNode(subject_id=s, parameter_overrides=graph) for s in subject_ids]
+        nodes["rater"].print_final = nodes["advisor"].print_final = False
         return [nodes["advisor"], nodes["rater"], *subs, nodes["vehicle"]]
 
     def done(ns: Any) -> bool:

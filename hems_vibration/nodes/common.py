@@ -71,6 +71,7 @@ class GraphNodeMixin:
 
     finished: bool = False
     exit_code: int = 0
+    print_final: bool = True  # the JSON "final" line (process handshake); the composed graph prints a table
 
     def fail(self, exc: BaseException, code: int = 2) -> None:
         """Report a fatal input error once and stop the node's work."""

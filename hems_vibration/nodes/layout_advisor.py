@@ -132,7 +132,8 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
                  "locations": dict(zip(s.subject_ids, s.locations))} for s in r.layouts]}
         self.get_logger().info(f"active layout {self.layout.layout_id}: measured VI {self.measured} vs "
                                f"predicted {self.predicted}")
-        print("hems_vibration layout_advisor final " + json.dumps(self.final), flush=True)
+        if self.print_final:
+            print("hems_vibration layout_advisor final " + json.dumps(self.final), flush=True)
         common.flush_publishers([self.pub_rank])
         if self.p["exit_on_end"]:
             self.finished = True

@@ -160,7 +160,8 @@ class RaterNode(common.GraphNodeMixin, Node):
         self.final = {"layout_id": fin.layout_id, "cost_id": fin.cost_id, "vi": fin.vi,
                       "subject_ids": list(fin.subject_ids), "aw": list(fin.aw),
                       "ratings": [r.as_dict() for r in ratings]}
-        print("hems_vibration rater final " + json.dumps(self.final), flush=True)
+        if self.print_final:
+            print("hems_vibration rater final " + json.dumps(self.final), flush=True)
         if self.p["exit_on_end"]:
             # reliable delivery of the last messages (the vehicle waits for the last ack) before exiting
             common.flush_publishers([self.pub_ack, self.pub_vi, *self.pub_rating.values()])
