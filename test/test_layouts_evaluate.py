@@ -280,7 +280,7 @@ def test_demo_harmonic_rating_equals_time_domain_rating_of_best_layout(demo):
     # discrete steady state (balanced: the stretcher's stiff states scale the matrix badly)
     Ab, (sc, _) = scipy.linalg.matrix_balance(d.Ad, permute=False, separate=True)
     X = sc * np.linalg.solve(z * np.eye(Ab.shape[0]) - Ab, (d.Bd @ F) / sc)
-    sim = StreamingSimulator(sys_, fs, x0=X.real, max_block=256)
+    sim = StreamingSimulator(sys_, fs, x0=X.real)
     n = int(6 * fs)
     t = np.arange(n) / fs
     u = (F[None, :] * np.exp(2j * np.pi * f0 * t)[:, None]).real
