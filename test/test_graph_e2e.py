@@ -203,3 +203,14 @@ def test_runtime_layout_change_follows_new_layout(ros_procs, tmp_path: Path) -> 
     assert tuple(rec["floor"][-1]["channels"]) == tuple(f"{d}:acc" for d in pl.used_dofs(models, s2))
     assert final["layout_id"] == "S2" and math.isclose(final["vi"], off.final_vi.vi, rel_tol=1e-9)
     assert rec["ratings"]["crew1"][-1]["location"] == "2L"
+
+
+def test_out_of_range_parameter_is_rejected(tmp_path: Path) -> None:
+    params = write_params(tmp_path, source="model", duration_s=1.0)
+    res = subprocess.run([str(BIN / "vehicle_node"), "--ros-args", "--params-file", str(params),
+                          "-p", "block_s:=100.0"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    assert "parameter block_s (range 0.001 .. 60.0)" in res.stderr, res.stderr
+    res = subprocess.run([str(BIN / "vehicle_node"), "--ros-args", "--params-file", str(params),
+                          "-p", "source:=tape"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "source = 'tape' is not one of model, strut_bag, floor_bag" in res.stderr
