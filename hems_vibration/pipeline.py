@@ -482,6 +482,30 @@ class _Window:
         assert self.x is not None
         return harmonic_phasors(self.x, self.ph)[0]
 
+    def refine_frequency(self, span: float = 0.03, points: int = 61) -> None:
+        """Without a recorded rotor speed: replace the nominal phase by the best-fitting constant
+        Nb/rev frequency within +-``span`` (most signal power explained), so a rotor running
+        1-2 % off nominal does not smear the window's phasors."""
+        from hems_vibration.vehicle.sources import harmonic_phasors
+
+        assert self.x is not None
+        f0 = self.frequency_hz()
+        n = (self.ph - self.ph[0]) / (2 * np.pi * f0) * self.fs  # sample offsets in the window
+        x = self.x - self.x.mean(axis=0)
+
+        def power(f: float) -> float:
+            return float(np.sum(np.abs(harmonic_phasors(x, 2 * np.pi * f * n / self.fs)[0]) ** 2))
+
+        grid = f0 * (1 + np.linspace(-span, span, points))
+        best = grid[int(np.argmax([power(f) for f in grid]))]
+        step = grid[1] - grid[0]
+        for _ in range(20):  # golden-section polish within one grid step
+            lo, hi = best - step, best + step
+            a, b = hi - 0.618 * (hi - lo), lo + 0.618 * (hi - lo)
+            best, step = (a, step * 0.618) if power(a) > power(b) else (b, step * 0.618)
+        t0 = self.ph[0] / (2 * np.pi * f0)  # nominal phase = 2 pi f0 t: keep absolute time
+        self.ph = 2 * np.pi * best * (t0 + n / self.fs)
+
 
 class StrutToHub:
     """Strut elongations -> equivalent hub forces, block by block.
@@ -1010,21 +1034,27 @@ class PhasorEstimator:
         self.window = _Window(window_s)
         self.phase = RotorPhase(frequency_hz, blades)
         self.channels: tuple[str, ...] = ()
+        self.nominal = True
 
     def add(self, block: Block) -> None:
         chans = tuple(c for c in block.channels if c not in (PHASE, SPEED))
         self.window.add(block.select(chans), self.phase(block), block)
         self.channels = chans
+        self.nominal = PHASE not in block.channels and SPEED not in block.channels
 
     @property
     def full(self) -> bool:
         return self.window.x is not None and self.window.duration_s >= self.window.window_s * (1 - 1e-9)
 
-    def frequency_hz(self) -> float:
-        return self.window.frequency_hz()
-
-    def phasors(self) -> np.ndarray:
-        return self.window.phasors()
+    def estimate(self) -> tuple[np.ndarray, float]:
+        """(phasors [channels], Nb/rev frequency in Hz) of the current window."""
+        w = self.window
+        if self.nominal:
+            # on a copy: the window keeps the nominal phases it is built from
+            w = _Window(self.window.window_s)
+            w.x, w.ph, w.fs, w.next = self.window.x, self.window.ph.copy(), self.window.fs, self.window.next
+            w.refine_frequency()
+        return w.phasors(), w.frequency_hz()
 
 
 def hub_phasors_from_floor(models: Models, layout: LayoutSpec, floor_phasors: np.ndarray,
@@ -1055,8 +1085,7 @@ class Advisor:
         self.estimator.add(block)
         if not self.estimator.full:
             return None
-        P = self.estimator.phasors()
-        f = self.estimator.frequency_hz()
+        P, f = self.estimator.estimate()
         if all(c in self.estimator.channels for c in HUB_FORCES):
             F = P[[self.estimator.channels.index(c) for c in HUB_FORCES]]
         else:

@@ -312,3 +312,18 @@ def test_layout_spec_validation() -> None:
         pl.config_from_mapping({"block_s": "x"})
     with pytest.raises(InputError, match="source"):
         pl.GraphConfig(source="bag")
+
+
+def test_phasor_estimator_finds_off_nominal_rotor_speed() -> None:
+    # no rotor channel: a rotor 1.6 % fast must not smear the estimate
+    f_true, amp = 25.0 * 1.016, np.array([2.0, 0.5])
+    t = np.arange(4000) / FS
+    x = amp[None, :] * np.cos(2 * np.pi * f_true * t[:, None] + np.array([0.3, -1.0]))
+    est = pl.PhasorEstimator(25.0, 2.0)
+    for b in split_record(x, ("1L.z:acc", "1R.z:acc"), ("m/s^2",) * 2, FS, 500):
+        est.add(b)
+    P, f = est.estimate()
+    assert math.isclose(f, f_true, rel_tol=1e-5)
+    np.testing.assert_allclose(np.abs(P), amp, rtol=1e-3)
+    # at the nominal frequency the same window would be badly smeared
+    assert np.abs(pl.harmonic_fit(t[2000:], x[2000:], 25.0)).max() < 0.7 * amp.max()
