@@ -131,3 +131,25 @@ def test_rank_as_a_subprocess(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "plant 'modified'" in proc.stdout and f"wrote {out}" in proc.stdout
     assert json.loads(out.read_text())["rankings"][0]["best_layout_id"].startswith("L")
+
+
+def test_rank_on_a_users_vehicle_model_file(tmp_path, capsys):
+    """A study on a vehicle model file (.npz + YAML sidecar) instead of the demo helicopter."""
+    from hems_vibration.layouts.synthetic import modal_floor
+    from hems_vibration.vehicle.model_files import save_model
+
+    doc = yaml.safe_load(DEMO.read_text())
+    base = DEMO.parent
+    for s in doc["cabin"]["subjects"]:
+        s["model"] = str((base / s["model"]).resolve())
+    positions = {p["label"]: p["position"] for p in doc["cabin"]["attachment_points"]}
+    save_model(tmp_path / "floor.npz", modal_floor(positions, seed=2))
+    doc["vehicle"] = {"file": "floor.npz", "tow_kg": 6500, "nb_rev_hz": 25.0}
+    doc["plants"] = [{"id": "nominal"}]
+    doc["costs"] = str((base / doc["costs"]).resolve())
+    p = tmp_path / "study.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    assert main(["rank", "--config", str(p), "--executor", "serial", "--phase-samples", "0", "--costs", "equal",
+                 "--json", str(tmp_path / "r.json"), "--quiet"]) == 0
+    r = json.loads((tmp_path / "r.json").read_text())["rankings"]
+    assert len(r) == 1 and len(r[0]["layouts"]) == 8

@@ -62,11 +62,45 @@ class VehicleSetup:
 
 
 def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
-    """``vehicle: {model: demo, config: <yaml>}`` -> :class:`VehicleSetup`."""
-    m = w.mapping(data, ("model", "config"))
-    kind = (w / "model").string(w.required(m, "model"))
+    """The study's vehicle.
+
+    ``{model: demo, config: <yaml>}``: the demo helicopter (points, struts, TOW,
+    Nb/rev from it). ``{file: <.npz | .mat | modal data>, tow_kg: ..., nb_rev_hz: ...,
+    struts: [{name, gbx, af, stiffness_n_per_m}]}``: a user's model file
+    (:func:`hems_vibration.vehicle.model_files.load_model`); the attachment
+    positions then come from the cabin file.
+    """
+    m = w.mapping(data, ("model", "config", "file", "tow_kg", "nb_rev_hz", "struts"))
+    if ("model" in m) == ("file" in m):
+        raise w.error("give exactly one of 'model: demo' or 'file: <vehicle model file>'")
+    if "file" in m:
+        from hems_vibration.vehicle.model_files import load_model
+
+        path = Path((w / "file").string(m["file"]))
+        path = path if path.is_absolute() else (base_dir / path).resolve()
+        if not path.is_file():
+            raise (w / "file").error(f"vehicle model file {str(path)!r} does not exist")
+        vm = load_model(path)
+        struts = []
+        for i, item in enumerate((w / "struts").sequence(m.get("struts", []))):
+            sw = w / "struts" / i
+            sm = sw.mapping(item, ("name", "gbx", "af", "stiffness_n_per_m"))
+            struts.append(StrutInfo(
+                (sw / "name").name(sw.required(sm, "name")),
+                (sw / "gbx").string(sw.required(sm, "gbx")),
+                (sw / "af").string(sw.required(sm, "af")),
+                (sw / "stiffness_n_per_m").number(sw.required(sm, "stiffness_n_per_m"), positive=True),
+            ))
+        return VehicleSetup(
+            model=vm.model,
+            source=str(path),
+            struts=tuple(struts),
+            tow_kg=(w / "tow_kg").number(m["tow_kg"], positive=True) if "tow_kg" in m else None,
+            nb_rev_hz=(w / "nb_rev_hz").number(m["nb_rev_hz"], positive=True) if "nb_rev_hz" in m else None,
+        )
+    kind = (w / "model").string(m["model"])
     if kind != "demo":
-        raise (w / "model").error(f"unknown vehicle model {kind!r} (supported: demo)")
+        raise (w / "model").error(f"unknown vehicle model {kind!r} (supported: demo; or give 'file')")
     from hems_vibration.vehicle.demo_helicopter import load_demo_helicopter
 
     cfg = None
@@ -141,9 +175,10 @@ def _absorbers(w: Where, data: Any, base_dir: Path, vehicle: VehicleSetup) -> tu
     )
     if not struts:
         raise w.error("the vehicle model has no gearbox struts")
+    # tuned to the vehicle's Nb/rev when it gives one (as vehicle.modified.strut_absorbers does)
     return tuple(
-        ab.absorber_from_file(model, element_id=f"absorber_{s.name}", gbx_dof=s.gbx_dof, af_dof=s.af_dof,
-                              strut_stiffness=s.stiffness_n_per_m)
+        ab.tuned_absorber(f"absorber_{s.name}", s.gbx_dof, s.af_dof, s.stiffness_n_per_m, params=model,
+                          tuning_hz=vehicle.nb_rev_hz)
         for s in struts
     )
 
