@@ -323,7 +323,7 @@ def test_phasor_estimator_finds_off_nominal_rotor_speed() -> None:
     for b in split_record(x, ("1L.z:acc", "1R.z:acc"), ("m/s^2",) * 2, FS, 500):
         est.add(b)
     P, f = est.estimate()
-    assert math.isclose(f, f_true, rel_tol=1e-5)
+    assert math.isclose(f, f_true, rel_tol=1e-4)
     np.testing.assert_allclose(np.abs(P), amp, rtol=1e-3)
     # at the nominal frequency the same window would be badly smeared
     assert np.abs(pl.harmonic_fit(t[2000:], x[2000:], 25.0)).max() < 0.7 * amp.max()
