@@ -195,3 +195,10 @@ def ros_procs(request: pytest.FixtureRequest) -> Iterator[RosProcesses]:
 @pytest.fixture(scope="session")
 def ros_domain_id() -> int:
     return int(os.environ["ROS_DOMAIN_ID"])
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    global _domain_lock
+    if _domain_lock is not None:
+        _domain_lock.close()
+        _domain_lock = None
