@@ -17,7 +17,6 @@ product per block, which is the practical floor of the method.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np

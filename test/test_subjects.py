@@ -18,7 +18,6 @@ import yaml
 
 from hems_vibration.subjects import (
     absorber_for_strut,
-    element_from_file,
     impedance,
     impedances,
     recumbent_patient,
