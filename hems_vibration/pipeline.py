@@ -1190,6 +1190,8 @@ def config_from_mapping(d: Mapping[str, Any], where: str = "config") -> GraphCon
             kw[k] = type(default)(v) if not isinstance(v, bool) else v
         except (TypeError, ValueError):
             raise InputError(f"{where}: {k} = {v!r} is not a {type(default).__name__}") from None
+    if "bag_path" in kw:
+        kw["bag_path"] = resolve_bag_path(kw["bag_path"])
     return GraphConfig(**kw)
 
 
@@ -1222,6 +1224,17 @@ def config_from_params_file(path: str | Path, nodes: Sequence[str] = ("vehicle",
 
 
 # =============================================================== offline twin
+
+def resolve_bag_path(path: str) -> str:
+    """A relative bag path as given (cwd), else relative to the source tree / installed share dir."""
+    p = Path(path)
+    if not path or p.is_absolute() or p.exists():
+        return path
+    for base in (Path(__file__).resolve().parents[1], Path(sys.prefix) / "share" / "hems_vibration"):
+        if (base / p).exists():
+            return str(base / p)
+    return path
+
 
 def check_source(cfg: GraphConfig) -> None:
     """Fail early, naming bag and topic, for a missing/unreadable bag or a topic of the wrong type."""
