@@ -99,3 +99,21 @@ def test_progress_line_only_after_the_delay():
     p.update()
     p.update()
     assert "100.0% (2/2)" in loud.getvalue()
+
+
+def test_rank_cli_with_a_dask_scheduler_gives_the_serial_numbers(tmp_path):
+    import json
+
+    from distributed import LocalCluster
+
+    from hems_vibration.cli import main
+
+    demo = str(ROOT / "config" / "cabin" / "demo_cabin.yaml")
+    common = ["rank", "--config", demo, "--phase-samples", "8", "--chunk-size", "3", "--quiet", "--costs", "equal"]
+    assert main([*common, "--executor", "serial", "--json", str(tmp_path / "serial.json")]) == 0
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, protocol="tcp://", host="127.0.0.1",
+                      scheduler_port=0, dashboard_address=None) as cluster:
+        assert main([*common, "--scheduler", cluster.scheduler_address, "--json", str(tmp_path / "dask.json")]) == 0
+    a = json.loads((tmp_path / "serial.json").read_text())["rankings"]
+    b = json.loads((tmp_path / "dask.json").read_text())["rankings"]
+    assert a == b

@@ -153,3 +153,24 @@ def test_rank_on_a_users_vehicle_model_file(tmp_path, capsys):
                  "--json", str(tmp_path / "r.json"), "--quiet"]) == 0
     r = json.loads((tmp_path / "r.json").read_text())["rankings"]
     assert len(r) == 1 and len(r[0]["layouts"]) == 8
+
+
+def test_limits_from_the_study_file_flag_and_demote_layouts(tmp_path):
+    doc = yaml.safe_load(DEMO.read_text())
+    base = DEMO.parent
+    for s in doc["cabin"]["subjects"]:
+        s["model"] = str((base / s["model"]).resolve())
+    doc["vehicle"]["config"] = str((base / doc["vehicle"]["config"]).resolve())
+    doc["plants"] = [{"id": "nominal"}]
+    doc["costs"] = str((base / doc["costs"]).resolve())
+    doc["limits"] = [{"who": "patient", "output": "head.z:acc", "aw_max": 0.1}]  # m/s^2, Wj
+    p = tmp_path / "study.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    assert main(["rank", "--config", str(p), "--executor", "serial", "--phase-samples", "0", "--costs", "two_crew",
+                 "--json", str(tmp_path / "r.json"), "--quiet"]) == 0
+    rows = json.loads((tmp_path / "r.json").read_text())["rankings"][0]["layouts"]
+    bad = [x for x in rows if x["aw"]["patient.head(Wj)"] > 0.1]
+    assert bad and all(not x["feasible"] and x["violated_limits"] for x in bad)
+    assert all(x["feasible"] for x in rows if x["aw"]["patient.head(Wj)"] <= 0.1)
+    feasible_first = [x["feasible"] for x in rows]
+    assert feasible_first == sorted(feasible_first, reverse=True)  # infeasible ones last

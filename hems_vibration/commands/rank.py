@@ -12,7 +12,16 @@ from hems_vibration.errors import InputError
 
 HELP = "rank cabin layouts (rule-based enumeration, coupled harmonic rating, VI per cost matrix)"
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "cabin" / "demo_cabin.yaml"
+def _default_config() -> Path:
+    """The demo study: source tree first, then the installed share directory."""
+    rel = Path("config") / "cabin" / "demo_cabin.yaml"
+    for base in (Path(__file__).resolve().parents[2], Path(sys.prefix) / "share" / "hems_vibration"):
+        if (base / rel).is_file():
+            return base / rel
+    return Path(__file__).resolve().parents[2] / rel
+
+
+DEFAULT_CONFIG = _default_config()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
