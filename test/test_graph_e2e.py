@@ -214,3 +214,28 @@ def test_out_of_range_parameter_is_rejected(tmp_path: Path) -> None:
     res = subprocess.run([str(BIN / "vehicle_node"), "--ros-args", "--params-file", str(params),
                           "-p", "source:=tape"], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and "source = 'tape' is not one of model, strut_bag, floor_bag" in res.stderr
+
+
+def test_composed_graph_command_equals_replay_and_logs(tmp_path: Path) -> None:
+    # `hems-vibration graph` (all nodes in one process) as a real subprocess, MCAP log on
+    params = write_params(tmp_path, source="model", duration_s=2.0)
+    out, rec = tmp_path / "graph.json", tmp_path / "rec"
+    res = subprocess.run([str(BIN / "hems-vibration"), "graph", "--config", str(params), "--record-dir", str(rec),
+                          "--json", str(out)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "VI (equal) of layout S1" in res.stdout and "Foxglove" in res.stdout
+    got = json.loads(out.read_text())
+    ref = pl.replay(None, pl.config_from_params_file(params), models=gm.small_models(), progress=False)
+    assert math.isclose(got["final_vi"]["vi"], ref.final_vi.vi, rel_tol=1e-9)
+    assert [s["layout_id"] for s in got["ranking"]] == [s.layout_id for s in ref.ranking.layouts]
+    from rosbags.highlevel import AnyReader
+
+    (bag,) = [p for p in rec.iterdir() if (p / "metadata.yaml").exists()]
+    with AnyReader([bag], default_typestore=bagio.typestore()) as r:
+        counts: dict[str, int] = {}
+        for c, _t, _raw in r.messages():
+            counts[c.topic] = counts.get(c.topic, 0) + 1
+    assert counts["/hems/floor_accel"] == counts["/hems/hub_loads"] == 4
+    for s in SUBJECTS:
+        assert counts[f"/hems/subjects/{s}/accel"] == 4 and counts[f"/hems/subjects/{s}/rating"] >= 4
+    assert counts["/hems/vi"] >= 2 and counts["/hems/layout_ranking"] >= 1 and counts["/hems/active_layout"] >= 1
