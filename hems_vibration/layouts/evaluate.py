@@ -23,8 +23,8 @@ space of :func:`hems_vibration.coupling.couple` and its frequency response.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -21,7 +21,7 @@ to ``cabin``, the sections:
 from __future__ import annotations
 
 import concurrent.futures as cf
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,7 +38,6 @@ from hems_vibration.layouts.evaluate import (
     Excitation,
     Plant,
     RatingColumn,
-    SubjectTable,
     plant_compliance,
     subject_tables,
 )
@@ -123,7 +122,6 @@ class StudyResult:
     pareto: np.ndarray
     rankings: Mapping[tuple[str, str, str], Ranking]
     free_floor_acc: Mapping[tuple[str, str], np.ndarray]
-    coupled_floor_acc: Mapping[tuple[str, str, int], np.ndarray] = field(default_factory=dict)
 
     def ranking(self, plant_id: str, condition_id: str, cost_id: str) -> Ranking:
         return self.rankings[(plant_id, condition_id, cost_id)]
