@@ -16,7 +16,6 @@ a file (named ``<dict>`` in messages).
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any
 import yaml
 
 from hems_vibration.errors import InputError
+from hems_vibration.resources import data_path
 
 __all__ = [
     "ParamSpec",
@@ -85,16 +85,10 @@ class ParamSet:
 
 def default_subject_config(filename: str) -> Path:
     """``config/subjects/<filename>`` of the source tree, else the installed copy."""
-    candidates = [
-        Path(__file__).resolve().parents[2] / "config" / "subjects" / filename,
-        Path(sys.prefix) / "share" / "hems_vibration" / "config" / "subjects" / filename,
-    ]
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise InputError(
-        f"subject parameter file {filename!r} not found; looked in " + ", ".join(str(c) for c in candidates)
-    )
+    try:
+        return data_path(Path("config") / "subjects" / filename)
+    except FileNotFoundError as exc:
+        raise InputError(f"subject parameter file {filename!r}: {exc}") from None
 
 
 def _read(source: ParamSource, default_file: str) -> tuple[Mapping[str, Any], str]:

@@ -31,7 +31,6 @@ axial force input pushes its node along that vector.
 from __future__ import annotations
 
 import functools
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +41,7 @@ import scipy.linalg
 import yaml
 
 from hems_vibration.errors import InputError
+from hems_vibration.resources import data_path
 from hems_vibration.statespace import StateSpace
 from hems_vibration.vehicle import frame_fe as fe
 from hems_vibration.vehicle.modal import modal_state_space
@@ -74,16 +74,10 @@ CONFIG_RELATIVE = Path("vehicle") / "demo_helicopter.yaml"
 
 def default_config_path() -> Path:
     """``config/vehicle/demo_helicopter.yaml`` of the source tree, else the installed copy."""
-    candidates = [
-        Path(__file__).resolve().parents[2] / "config" / CONFIG_RELATIVE,
-        Path(sys.prefix) / "share" / "hems_vibration" / "config" / CONFIG_RELATIVE,
-        Path(sys.prefix) / "share" / "hems_vibration" / "config" / CONFIG_RELATIVE.name,
-    ]
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise InputError("demo helicopter configuration not found; looked in "
-                     + ", ".join(str(c) for c in candidates))
+    try:
+        return data_path(Path("config") / CONFIG_RELATIVE)
+    except FileNotFoundError as exc:
+        raise InputError(f"demo helicopter configuration: {exc}") from None
 
 
 def read_config(path: str | Path | None = None) -> tuple[dict, str]:
