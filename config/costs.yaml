@@ -11,5 +11,5 @@ costs:
     # an example of a user-defined matrix: weights by role (or by subject id);
     # a full symmetric positive semi-definite 'matrix' with 'subjects' also works
     - id: patient_first
-      label: patient weighted 4x, crew and equipment kept
+      label: patient x4, equipment x0.5
       weights: {pilot: 1, crew: 1, patient: 4, equipment: 0.5}
