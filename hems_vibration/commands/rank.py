@@ -14,11 +14,13 @@ HELP = "rank cabin layouts (rule-based enumeration, coupled harmonic rating, VI 
 
 def _default_config() -> Path:
     """The demo study: source tree first, then the installed share directory."""
-    rel = Path("config") / "cabin" / "demo_cabin.yaml"
-    for base in (Path(__file__).resolve().parents[2], Path(sys.prefix) / "share" / "hems_vibration"):
-        if (base / rel).is_file():
-            return base / rel
-    return Path(__file__).resolve().parents[2] / rel
+    from hems_vibration.resources import data_path
+
+    rel = "config/cabin/demo_cabin.yaml"
+    try:
+        return data_path(rel)
+    except FileNotFoundError:
+        return Path(rel)  # reported as missing by run()
 
 
 DEFAULT_CONFIG = _default_config()
