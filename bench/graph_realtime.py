@@ -295,6 +295,10 @@ def ros_params(params: dict[str, object]) -> list[str]:
     for k, v in params.items():
         if isinstance(v, bool):
             v = "true" if v else "false"
+        elif isinstance(v, float):
+            # a float parameter must look like one (`0` would be an integer and be rejected)
+            t = f"{v:.10f}".rstrip("0")
+            v = t + "0" if t.endswith(".") else t
         elif isinstance(v, (list, tuple)):
             v = "[" + ",".join(f"'{x}'" if isinstance(x, str) else str(x) for x in v) + "]"
         out += ["-p", f"{k}:={v}"]
@@ -317,8 +321,10 @@ def main() -> int:
     ap.add_argument("--replay-block-s", type=float, default=1.0, help="fast-replay block length, s (1)")
     ap.add_argument("--bag", type=Path, default=None, help="strut bag for the replay part (default: shipped bag)")
     ap.add_argument("--composed", action="store_true", help="run `hems-vibration graph` (one process)")
-    ap.add_argument("--params-file", type=Path, default=None, help="ROS params file for all nodes")
+    ap.add_argument("--params-file", type=Path, default=None, help="ROS params file for all nodes (default with --models demo: config/nodes/demo.yaml)")
+    ap.add_argument("--models", default="demo", help="models spec of the graph (default demo: six subjects)")
     ap.add_argument("--skip-replay", action="store_true")
+    ap.add_argument("--skip-realtime", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, MCAP)")
     args = ap.parse_args()
 
@@ -340,11 +346,28 @@ def main() -> int:
         print(" ".join(f"{k}={v}" for k, v in results.items()) + " status=nodes_missing")
         return 1
 
+    if args.params_file is None and args.models == "demo":
+        args.params_file = default_params_file()  # the demo graph's params (layout ids of the demo cabin)
+    from hems_vibration.errors import InputError
+
+    try:
+        args.subjects = demo_subjects(args.models)
+    except InputError as exc:
+        print(f"graph_realtime: cannot run: {exc}", flush=True)
+        print(" ".join(f"{k}={_fmt(v)}" for k, v in results.items()) + " status=models_missing")
+        return 1
+    print(f"graph_realtime: subjects {', '.join(args.subjects)}; params file {args.params_file}", flush=True)
     workdir = Path(tempfile.mkdtemp(prefix="hems_bench_graph_"))
+    if args.params_file is None:
+        # no params file for these models: a minimal one, so no node or `replay` falls back
+        # to config/nodes/demo.yaml (whose layout ids belong to the demo cabin)
+        args.params_file = workdir / "params.yaml"
+        args.params_file.write_text(f"/**:\n  ros__parameters:\n    models: {args.models}\n    layout_id: ''\n")
     probe = Probe()
     status = "ok"
     try:
-        results.update(run_realtime(args, env, workdir, probe))
+        if not args.skip_realtime:
+            results.update(run_realtime(args, env, workdir, probe))
         if not args.skip_replay:
             results.update(run_replay(args, env, workdir, probe))
     except RuntimeError as exc:
@@ -364,47 +387,74 @@ def _fmt(v: object) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-# Node parameters (names as declared by the graph nodes, see config/nodes/).
-SUBJECTS = ("pilot1", "pilot2", "crew1", "crew2", "patient", "equipment")
+# Node parameters as declared by the graph nodes (hems_vibration/nodes/params.py).
+
+def demo_subjects(models: str = "demo") -> list[str]:
+    """Subject ids of the candidate layouts (one subject node each), as `hems-vibration graph` does."""
+    from hems_vibration import pipeline as pl
+
+    m = pl.load_models(models)
+    out: list[str] = []
+    for lay in m.candidates or (pl.GraphConfig().initial_layout(m),):
+        out += [s for s in lay.subject_ids if s not in out]
+    return out
 
 
-def graph_commands(params: dict[str, object], log_dir: Path, params_file: Path | None,
-                   composed: bool) -> list[tuple[str, list[str]]]:
-    """(name, argv) of every graph process for ``params`` (shared by all nodes)."""
+def default_params_file() -> Path | None:
+    p = REPO / "config" / "nodes" / "demo.yaml"
+    return p if p.is_file() else None
+
+
+def graph_commands(graph: dict[str, object], vehicle: dict[str, object], record_dir: Path,
+                   params_file: Path | None, subjects: list[str], composed: bool) -> list[tuple[str, list[str]]]:
+    """(name, argv) of every graph process; ``graph`` parameters go to every node."""
     if composed:
-        argv = [str(BIN / "hems-vibration"), "graph"]
+        argv = [str(BIN / "hems-vibration"), "graph", "--models", str(graph["models"]), "--record-dir", str(record_dir),
+                "--pacing", str(vehicle["pacing"]), "--block-s", str(graph["block_s"])]
         if params_file is not None:
             argv += ["--config", str(params_file)]
-        return [("graph", argv + ["--ros-args", *ros_params({**params, "log_dir": str(log_dir)})])]
-    cmds = [("vehicle", node_argv("vehicle_node", params, params_file))]
-    cmds += [(f"subject_{s}", node_argv("subject_node", {**params, "subject_id": s}, params_file))
-             for s in SUBJECTS]
-    cmds.append(("rater", node_argv("rater_node", params, params_file)))
-    cmds.append(("layout_advisor", node_argv("layout_advisor_node", {**params, "log_dir": str(log_dir)},
+        if graph.get("source") == "model":
+            argv += ["--duration", str(graph["duration_s"]), "--source", "model"]
+        else:
+            argv += ["--bag", str(graph["bag_path"])]
+        return [("graph", argv)]
+    cmds = [("vehicle", node_argv("vehicle_node", {**graph, **vehicle}, params_file))]
+    cmds += [(f"subject_{s}", node_argv("subject_node", {**graph, "subject_id": s}, params_file)
+              + ["-r", f"__node:=subject_{s}"]) for s in subjects]
+    cmds.append(("rater", node_argv("rater_node", graph, params_file)))
+    cmds.append(("layout_advisor", node_argv("layout_advisor_node", {**graph, "record_dir": str(record_dir)},
                                              params_file)))
     return cmds
 
 
 def _wait(pred, timeout: float, graph: Graph, what: str) -> None:
     deadline = time.monotonic() + timeout
+    exited_at = None
     while not pred():
         if graph.failed():
             raise RuntimeError(f"a graph process failed while waiting for {what}:\n{graph.tail()}")
+        if exited_at is None and graph.procs and graph.procs[0].popen.poll() is not None:
+            exited_at = time.monotonic()  # the vehicle (or the composed graph) has finished
+        if exited_at is not None and time.monotonic() - exited_at > 10.0:
+            raise RuntimeError(f"the graph ended without {what}:\n{graph.tail()}")
         if time.monotonic() > deadline:
             raise RuntimeError(f"timeout waiting for {what}:\n{graph.tail()}")
         time.sleep(0.1)
 
 
 def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, probe: Probe) -> dict:
-    params = {"source": "model", "pacing": "realtime", "sample_rate_hz": args.rate,
-              "block_s": args.block_ms / 1000.0, "duration_s": args.duration + 30.0}
+    graph_p = {"models": args.models, "source": "model", "sample_rate_hz": args.rate, "block_s": args.block_ms / 1000.0,
+               "duration_s": 0.0}  # endless: the bench stops the graph after the measurement
+    # the vehicle waits for one floor subscriber per subject + this probe + the MCAP logger
+    vehicle_p = {"pacing": "realtime", "rate_factor": 1.0, "min_floor_subscribers": len(args.subjects) + 2}
     graph = Graph(env, workdir)
     probe.reset()
     try:
-        for name, argv in graph_commands(params, workdir / "log_rt", args.params_file, args.composed):
+        for name, argv in graph_commands(graph_p, vehicle_p, workdir / "log_rt", args.params_file,
+                                         args.subjects, args.composed):
             graph.start(name, argv)
         # warm-up: every subject's ratings flowing
-        _wait(lambda: len(probe.snapshot().ratings) >= len(SUBJECTS)
+        _wait(lambda: len(probe.snapshot().ratings) >= len(args.subjects)
               and all(probe.snapshot().ratings.values()), 90, graph, "ratings of every subject")
         time.sleep(1.0)
         probe.reset()
@@ -421,7 +471,7 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
         d = probe.snapshot()
     finally:
         graph.stop()
-    lat = latency_stats(d, len(SUBJECTS))
+    lat = latency_stats(d, len(args.subjects))
     data_s = d.floor_samples / args.rate
     dropped = d.floor_gap_blocks + lat["unrated_blocks"]
     cpu = graph.cpu_used_s() / wall
@@ -439,10 +489,9 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
 
 
 def shipped_bag() -> Path | None:
-    for cand in sorted((REPO / "bags").glob("*")) if (REPO / "bags").is_dir() else []:
-        if (cand / "metadata.yaml").is_file():
-            return cand
-    return None
+    """The shipped strut-elongation bag (``bags/*struts*``: an MCAP file or a bag directory)."""
+    cands = sorted((REPO / "bags").glob("*struts*")) if (REPO / "bags").is_dir() else []
+    return cands[0] if cands else None
 
 
 def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, probe: Probe) -> dict:
@@ -450,15 +499,17 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
     if bag is None:
         print("graph_realtime: no strut bag (bags/ is empty and no --bag): replay part skipped")
         return {}
-    params = {"source": "strut_bag", "bag_path": str(bag.resolve()), "pacing": "fast",
-              "block_s": args.replay_block_s}
+    graph_p = {"models": args.models, "source": "strut_bag", "bag_path": str(bag.resolve()), "block_s": args.replay_block_s}
+    vehicle_p = {"pacing": "fast", "wait_for_recorder": True, "exit_on_end": True,
+                 "min_floor_subscribers": len(args.subjects) + 2}
     graph = Graph(env, workdir)
     probe.reset()
     t_start = time.monotonic()
     try:
-        for name, argv in graph_commands(params, workdir / "log_replay", args.params_file, args.composed):
+        for name, argv in graph_commands(graph_p, vehicle_p, workdir / "log_replay", args.params_file,
+                                         args.subjects, args.composed):
             graph.start(name, argv)
-        _wait(lambda: probe.snapshot().end_of_stream_wall is not None, 600, graph, "end of stream")
+        _wait(lambda: probe.snapshot().end_of_stream_wall is not None, 300, graph, "end of stream")
 
         def settled() -> bool:  # final VI in: no new VI for 2 s after the end of stream
             d = probe.snapshot()
@@ -472,19 +523,43 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
     graph_wall = d.vi_last_wall - d.floor_first_wall
     total_wall = d.vi_last_wall - t_start
     t0 = time.monotonic()
-    rc = subprocess.run([str(BIN / "hems-vibration"), "replay", str(bag)], env=env, cwd=REPO,
+    cmd = [str(BIN / "hems-vibration"), "replay", str(bag), "--models", args.models,
+           "--block-s", str(args.replay_block_s), "--no-progress"]
+    if args.params_file is not None:
+        cmd += ["--config", str(args.params_file)]
+    rc = subprocess.run(cmd, env=env, cwd=REPO,
                         capture_output=True, text=True)
     offline_wall = time.monotonic() - t0
+    rf = data_s / graph_wall
+    off_cold = data_s / offline_wall
+    off = float("nan")
     if rc.returncode != 0:
         print(f"graph_realtime: hems-vibration replay failed ({rc.returncode}):\n{rc.stderr[-2000:]}")
-    rf = data_s / graph_wall
-    off = data_s / offline_wall
+        off_cold = float("nan")
+    else:
+        # the same command in this process, warm (imports done): its compute time, comparable
+        # with the graph's first-block -> final-VI time (which excludes the nodes' start-up)
+        import contextlib
+        import io
+
+        from hems_vibration.cli import main as cli_main
+
+        times = []
+        for _ in range(2):
+            t1 = time.monotonic()
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                code = cli_main(cmd[1:])
+            times.append(time.monotonic() - t1)
+        off = data_s / times[-1] if code == 0 else float("nan")
+        print(f"  hems-vibration replay in this process (warm): {times[-1]:.2f} s ({off:.1f}x real time)")
     print(f"  graph replay: {data_s:.1f} s of data, first floor block -> final VI {graph_wall:.2f} s "
           f"({rf:.1f}x real time); incl. start-up {total_wall:.2f} s ({data_s / total_wall:.1f}x); "
           f"{len(d.vi)} VI messages")
-    print(f"  hems-vibration replay (no DDS, incl. start-up): {offline_wall:.2f} s ({off:.1f}x real time)")
+    print(f"  hems-vibration replay subprocess (no DDS, incl. start-up): {offline_wall:.2f} s "
+          f"({off_cold:.1f}x real time)")
     return {"replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
-            "replay_data_s": data_s}
+            "offline_replay_cold_realtime_factor": off_cold, "graph_replay_with_startup_realtime_factor":
+            data_s / total_wall, "replay_data_s": data_s}
 
 
 def probe_rate(d: ProbeData, default: float) -> float:
