@@ -170,6 +170,12 @@ class Models:
     _elements: dict = field(default_factory=dict, repr=False)
     _coupled: dict = field(default_factory=dict, repr=False)
 
+    def nominal(self) -> Models:
+        """The same vehicle and subjects without the plant elements (the paper's normalisation plant)."""
+        if not self.plant_elements:
+            return self
+        return replace(self, plant_elements=(), plant_id="nominal", _coupled={})
+
     def coupled(self, layout: LayoutSpec) -> StateSpace:
         """The closed loop of the vehicle with ``layout``'s subjects and the plant elements (cached)."""
         key = tuple((p.subject_id, p.role, p.points) for p in layout.placements)
@@ -555,8 +561,12 @@ class StrutToHub:
 
 
 def strut_model(models: Models, layout: LayoutSpec, strut_channels: Sequence[str]) -> StateSpace:
-    """The coupled model of ``layout`` restricted to hub forces -> strut elongations."""
-    return models.coupled(layout).select(outputs=list(strut_channels), inputs=list(HUB_FORCES))
+    """Hub forces -> strut elongations of the aircraft as flown: the *nominal* plant with ``layout``.
+
+    Recorded strut data come from the aircraft without absorbers; the equivalent hub
+    loads estimated through it then drive whichever plant is studied.
+    """
+    return models.nominal().coupled(layout).select(outputs=list(strut_channels), inputs=list(HUB_FORCES))
 
 
 def strut_response(models: Models, layout: LayoutSpec, strut_channels: Sequence[str],
@@ -1008,7 +1018,11 @@ def predict_aw(models: Models, layout: LayoutSpec, hub_phasors: np.ndarray, freq
 def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: np.ndarray,
                  frequency_hz: float, cost: Mapping[str, float], cost_id: str = "equal",
                  baseline_vi: float | None = None) -> RankingValue:
-    """Candidates ranked by VI, best first; normalised by the first candidate (or ``baseline_vi``)."""
+    """Candidates ranked by VI, best first; normalised by ``baseline_vi`` (default: the first candidate's VI).
+
+    ``baseline_layout_id`` names the first candidate (of the nominal plant when the
+    caller passes its VI as ``baseline_vi``).
+    """
     if not candidates:
         raise InputError("ranking: no candidate layouts")
     scores = []
@@ -1059,8 +1073,9 @@ class PhasorEstimator:
 
 def hub_phasors_from_floor(models: Models, layout: LayoutSpec, floor_phasors: np.ndarray,
                            channels: Sequence[str], frequency_hz: float) -> np.ndarray:
-    """Least-squares hub-force phasors from floor acceleration phasors through the coupled model."""
-    T = models.coupled(layout)
+    """Least-squares hub-force phasors from floor acceleration phasors through the coupled model
+    of the aircraft as flown (the nominal plant with ``layout``)."""
+    T = models.nominal().coupled(layout)
     H = T.select(outputs=list(channels), inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
     F, *_ = np.linalg.lstsq(H, np.asarray(floor_phasors, dtype=complex), rcond=None)
     return F
@@ -1095,7 +1110,12 @@ class Advisor:
             if move <= self.threshold:
                 return None
         self.ranked_for, self.frequency_hz = F, f
-        self.ranking = rank_layouts(self.models, self.candidates, F, f, self.cost, self.cost_id)
+        base = None
+        if self.models.plant_elements:  # normalise by the nominal plant's baseline layout (paper)
+            nom = self.models.nominal()
+            aw = predict_aw(nom, self.candidates[0], F, f)
+            base = float(np.sum(np.array(cost_vector(self.candidates[0], self.cost)) * aw * aw))
+        self.ranking = rank_layouts(self.models, self.candidates, F, f, self.cost, self.cost_id, baseline_vi=base)
         return self.ranking
 
     def predicted_vi(self, layout: LayoutSpec) -> float | None:

@@ -92,8 +92,10 @@ def run(args: argparse.Namespace) -> int:
         print(format_results(fin["ratings"], fin, ranking))
         if advisor is not None and advisor.final:
             a = advisor.final
-            print(f"active layout {a['active_layout']}: measured VI {a['measured_vi']:.6g}, "
-                  f"predicted {a['predicted_vi']:.6g} (Nb/rev harmonic, hub-force estimate)")
+            now = a.get("measured_running_vi")
+            print(f"active layout {a['active_layout']}: measured VI {a['measured_vi']:.6g} over the whole exposure, "
+                  + (f"{now:.6g} at the end (running rms, tau 1 s)" if now is not None else "")
+                  + f"; predicted {a['predicted_vi']:.6g} for the latest Nb/rev hub-force estimate")
         if args.json is not None:
             write_json_atomic(args.json, {"final_vi": {k: fin[k] for k in ("layout_id", "cost_id", "vi",
                                                                           "subject_ids", "aw")},

@@ -56,6 +56,8 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self._ack_layout: str | None = None
         if self.logger is not None:
             self.create_timer(0.1, self._ack_recorder, callback_group=group)
+        self._rating_subs: dict[str, Any] = {}
+        self.running: dict[str, float] = {}
         self.measured: float | None = None
         self.predicted: float | None = None
         self.stream_ended = False
@@ -74,7 +76,25 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
                 self.get_logger().error(str(exc))
                 return
             self._ack_layout = self.layout.layout_id
+            self._follow_ratings()
             self.predicted = self.advisor.predicted_vi(self.layout)
+
+    def _follow_ratings(self) -> None:
+        from hems_vibration_msgs.msg import SubjectRating
+
+        for sid in self.layout.subject_ids:
+            if sid not in self._rating_subs:
+                self._rating_subs[sid] = self.create_subscription(
+                    SubjectRating, common.subject_rating_topic(sid),
+                    lambda m, s=sid: self.running.__setitem__(s, float(m.running_rms)), common.block_qos())
+
+    def measured_running_vi(self) -> float | None:
+        """VI of the active layout from the subjects' latest running rms (tau = 1 s): the *current*
+        vibration, comparable with the prediction for the latest hub-force estimate."""
+        if not all(s in self.running for s in self.layout.subject_ids):
+            return None
+        c = pl.cost_vector(self.layout, self.cfg.cost)
+        return float(sum(ci * self.running[s] ** 2 for ci, s in zip(c, self.layout.subject_ids)))
 
     def recorder_topics(self) -> set[str]:
         """Topics the log must hold before the stream starts (nothing published is missed)."""
@@ -105,9 +125,11 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             self.pub_rank.publish(convert.ranking_to_msg(ranking, b.end_ns))
             self.predicted = self.advisor.predicted_vi(self.layout)
             best = ranking.layouts[0]
+            now = self.measured_running_vi()
             self.get_logger().info(f"ranking at {b.end_ns / 1e9:.3f} s: best {best.layout_id} "
                                    f"(VI {best.vi:.4g}, normalised {best.vi_normalized:.3f}); active "
-                                   f"{self.layout.layout_id} predicted VI {self.predicted:.4g}")
+                                   f"{self.layout.layout_id} predicted VI {self.predicted:.4g}, measured now "
+                                   + (f"{now:.4g}" if now is not None else "n/a"))
         if b.end_of_stream:
             self.stream_ended = True
             self.end_ns = b.end_ns
@@ -124,14 +146,16 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             return
         r = self.advisor.ranking
         self.final = {
-            "active_layout": self.layout.layout_id, "measured_vi": self.measured, "predicted_vi": self.predicted,
+            "active_layout": self.layout.layout_id, "measured_vi": self.measured,
+            "measured_running_vi": self.measured_running_vi(), "predicted_vi": self.predicted,
             "hub_phasors_n": None if self.advisor.ranked_for is None else
             [[float(abs(z)), float(__import__("numpy").angle(z))] for z in self.advisor.ranked_for],
             "ranking": None if r is None else [
                 {"layout_id": s.layout_id, "vi": s.vi, "vi_normalized": s.vi_normalized,
                  "locations": dict(zip(s.subject_ids, s.locations))} for s in r.layouts]}
-        self.get_logger().info(f"active layout {self.layout.layout_id}: measured VI {self.measured} vs "
-                               f"predicted {self.predicted}")
+        self.get_logger().info(f"active layout {self.layout.layout_id}: measured VI {self.measured} over the "
+                               f"exposure, {self.final['measured_running_vi']} now (running rms) vs predicted "
+                               f"{self.predicted} for the latest hub-force estimate")
         if self.print_final:
             print("hems_vibration layout_advisor final " + json.dumps(self.final), flush=True)
         common.flush_publishers([self.pub_rank])
