@@ -33,7 +33,7 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("bag", type=Path, help="rosbag2 bag directory (MCAP or sqlite3)")
+    parser.add_argument("bag", type=Path, help="rosbag2 bag: a directory (MCAP or sqlite3 storage) or a single .mcap file")
     add_config_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -61,6 +61,7 @@ class VehicleNode(common.GraphNodeMixin, Node):
         self._request: pl.LayoutSpec | None = None
         self._layout_acks: set[str] = set()
         self._t0_wall = time.monotonic()
+        self._progress_wall = self._t0_wall
         self._t0_data: int | None = None
         self.pub_layout.publish(convert.layout_to_msg(self.layout, self._next.stamp_ns, effective=True))
         self._layout_acks = self._expected_layout_acks()
@@ -141,13 +142,24 @@ class VehicleNode(common.GraphNodeMixin, Node):
                 self._apply_layout(self._request, self._next)
                 self._request = None
             if self.fast and (self._layout_acks or self.published - self.acked >= self.p["max_in_flight"]):
+                self._warn_if_stuck()
                 return
             if not self.fast and not self._due(self._next):
                 return
             self._publish(self._next)
+            self._progress_wall = time.monotonic()
             self._next = next(self._source, None)
         if self._next is None:
             self.ended = True
+
+    def _warn_if_stuck(self) -> None:
+        now = time.monotonic()
+        if now - self._progress_wall > self.p["start_timeout_s"]:
+            self.get_logger().warning(
+                f"no progress for {now - self._progress_wall:.0f} s: waiting for "
+                + (f"layout acknowledgements from {sorted(self._layout_acks)}" if self._layout_acks
+                   else f"the rater to acknowledge block {self.acked + 1}"))
+            self._progress_wall = now
 
     def _due(self, b: Block) -> bool:
         if self._t0_data is None:
