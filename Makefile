@@ -56,9 +56,14 @@ $(STAMPS)/package: $(STAMPS)/msgs setup.py setup.cfg package.xml
 test: setup
 	$(VPY) -m pytest test $(PYTEST_ARGS)
 
+# The main job: rank the candidate cabin layouts of the demo helicopter
+# (nominal plant and the plant with strut absorbers, every cost matrix).
 demo: setup
-	@echo "The main job (layout ranking on the demo helicopter) is not built yet: see the open issues."
-	@exit 1
+	@mkdir -p out/ranking
+	$(VPY) -m hems_vibration.cli rank --config config/cabin/demo_cabin.yaml \
+	  --png-dir out/ranking --json out/ranking/ranking.json --csv out/ranking/ranking.csv
+	@echo
+	@echo "Figures and tables of the ranking are in out/ranking/ (open the PNG files)."
 
 bench: setup
 	@for b in bench/*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
