@@ -9,6 +9,7 @@ from typing import Any
 
 import yaml
 
+from hems_vibration import yamlio
 from hems_vibration.errors import InputError
 
 __all__ = ["load_yaml", "Where"]
@@ -21,7 +22,7 @@ def load_yaml(path: str | Path, what: str) -> Any:
         raise InputError(f"{what} file {str(p)!r} does not exist")
     try:
         with p.open("r", encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
+            return yamlio.safe_load(fh)
     except yaml.YAMLError as exc:
         raise InputError(f"{p}: not valid YAML: {exc}") from None
 

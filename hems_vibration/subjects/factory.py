@@ -7,6 +7,7 @@ from pathlib import Path
 
 import yaml
 
+from hems_vibration import yamlio
 from hems_vibration.errors import InputError
 from hems_vibration.subjects import absorber, equipment, recumbent, seated, user
 from hems_vibration.subjects.base import FeedbackElement
@@ -34,7 +35,7 @@ def element_from_file(
     if path.suffix == ".npz":
         return user.user_element(path, element_id, dofs=dofs, role=role, positions=positions)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yamlio.safe_load(path.read_text())
     except FileNotFoundError:
         raise InputError(f"{path}: no such subject parameter file") from None
     except yaml.YAMLError as exc:

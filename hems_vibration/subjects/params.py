@@ -23,6 +23,7 @@ from typing import Any
 
 import yaml
 
+from hems_vibration import yamlio
 from hems_vibration.errors import InputError
 from hems_vibration.resources import data_path
 
@@ -98,7 +99,7 @@ def _read(source: ParamSource, default_file: str) -> tuple[Mapping[str, Any], st
         return source, "<dict>"
     path = Path(source)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yamlio.safe_load(path.read_text())
     except FileNotFoundError:
         raise InputError(f"{path}: no such subject parameter file") from None
     except yaml.YAMLError as exc:

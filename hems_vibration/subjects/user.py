@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hems_vibration import yamlio
 from hems_vibration.errors import InputError
 from hems_vibration.statespace import StateSpace
 from hems_vibration.subjects.base import (
@@ -79,7 +80,7 @@ def read_user_file(path: str | Path) -> tuple[dict[str, Any], str]:
                 ]
         return d, where
     try:
-        data = yaml.safe_load(p.read_text())
+        data = yamlio.safe_load(p.read_text())
     except yaml.YAMLError as exc:
         raise InputError(f"{where}: invalid YAML: {exc}") from None
     if not isinstance(data, Mapping):

@@ -40,6 +40,7 @@ import numpy as np
 import scipy.linalg
 import yaml
 
+from hems_vibration import yamlio
 from hems_vibration.errors import InputError
 from hems_vibration.resources import data_path
 from hems_vibration.statespace import StateSpace
@@ -84,7 +85,7 @@ def read_config(path: str | Path | None = None) -> tuple[dict, str]:
     """Parsed YAML mapping and the file name used in error messages."""
     p = Path(path) if path is not None else default_config_path()
     try:
-        data = yaml.safe_load(p.read_text())
+        data = yamlio.safe_load(p.read_text())
     except FileNotFoundError:
         raise InputError(f"{p}: no such vehicle configuration file") from None
     except yaml.YAMLError as exc:

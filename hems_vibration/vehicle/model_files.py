@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hems_vibration import yamlio
 from hems_vibration.errors import InputError
 from hems_vibration.statespace import StateSpace
 from hems_vibration.vehicle.matfile import read_mat
@@ -229,7 +230,7 @@ def load_npz_model(path: str | Path) -> VehicleModelFile:
     if not side.is_file():
         raise ModelFileError(f"{src}: sidecar {side.name} with the names and units is missing")
     try:
-        meta = yaml.safe_load(side.read_text())
+        meta = yamlio.safe_load(side.read_text())
     except yaml.YAMLError as exc:
         raise ModelFileError(f"{side}: invalid YAML: {exc}") from None
     if not isinstance(meta, dict):
@@ -443,7 +444,7 @@ def load_modal_data(path: str | Path, name: str | None = None, **kwargs: Any) ->
         freqs, zetas = data["frequencies_hz"], data["damping_ratios"]
     elif p.suffix in (".yaml", ".yml"):
         try:
-            meta = yaml.safe_load(p.read_text())
+            meta = yamlio.safe_load(p.read_text())
         except yaml.YAMLError as exc:
             raise ModelFileError(f"{src}: invalid YAML: {exc}") from None
         if not isinstance(meta, dict):
@@ -494,7 +495,7 @@ def load_model(path: str | Path, **kwargs: Any) -> VehicleModelFile:
         return load_modal_data(p, **kwargs)
     if p.suffix in (".yaml", ".yml"):
         try:
-            head = yaml.safe_load(p.read_text()) if p.is_file() else None
+            head = yamlio.safe_load(p.read_text()) if p.is_file() else None
         except yaml.YAMLError as exc:
             raise ModelFileError(f"{p}: invalid YAML: {exc}") from None
         if isinstance(head, dict) and head.get("format") == FORMAT:

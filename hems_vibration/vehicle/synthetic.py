@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from hems_vibration import yamlio
 from hems_vibration.errors import InputError
 from hems_vibration.signal_block import Block, split_record
 from hems_vibration.vehicle.flight_test import ROTOR_SPEED, TOPICS
@@ -125,7 +126,7 @@ def load_profile(path: str | Path | None = None) -> FlightProfile:
     p = Path(path) if path is not None else default_profile_path()
     src = str(p)
     try:
-        d = yaml.safe_load(p.read_text())
+        d = yamlio.safe_load(p.read_text())
     except FileNotFoundError:
         raise InputError(f"{src}: no such flight profile") from None
     except yaml.YAMLError as exc:
