@@ -267,9 +267,10 @@ def demo_models(modified: bool = False, vehicle: bool = True, cabin_path: str | 
     """
     from hems_vibration.layouts.cabin import load_cabin
     from hems_vibration.layouts.elements import default_builder
+    from hems_vibration.resources import data_path
     from hems_vibration.layouts.enumerate import enumerate_layouts
 
-    cabin = load_cabin(Path(cabin_path) if cabin_path else _share_path("config/cabin/demo_cabin.yaml"))
+    cabin = load_cabin(Path(cabin_path) if cabin_path else data_path("config/cabin/demo_cabin.yaml"))
     specs = {s.subject_id: s for s in cabin.subjects}
     cands = tuple(LayoutSpec.from_lists(lay.layout_id, list(lay.subject_ids),
                                         [specs[s].role for s in lay.subject_ids],
@@ -294,13 +295,6 @@ def demo_models(modified: bool = False, vehicle: bool = True, cabin_path: str | 
             plant = strut_absorbers(heli)
     return Models(vehicle=veh, make_element=make, plant_elements=plant,  # type: ignore[arg-type]
                   plant_id="modified" if modified else "nominal", candidates=cands)
-
-
-def _share_path(rel: str) -> Path:
-    for base in (Path(__file__).resolve().parents[1], Path(sys.prefix) / "share" / "hems_vibration"):
-        if (base / rel).is_file():
-            return base / rel
-    raise InputError(f"{rel} not found in the source tree or {sys.prefix}/share/hems_vibration")
 
 
 # =============================================================== coupling and simulation
@@ -1247,13 +1241,15 @@ def config_from_params_file(path: str | Path, nodes: Sequence[str] = ("vehicle",
 
 def resolve_bag_path(path: str) -> str:
     """A relative bag path as given (cwd), else relative to the source tree / installed share dir."""
+    from hems_vibration.resources import data_path
+
     p = Path(path)
     if not path or p.is_absolute() or p.exists():
         return path
-    for base in (Path(__file__).resolve().parents[1], Path(sys.prefix) / "share" / "hems_vibration"):
-        if (base / p).exists():
-            return str(base / p)
-    return path
+    try:
+        return str(data_path(p))
+    except FileNotFoundError:
+        return path  # reported by check_source, naming the path as given
 
 
 def check_source(cfg: GraphConfig) -> None:
