@@ -119,7 +119,7 @@ def main() -> int:
         # balanced LU per frequency with refinement: for one harmonic this is both
         # faster and (with the stiff stretcher states) more accurate than the
         # model's eigendecomposition-based freqresp
-        H = ev.freqresp_dense(cl.select(outputs=names, inputs=list(exc.inputs)), exc.freqs_hz)
+        H = cl.select(outputs=names, inputs=list(exc.inputs)).freqresp(exc.freqs_hz, method="dense")
         r = np.einsum("hij,hj->hi", H, exc.amplitudes[0])
         cols = [c for e in els for c in e.rating_spec]
         ref.append([float(harmonic_aw(exc.freqs_hz, r[:, j], c.weighting, c.k)) for j, c in enumerate(cols)])

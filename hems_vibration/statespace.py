@@ -256,11 +256,21 @@ class StateSpace:
         """Eigenvalues of A (rad/s), complex, shape (n,)."""
         return self.modal_form.eigvals
 
-    def freqresp(self, freqs_hz: float | Sequence[float] | np.ndarray) -> np.ndarray:
-        """Frequency response G(j 2 pi f), complex, shape (n_freq, n_outputs, n_inputs)."""
+    def freqresp(self, freqs_hz: float | Sequence[float] | np.ndarray, method: str = "modal") -> np.ndarray:
+        """Frequency response G(j 2 pi f), complex, shape (n_freq, n_outputs, n_inputs).
+
+        ``method="modal"`` (default): one eigendecomposition, cached, then
+        O(n) per frequency — the fast path for many frequencies. ``"dense"``:
+        a balanced LU solve per frequency with iterative refinement, for stiff
+        models whose eigenvectors are ill-conditioned (see :func:`freqresp_dense`).
+        """
         f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
         if f.ndim != 1 or not np.all(np.isfinite(f)):
             raise InputError(f"state space {self.name!r}: freqs_hz must be a finite 1-D array")
+        if method == "dense":
+            return freqresp_dense(self, f)
+        if method != "modal":
+            raise InputError(f"state space {self.name!r}: freqresp method must be 'modal' or 'dense', got {method!r}")
         s = 2j * np.pi * f
         p, m, n = self.n_outputs, self.n_inputs, self.n_states
         out = np.empty((f.size, p, m), dtype=complex)
@@ -355,3 +365,39 @@ def _decompose(A: np.ndarray) -> _ModalForm:
             return _ModalForm("modal", lam, V, Vinv, cond=cond)
     T, Z = scipy.linalg.schur(A.astype(complex), output="complex")
     return _ModalForm("schur", np.diag(T).copy(), Z, Z.conj().T, tri=T, cond=cond)
+
+
+def freqresp_dense(model: "StateSpace", freqs_hz: np.ndarray, refine: int = 2) -> np.ndarray:
+    """Frequency response by a balanced dense solve per frequency with
+    mixed-precision iterative refinement: complex [n_freq x n_out x n_in].
+
+    For stiff models, where the modal form loses accuracy: the stretcher
+    model (and any closed loop containing it) has stiff beam and massless-cushion
+    states (poles up to ~1e6 rad/s, ``|A|`` ~ 1e13), so its eigenvectors are
+    ill-conditioned and ``(jw I - A)`` has a condition number ~1e8 even after
+    diagonal balancing (``A_b = S^-1 A S``, exact powers of 2). A plain LU then
+    loses ~1e-9; ``refine`` steps with the residual in extended precision
+    (``np.clongdouble``) bring the solve back to ~1e-13.
+    """
+    f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+    n = model.n_states
+    out = np.broadcast_to(model.D, (f.size,) + model.D.shape).astype(complex)
+    if n == 0 or model.n_outputs == 0 or model.n_inputs == 0:
+        return out
+    Ab, (sc, _) = scipy.linalg.matrix_balance(model.A, permute=False, separate=True)
+    Bb = model.B / sc[:, None]
+    Cb = model.C * sc[None, :]
+    Bl = Bb.astype(np.clongdouble)
+    Cl = Cb.astype(np.clongdouble)
+    eye = np.eye(n)
+    for k, fk in enumerate(f):
+        M = 2j * np.pi * fk * eye - Ab
+        lu = scipy.linalg.lu_factor(M, check_finite=False)
+        X = scipy.linalg.lu_solve(lu, Bb, check_finite=False)
+        if refine:
+            Ml = M.astype(np.clongdouble)
+            for _ in range(refine):
+                R = (Bl - Ml @ X.astype(np.clongdouble)).astype(complex)
+                X = X + scipy.linalg.lu_solve(lu, R, check_finite=False)
+        out[k] += (Cl @ X.astype(np.clongdouble)).astype(complex)
+    return out

@@ -33,7 +33,7 @@ from hems_vibration.iso2631 import harmonic_aw
 from hems_vibration.layouts.cabin import Cabin, SubjectSpec
 from hems_vibration.layouts.enumerate import Layout, LayoutSet
 from hems_vibration.statespace import StateSpace
-from hems_vibration.subjects.base import FeedbackElement
+from hems_vibration.subjects.base import FeedbackElement, impedance, transmissibility
 from hems_vibration.weighting import frequency_response
 
 __all__ = [
@@ -51,67 +51,10 @@ __all__ = [
     "closed_loop_aw",
     "closed_loop_floor_acc",
     "closed_loop_model",
-    "freqresp_dense",
-    "element_impedance",
-    "element_transmissibility",
 ]
 
 #: builds the feedback element of a subject placed on some points
 ElementBuilder = Callable[[Cabin, SubjectSpec, tuple[str, ...]], FeedbackElement]
-
-
-def freqresp_dense(model: StateSpace, freqs_hz: np.ndarray, refine: int = 2) -> np.ndarray:
-    """Frequency response by a balanced dense solve per frequency with
-    mixed-precision iterative refinement: complex [n_freq x n_out x n_in].
-
-    Used for the subject elements and the closed-loop reference instead of the
-    model's modal form: the stretcher model has stiff beam and massless-cushion
-    states (poles up to ~1e6 rad/s, ``|A|`` ~ 1e13), so its eigenvectors are
-    ill-conditioned and ``(jw I - A)`` has a condition number ~1e8 even after
-    diagonal balancing (``A_b = S^-1 A S``, exact powers of 2). A plain LU then
-    loses ~1e-9; ``refine`` steps with the residual in extended precision
-    (``np.clongdouble``) bring the solve back to ~1e-13.
-    """
-    import scipy.linalg
-
-    f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-    n = model.n_states
-    out = np.broadcast_to(model.D, (f.size,) + model.D.shape).astype(complex)
-    if n == 0 or model.n_outputs == 0 or model.n_inputs == 0:
-        return out
-    Ab, (sc, _) = scipy.linalg.matrix_balance(model.A, permute=False, separate=True)
-    Bb = model.B / sc[:, None]
-    Cb = model.C * sc[None, :]
-    Bl = Bb.astype(np.clongdouble)
-    Cl = Cb.astype(np.clongdouble)
-    eye = np.eye(n)
-    for k, fk in enumerate(f):
-        M = 2j * np.pi * fk * eye - Ab
-        lu = scipy.linalg.lu_factor(M, check_finite=False)
-        X = scipy.linalg.lu_solve(lu, Bb, check_finite=False)
-        if refine:
-            Ml = M.astype(np.clongdouble)
-            for _ in range(refine):
-                R = (Bl - Ml @ X.astype(np.clongdouble)).astype(complex)
-                X = X + scipy.linalg.lu_solve(lu, R, check_finite=False)
-        out[k] += (Cl @ X.astype(np.clongdouble)).astype(complex)
-    return out
-
-
-def element_impedance(element: FeedbackElement, freqs_hz: np.ndarray) -> np.ndarray:
-    """``Ks_disp + j w Ks_vel`` [n_freq x d x d] (N/m), as
-    :func:`hems_vibration.subjects.base.impedance` but via :func:`freqresp_dense`."""
-    f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-    H = freqresp_dense(element.ks, f)
-    d = element.n_dofs
-    return H[:, :, :d] + (2j * np.pi * f)[:, None, None] * H[:, :, d:]
-
-
-def element_transmissibility(element: FeedbackElement, freqs_hz: np.ndarray) -> np.ndarray:
-    """Rating transmissibility [n_freq x n_rating x d] via :func:`freqresp_dense`."""
-    if element.rating is None:
-        raise InputError(f"element {element.element_id!r} ({element.role}) has no rating point")
-    return freqresp_dense(element.rating, freqs_hz)
 
 
 @dataclass(frozen=True, eq=False)
@@ -260,7 +203,7 @@ def _element_impedance_blocks(
     Z = np.zeros((freqs_hz.size, len(dofs), len(dofs)), dtype=complex)
     for e in elements:
         idx = [pos[d] for d in e.dofs]
-        Z[:, np.array(idx)[:, None], np.array(idx)[None, :]] += element_impedance(e, freqs_hz)
+        Z[:, np.array(idx)[:, None], np.array(idx)[None, :]] += impedance(e, freqs_hz, method="dense")
     return Z
 
 
@@ -375,10 +318,10 @@ def subject_tables(
             elif [x.output for x in c_cols] != [x.output for x in cols]:
                 raise InputError(f"subject {spec.subject_id!r}: rating outputs change with placement")
             if key not in memo:  # identical subjects (pilots, crew) on the same points: computed once
-                tr = element_transmissibility(el, f)  # [n_h x n_r_all x d]
+                tr = transmissibility(el, f, method="dense")  # [n_h x n_r_all x d]
                 rows = [el.rating.outputs.index(x.output) for x in cols]  # type: ignore[union-attr]
                 wk = np.stack([frequency_response(x.weighting, f) * x.k for x in cols], axis=1)  # [n_h x n_r]
-                memo[key] = (element_impedance(el, f), tr[:, rows, :] * wk[:, :, None])
+                memo[key] = (impedance(el, f, method="dense"), tr[:, rows, :] * wk[:, :, None])
             Z[:, c], T[:, c] = memo[key]
         assert T is not None
         out.append(SubjectTable(spec.subject_id, spec.role, dof_index, Z, T, cols, primary))
@@ -585,8 +528,8 @@ def closed_loop_floor_acc(
     """Floor acceleration at ``dofs`` [n_case x n_h x n_dofs] (m/s^2) from the
     closed-loop state space (vehicle + plant elements + subjects)."""
     cl = closed_loop_model(plant, elements)
-    H = freqresp_dense(cl.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(excitation.inputs)),
-                       excitation.freqs_hz)
+    H = cl.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(excitation.inputs)).freqresp(
+        excitation.freqs_hz, method="dense")
     return np.einsum("hij,chj->chi", H, excitation.amplitudes)
 
 
@@ -595,7 +538,7 @@ def closed_loop_aw(
 ) -> np.ndarray:
     """Reference a_w [n_case x n_cols]: the floor accelerations of the
     closed-loop state space (:func:`hems_vibration.coupling.couple`, frequency
-    response by :func:`freqresp_dense`), each subject's transmissibility in
+    response by ``freqresp(method="dense")``), each subject's transmissibility in
     series, and :func:`hems_vibration.iso2631.harmonic_aw`.
 
     The transmissibility is applied as a separate series block (as the subject
@@ -611,7 +554,7 @@ def closed_loop_aw(
     out = np.zeros((excitation.n_cases, 0))
     for spec, el in zip(cabin.subjects, elements):
         cols, _ = rating_columns(spec, el)
-        T = element_transmissibility(el, f)  # [n_h x n_r x d]
+        T = transmissibility(el, f, method="dense")  # [n_h x n_r x d]
         r = np.einsum("hrd,chd->chr", T, acc[:, :, [pos[d] for d in el.dofs]])
         rows = [el.rating.outputs.index(c.output) for c in cols]  # type: ignore[union-attr]
         aw = np.array([[float(harmonic_aw(f, r[c, :, j], col.weighting, col.k)) for j, col in zip(rows, cols)]

@@ -318,20 +318,23 @@ def mechanical_element(
     )
 
 
-def impedance(element: FeedbackElement, freqs_hz: float | Sequence[float] | np.ndarray) -> np.ndarray:
+def impedance(element: FeedbackElement, freqs_hz: float | Sequence[float] | np.ndarray,
+              method: str = "modal") -> np.ndarray:
     """Dynamic stiffness ``Ks_disp + j w Ks_vel``: force per floor displacement.
 
     Returns complex ``[n_freq x ndof x ndof]`` (N/m). ``impedance / (-w^2)`` is
-    the apparent mass.
+    the apparent mass. ``method`` as in :meth:`StateSpace.freqresp` ("dense"
+    for the stiff stretcher model when 1e-9 accuracy matters).
     """
     f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
-    H = element.ks.freqresp(f)
+    H = element.ks.freqresp(f, method=method)
     nd = element.n_dofs
     jw = (2j * np.pi * f)[:, None, None]
     return H[:, :, :nd] + jw * H[:, :, nd:]
 
 
-def transmissibility(element: FeedbackElement, freqs_hz: float | Sequence[float] | np.ndarray) -> np.ndarray:
+def transmissibility(element: FeedbackElement, freqs_hz: float | Sequence[float] | np.ndarray,
+                     method: str = "modal") -> np.ndarray:
     """Rating transmissibility ``T(jw)``: complex ``[n_freq x n_rating x ndof]``.
 
     Rows follow ``element.rating.outputs``; raises InputError for an element
@@ -339,7 +342,7 @@ def transmissibility(element: FeedbackElement, freqs_hz: float | Sequence[float]
     """
     if element.rating is None:
         raise InputError(f"element {element.element_id!r} ({element.role}) has no rating point")
-    return element.rating.freqresp(freqs_hz)
+    return element.rating.freqresp(freqs_hz, method=method)
 
 
 def impedances(elements: Sequence[FeedbackElement], freqs_hz: Sequence[float] | np.ndarray) -> dict[str, np.ndarray]:
