@@ -26,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate-factor", type=float, default=None, help="realtime pacing: data s per wall s")
     parser.add_argument("--duration", type=float, default=None, help="model source: s of data (0 = endless)")
     parser.add_argument("--record-dir", type=Path, default=None, help="write the MCAP log of every topic here")
+    parser.add_argument("--log-level", choices=("debug", "info", "warn", "error"), default="info",
+                        help="ROS log level of the nodes (warn: only problems and the result)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +46,9 @@ def run(args: argparse.Namespace) -> int:
             if s not in subject_ids:
                 subject_ids.append(s)
     path = args.config if args.config is not None else default_config()
-    ros_args = ["--ros-args", "--params-file", str(path)] if path is not None else []
+    ros_args = ["--ros-args", "--log-level", args.log_level]
+    if path is not None:
+        ros_args += ["--params-file", str(path)]
 
     from rclpy.parameter import Parameter
 
