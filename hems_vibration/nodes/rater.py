@@ -144,6 +144,7 @@ class RaterNode(common.GraphNodeMixin, Node):
                     self.pub_rating[s].publish(convert.rating_to_msg(r))
             for v in self.bank.pop_vi():
                 self.pub_vi.publish(convert.vi_to_msg(v))
+                self._publish_diagnostics(v.stamp_ns)  # once per second of data too, not only per wall second
             self.pub_ack.publish(String(data=f"block {seq}"))
             if self.bank.ended:
                 self._finish()
