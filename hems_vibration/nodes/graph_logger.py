@@ -20,7 +20,9 @@ Public API (used by the layout_advisor node and runnable standalone)::
   message. QoS is chosen from the publishers present at first discovery.
 * All its callbacks are in one :class:`MutuallyExclusiveCallbackGroup` of its
   own; spin the host node with a ``MultiThreadedExecutor`` and ranking work in
-  other groups never blocks logging.
+  other groups never blocks logging. Cost of that: rclpy Jazzy's
+  MultiThreadedExecutor polls busily (a layout_advisor with 50 ms blocks used
+  0.46 core with it, 0.11 core single-threaded, logging included).
 * The bag is ``output_dir/<bag_name>`` (default ``hems_graph_<UTC time>``); with
   ``split_bytes``/``split_seconds`` consecutive bags ``<bag_name>_000``, ``_001``, ...
   A latched message is recorded once, in the part that was open when it
@@ -192,7 +194,7 @@ class GraphLogger:
 def main(argv: Sequence[str] | None = None) -> int:
     """Standalone logger node (tests, ad-hoc recording); see the module doc."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     parser = argparse.ArgumentParser(prog="graph_logger", description="Record ROS topics to MCAP bags.")
     parser.add_argument("--output-dir", required=True, type=Path)
@@ -212,7 +214,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.status_period > 0:
             lg = logger
             node.create_timer(args.status_period, lambda: print("STATUS " + json.dumps(lg.counts), flush=True))
-        executor = MultiThreadedExecutor(num_threads=2)
+        # nothing else runs here; rclpy's MultiThreadedExecutor busy-polls (measured: ~0.35 core
+        # more than single-threaded for the graph's 50 ms blocks), so use the single-threaded one
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         print("READY", flush=True)
         executor.spin()
