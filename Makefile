@@ -56,14 +56,19 @@ $(STAMPS)/package: $(STAMPS)/msgs setup.py setup.cfg package.xml
 test: setup
 	$(VPY) -m pytest test $(PYTEST_ARGS)
 
-# The main job: rank the candidate cabin layouts of the demo helicopter
-# (nominal plant and the plant with strut absorbers, every cost matrix).
+# The main job: (1) rank the candidate cabin layouts of the demo helicopter
+# (nominal plant and the plant with strut absorbers, every cost matrix);
+# (2) run the live ROS 2 graph on the shipped flight-test strut bag as fast as
+# the graph consumes, print the final ratings, VI and ranking, log every topic
+# to MCAP under out/.
 demo: setup
 	@mkdir -p out/ranking
 	$(VPY) -m hems_vibration.cli rank --config config/cabin/demo_cabin.yaml \
 	  --png-dir out/ranking --json out/ranking/ranking.json --csv out/ranking/ranking.csv
 	@echo
 	@echo "Figures and tables of the ranking are in out/ranking/ (open the PNG files)."
+	@echo
+	$(VPY) -m hems_vibration.cli graph --config config/nodes/demo.yaml --record-dir out --log-level warn
 
 bench: setup
 	@for b in bench/*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
