@@ -33,8 +33,14 @@ Public API (used by the layout_advisor node and runnable standalone)::
 * Closing: the host node must call :meth:`GraphLogger.close` on the way out (a
   ``finally`` around spinning); the logger also closes itself on rclpy context
   shutdown. rclpy's default signal handlers turn SIGINT and SIGTERM into a
-  context shutdown (``ExternalShutdownException`` out of ``spin``), so both
-  leave complete bags. SIGKILL cannot be handled: see :mod:`hems_vibration.recorder`.
+  context shutdown (``ExternalShutdownException`` out of ``spin``), but for
+  SIGINT they *also* chain to Python's handler, whose KeyboardInterrupt lands
+  at an arbitrary later point of the main thread -- it can interrupt
+  ``close()`` and leave the bag ``.partial``. A host that must always leave a
+  complete log should do as :func:`main` does: ``rclpy.init(...,
+  signal_handler_options=SignalHandlerOptions.NO)``, SIGINT/SIGTERM handlers
+  that only set a flag, ``spin_once`` until the flag is set, then ``close()``.
+  SIGKILL cannot be handled: see :mod:`hems_vibration.recorder`.
 
 Standalone: ``python -m hems_vibration.nodes.graph_logger --output-dir DIR
 [--topics T ...] [--split-bytes N] [--split-seconds S] [--bag-name NAME]``;
@@ -193,8 +199,11 @@ class GraphLogger:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Standalone logger node (tests, ad-hoc recording); see the module doc."""
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     parser = argparse.ArgumentParser(prog="graph_logger", description="Record ROS topics to MCAP bags.")
     parser.add_argument("--output-dir", required=True, type=Path)
@@ -205,7 +214,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--status-period", type=float, default=0.0, help="print STATUS every S s (0: never)")
     args, ros_args = parser.parse_known_args(argv)
 
-    rclpy.init(args=ros_args)
+    # rclpy's own SIGINT handler chains to Python's, which raises KeyboardInterrupt at an
+    # arbitrary later bytecode of the main thread -- possibly inside close(), leaving the
+    # bag unfinished (seen in test_recorder). So: no rclpy handlers; SIGINT/SIGTERM only set
+    # a flag, the loop below sees it within 0.1 s and closes the log in order.
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda _s, _f: stop.set())
     logger: GraphLogger | None = None
     try:
         node = rclpy.create_node("graph_logger")
@@ -219,21 +235,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         print("READY", flush=True)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         pass
-    except Exception:
-        # SIGINT/SIGTERM shut the context down; an executor caught mid-wait then raises
-        # RCLError ("context is not valid") instead of ExternalShutdownException: a normal stop.
-        if rclpy.ok():
-            raise
     finally:
         if logger is not None:
             bags = logger.close()
             print("RECORDED " + json.dumps({"counts": logger.counts, "bags": [str(b) for b in bags]}), flush=True)
         rclpy.try_shutdown()
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())
