@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -34,13 +33,7 @@ def element_from_file(
     path = Path(model)
     if path.suffix == ".npz":
         return user.user_element(path, element_id, dofs=dofs, role=role, positions=positions)
-    try:
-        data = yamlio.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such subject parameter file") from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: invalid YAML: {exc}") from None
-    kind = data.get("model") if isinstance(data, dict) else None
+    kind = yamlio.load_mapping(path, "subject parameter file").get("model")
     if kind == seated.MODEL:
         return seated.seated_occupant(element_id, dofs, positions, params=path, role=role)
     if kind == recumbent.MODEL:

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -98,15 +97,7 @@ def _read(source: ParamSource, default_file: str) -> tuple[Mapping[str, Any], st
     if isinstance(source, Mapping):
         return source, "<dict>"
     path = Path(source)
-    try:
-        data = yamlio.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such subject parameter file") from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: invalid YAML: {exc}") from None
-    if not isinstance(data, Mapping):
-        raise InputError(f"{path}: expected a mapping with 'model' and 'parameters'")
-    return data, str(path)
+    return yamlio.load_mapping(path, "subject parameter file"), str(path)
 
 
 def load_params(source: ParamSource, specs: tuple[ParamSpec, ...], model: str, default_file: str) -> ParamSet:

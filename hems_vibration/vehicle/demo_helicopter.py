@@ -38,7 +38,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import yaml
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -84,15 +83,7 @@ def default_config_path() -> Path:
 def read_config(path: str | Path | None = None) -> tuple[dict, str]:
     """Parsed YAML mapping and the file name used in error messages."""
     p = Path(path) if path is not None else default_config_path()
-    try:
-        data = yamlio.safe_load(p.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{p}: no such vehicle configuration file") from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"{p}: invalid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{p}: expected a mapping at the top level")
-    return data, str(p)
+    return yamlio.load_mapping(p, "vehicle configuration file"), str(p)
 
 
 class _Cfg:

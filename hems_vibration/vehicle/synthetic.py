@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -125,13 +124,8 @@ def load_profile(path: str | Path | None = None) -> FlightProfile:
     """Flight profile from YAML (default ``config/vehicle/synthetic_flight.yaml``)."""
     p = Path(path) if path is not None else default_profile_path()
     src = str(p)
-    try:
-        d = yamlio.safe_load(p.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{src}: no such flight profile") from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"{src}: invalid YAML: {exc}") from None
-    if not isinstance(d, dict) or not isinstance(d.get("segments"), list) or not d["segments"]:
+    d = yamlio.load_mapping(p, "flight profile")
+    if not isinstance(d.get("segments"), list) or not d["segments"]:
         raise InputError(f"{src}: expected a mapping with a non-empty list 'segments'")
     segs = []
     for i, s in enumerate(d["segments"]):
