@@ -1,14 +1,24 @@
-"""Exact zero-order-hold discretisation and a block-streaming simulator.
+"""Exact zero-order-hold / first-order-hold discretisation and a block-streaming simulator.
 
 ``discretize_zoh`` is the exact ZOH of a :class:`StateSpace`: the matrix
 exponential of the augmented matrix ``[[A, B], [0, 0]] dt``.
+``discretize_foh`` is the exact first-order (triangle) hold, inputs linear
+between samples, in its causal form (``scipy.signal.cont2discrete(method="foh")``):
+with ``G1 = int_0^dt e^(A s) ds B`` and ``G2 = sum_k A^k dt^(k+1)/(k+2)! B``,
+``Ad = e^(A dt)``, ``Bd = G1 + (Ad - I) G2``, ``Cd = C``, ``Dd = D + C G2``; its
+state is ``xi = x - G2 u``. Why a FOH at all: a ZOH model of sampled
+*continuous* signals lags by half a sample on its state path but not on its
+feedthrough ``D`` (4.5 degrees at 25 Hz and 1 kHz), which skews phases between
+channels (accelerations, which have a feedthrough, against displacements).
 
 :class:`StreamingSimulator` runs the same discrete model on consecutive
 blocks of input samples (``[samples x inputs]``), carrying the state across
 blocks, in modal (complex-diagonal) coordinates: ``A = V diag(lam) V^-1``
 gives ``z[k+1] = e^(lam dt) z[k] + phi(lam) V^-1 B u[k]`` with
 ``phi(lam) = (e^(lam dt) - 1)/lam``, i.e. exactly ``expm`` of the augmented
-matrix, written per mode. Only one mode of each complex-conjugate pair is
+matrix, written per mode (FOH: the same recursion with
+``w = (phi + (e^(lam dt) - 1) phi2) V^-1 B u`` and ``phi2 = (e^(lam dt) - 1 - lam dt)/(lam^2 dt)``,
+the feedthrough becoming ``D + C G2``). Only one mode of each complex-conjugate pair is
 propagated (``y = Re(2 c z)``), and the within-block recursion of each mode
 is a vectorised prefix sum, so a block costs a handful of array operations
 whatever its length. The output product ``C x`` is then one real matrix
@@ -25,7 +35,10 @@ import scipy.linalg
 from hems_vibration.errors import InputError
 from hems_vibration.statespace import StateSpace
 
-__all__ = ["DiscreteStateSpace", "discretize_zoh", "StreamingSimulator", "simulate"]
+__all__ = ["DiscreteStateSpace", "discretize_zoh", "discretize_foh", "StreamingSimulator", "simulate", "HOLDS"]
+
+#: input holds: zero-order (piecewise constant) and first-order (piecewise linear)
+HOLDS = ("zoh", "foh")
 
 #: largest decay exponent (natural log) a mode may have over one block for the
 #: prefix-sum form; faster modes use a short exact convolution instead.
@@ -88,14 +101,50 @@ def discretize_zoh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpa
     )
 
 
+def discretize_foh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpace:
+    """Exact first-order-hold discretisation, causal form (state ``x - G2 u``; see the module docstring)."""
+    fs = _check_rate(sample_rate_hz)
+    n, m = model.n_states, model.n_inputs
+    aug = np.zeros((n + 2 * m, n + 2 * m))
+    aug[:n, :n] = model.A / fs
+    aug[:n, n : n + m] = model.B / fs
+    aug[n : n + m, n + m :] = np.eye(m)
+    E = scipy.linalg.expm(aug)
+    Ad, G1, G2 = E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
+    return DiscreteStateSpace(
+        Ad=Ad.copy(),
+        Bd=G1 - G2 + Ad @ G2,
+        C=np.array(model.C),
+        D=np.array(model.D) + model.C @ G2,
+        sample_rate_hz=fs,
+        inputs=model.inputs,
+        outputs=model.outputs,
+        input_units=model.input_units,
+        output_units=model.output_units,
+        name=model.name,
+    )
+
+
+def _check_hold(hold: str) -> str:
+    if hold not in HOLDS:
+        raise InputError(f"hold must be one of {', '.join(HOLDS)}, got {hold!r}")
+    return hold
+
+
+def _discretize(model: StateSpace, sample_rate_hz: float, hold: str) -> DiscreteStateSpace:
+    return (discretize_foh if _check_hold(hold) == "foh" else discretize_zoh)(model, sample_rate_hz)
+
+
 class StreamingSimulator:
-    """Block-streaming simulation of a continuous model discretised exactly (ZOH).
+    """Block-streaming simulation of a continuous model discretised exactly (ZOH or FOH).
 
     ``step(u)`` takes one block ``[samples x n_inputs]`` (any length >= 1) and
     returns ``[samples x n_outputs]``; the state carries over to the next call,
     so splitting a signal into blocks of any sizes gives the same output.
     ``max_block`` only sizes the pre-computed power tables (longer blocks are
-    processed in pieces).
+    processed in pieces). ``hold``: ``"zoh"`` (:func:`discretize_zoh`) or
+    ``"foh"`` (:func:`discretize_foh`; ``x0`` and :attr:`state` are then the
+    causal FOH state ``x - G2 u``).
     """
 
     def __init__(
@@ -104,8 +153,10 @@ class StreamingSimulator:
         sample_rate_hz: float,
         x0: np.ndarray | None = None,
         max_block: int = 64,
+        hold: str = "zoh",
     ) -> None:
         self.model = model
+        self.hold = _check_hold(hold)
         self.sample_rate_hz = _check_rate(sample_rate_hz)
         self.dt = 1.0 / self.sample_rate_hz
         self._max_block = int(max(1, max_block))
@@ -116,9 +167,10 @@ class StreamingSimulator:
         self._dense = n > 0 and mf.kind != "modal"
         if self._dense:
             # defective / ill-conditioned eigenvectors: exact dense recursion
-            dss = discretize_zoh(model, self.sample_rate_hz)
+            dss = _discretize(model, self.sample_rate_hz, self.hold)
             self._Ad, self._Bd = dss.Ad, dss.Bd
             self._CT = np.ascontiguousarray(model.C.T)
+            self._DT = np.ascontiguousarray(dss.D.T)
         elif n:
             self._setup_modal(mf)
         self.reset(x0)
@@ -143,6 +195,16 @@ class StreamingSimulator:
         small = np.abs(ldt) < 1e-8
         safe = np.where(small, 1.0, lam)
         phi = np.where(small, self.dt * (1.0 + ldt / 2.0), np.expm1(ldt) / safe)
+        if self.hold == "foh":
+            # phi2 = (e^x - 1 - x)/(lam x), x = lam dt; series where the difference cancels
+            small2 = np.abs(ldt) < 1e-3
+            x = np.where(small2, 1.0, ldt)
+            phi2 = np.where(small2, self.dt * (0.5 + ldt / 6.0 + ldt**2 / 24.0 + ldt**3 / 120.0),
+                            self.dt * (np.expm1(x) - x) / (x * x))
+            # feedthrough D + C G2, G2 = Re(V diag(fac phi2) V^-1 B) over the kept modes
+            G2 = ((V[:, keep] * (fac * phi2)[None, :]) @ (Vinv[keep] @ self.model.B)).real
+            self._DT = np.ascontiguousarray((self.model.D + self.model.C @ G2).T)
+            phi = phi + np.expm1(ldt) * phi2
         L = self._max_block
         decay = -ldt.real  # per-sample log decay
         fast = (decay * L > _MAX_BLOCK_DECAY) | (np.abs(ld) < _MIN_SAMPLE_FACTOR)
@@ -313,9 +375,10 @@ def simulate(
     sample_rate_hz: float,
     x0: np.ndarray | None = None,
     block: int | None = None,
+    hold: str = "zoh",
 ) -> np.ndarray:
     """Simulate a whole signal ``u [samples x n_inputs]`` -> ``[samples x n_outputs]``."""
-    sim = StreamingSimulator(model, sample_rate_hz, x0=x0)
+    sim = StreamingSimulator(model, sample_rate_hz, x0=x0, hold=hold)
     u = np.asarray(u, dtype=float)
     if block is None:
         return sim.step(u)

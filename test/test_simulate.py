@@ -7,7 +7,7 @@ import pytest
 import scipy.signal
 
 from hems_vibration.errors import InputError
-from hems_vibration.simulate import StreamingSimulator, discretize_zoh, simulate
+from hems_vibration.simulate import StreamingSimulator, discretize_foh, discretize_zoh, simulate
 from hems_vibration.statespace import StateSpace
 
 FS = 1000.0
@@ -111,3 +111,70 @@ def test_static_model_and_input_errors():
         StreamingSimulator(G, 0.0)
     with pytest.raises(InputError, match="x0"):
         sim.reset(np.zeros(3))
+
+
+# ------------------------------------------------------------ first-order hold
+
+def test_foh_matches_scipy_cont2discrete():
+    G = _modal_model()
+    d = discretize_foh(G, FS)
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method="foh")
+    np.testing.assert_allclose(d.Ad, Ad, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(d.Bd, Bd, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(d.C, Cd, rtol=0, atol=0)
+    np.testing.assert_allclose(d.D, Dd, rtol=1e-10, atol=1e-14)
+
+
+def test_foh_streaming_equals_scipy_foh_dlsim():
+    G = _modal_model()
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal((3000, G.n_inputs))
+    x0 = rng.standard_normal(G.n_states)
+    sys_d = scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method="foh")
+    _, y_ref, x_ref = scipy.signal.dlsim(sys_d, u, x0=x0)
+    sim = StreamingSimulator(G, FS, x0=x0, hold="foh")
+    y = np.concatenate([sim.step(u[a : a + 50]) for a in range(0, len(u), 50)])
+    assert np.abs(y - y_ref).max() <= 1e-9 * np.abs(y_ref).max()
+    x_next = sys_d[0] @ x_ref[-1] + sys_d[1] @ u[-1]  # the causal FOH state carried on
+    np.testing.assert_allclose(sim.state, x_next, rtol=0, atol=1e-9 * np.abs(x_next).max())
+    assert sim._nf > 0
+
+
+def test_foh_block_boundaries_do_not_matter():
+    G = _modal_model(seed=5)
+    u = np.random.default_rng(2).standard_normal((1000, G.n_inputs))
+    whole = simulate(G, u, FS, hold="foh")
+    sim = StreamingSimulator(G, FS, hold="foh")
+    parts, a = [], 0
+    for s in [1, 7, 50, 3, 64, 65, 200, 1, 609]:
+        parts.append(sim.step(u[a : a + s]))
+        a += s
+    np.testing.assert_allclose(np.concatenate(parts), whole, rtol=0, atol=1e-12 * np.abs(whole).max())
+
+
+def test_foh_has_no_half_sample_lag():
+    # a sampled sine through the model: the FOH response matches the frequency
+    # response to the interpolation error of the sine (~(w dt)^2 / 12); the ZOH
+    # state path lags by w dt / 2 (4.5 deg at 25 Hz, 1 kHz)
+    G = _modal_model(seed=7, fast=False).select(outputs=["y0"], inputs=["u0"])
+    f0 = 25.0
+    u = np.exp(2j * np.pi * f0 * np.arange(int(6 * FS)) / FS)
+    H = G.freqresp([f0])[0, 0, 0]
+    tail = slice(-int(2 * FS), None)
+    err = {}
+    for hold in ("foh", "zoh"):
+        y = simulate(G, u.real[:, None], FS, block=64, hold=hold)[:, 0] \
+            + 1j * simulate(G, u.imag[:, None], FS, block=64, hold=hold)[:, 0]
+        err[hold] = abs(np.mean(y[tail] / u[tail]) / H - 1)
+    assert err["foh"] < (2 * np.pi * f0 / FS) ** 2 / 12 * 1.5
+    assert err["zoh"] > 10 * err["foh"]
+
+
+def test_foh_defective_model_dense_fallback_and_hold_error():
+    A = np.array([[-30.0, 1.0], [0.0, -30.0]])
+    G = StateSpace(A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.5]], ("u",), ("y",), ("N",), ("m",))
+    u = np.random.default_rng(0).standard_normal((400, 1))
+    _, y_ref, _ = scipy.signal.dlsim(scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method="foh"), u)
+    np.testing.assert_allclose(simulate(G, u, FS, block=37, hold="foh"), y_ref, rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="hold"):
+        StreamingSimulator(G, FS, hold="tustin")
