@@ -8,7 +8,7 @@ without DDS:
 - hub-load sources (``model`` harmonic loads, ``strut_bag`` strut elongations
   -> equivalent hub forces, ``floor_bag`` recorded floor accelerations as they are);
 - :class:`VehicleStream`: the vehicle ROM coupled with the subjects of the active
-  layout, discretised once per layout (ZOH), hub-load blocks in, floor
+  layout, discretised once per layout (first-order hold), hub-load blocks in, floor
   acceleration blocks of the attachment points in use out; a layout change
   re-couples and keeps the vehicle states and those of unchanged subjects;
 - :class:`SubjectFilter`: one subject's rating-point transmissibility applied to
@@ -24,7 +24,7 @@ Channel names follow the naming contract: floor accelerations ``3L.z:acc``,
 hub forces ``hub.fx``, strut elongations ``strut1:elongation``, rating points
 ``seat.z:acc``. Time is data time: sample ``n`` is at ``n / sample_rate_hz``.
 
-Discretisation is a first-order hold (see :func:`discretise`). Rotor phase:
+Discretisation is a first-order hold (see :data:`HOLD`). Rotor phase:
 hub-load blocks carry a ``rotor.phase`` channel (Nb/rev phase, rad) next to
 the forces, so phasor estimates downstream follow rotor-speed changes.
 """
@@ -42,11 +42,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg
-import scipy.signal
 
 from hems_vibration.errors import InputError
 from hems_vibration.signal_block import Block, sample_time_ns
+from hems_vibration.simulate import StreamingSimulator
 from hems_vibration.statespace import StateSpace
 from hems_vibration.subjects.base import FeedbackElement
 
@@ -310,47 +309,21 @@ def couple_elements(G: StateSpace, elements: Sequence[FeedbackElement]) -> State
     return couple(G, list(elements)) if elements else G
 
 
-@dataclass(frozen=True, eq=False)
-class Discrete:
-    """Discrete model ``x[k+1] = Ad x + Bd u``, ``y = C x + D u`` at ``sample_rate_hz``."""
-
-    Ad: np.ndarray
-    Bd: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    sample_rate_hz: float
+#: input hold of every discretisation in the graph. Why not zero-order hold: a ZOH
+#: model of sampled *continuous* signals lags by half a sample (4.5 degrees at
+#: 25 Hz and 1 kHz) on its state path but not on its feedthrough ``D``
+#: (accelerations), which skews phases between channels; the triangle hold has no
+#: such delay and is still causal, so it streams block by block.
+HOLD = "foh"
 
 
-def discretise(ss: StateSpace, sample_rate_hz: float) -> Discrete:
-    """First-order-hold discretisation (exact for inputs linear between samples).
+def streaming(ss: StateSpace, sample_rate_hz: float, x0: np.ndarray | None = None) -> StreamingSimulator:
+    """The graph's block simulator of ``ss`` (first-order hold, modal; :mod:`hems_vibration.simulate`).
 
-    Why not zero-order hold: a ZOH model of sampled *continuous* signals lags by
-    half a sample (4.5 degrees at 25 Hz and 1 kHz) on its state path but not on
-    its feedthrough ``D`` (accelerations), which skews phases between channels; the
-    triangle hold has no such delay. The result is a causal state space
-    (``scipy.signal.cont2discrete(method="foh")``), so it streams block by block.
+    Results do not depend on how a record is cut into blocks; the state carried is
+    the causal FOH state (``scipy.signal.cont2discrete(method="foh")``'s).
     """
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), 1.0 / sample_rate_hz, method="foh")
-    return Discrete(np.ascontiguousarray(Ad), np.ascontiguousarray(Bd), np.ascontiguousarray(Cd),
-                    np.ascontiguousarray(Dd), sample_rate_hz)
-
-
-def simulate_block(sys_d: Discrete, x0: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Run ``u`` [samples x inputs] from state ``x0``; returns (y [samples x outputs], x_end).
-
-    Results do not depend on how a record is cut into blocks.
-    """
-    n = sys_d.Ad.shape[0]
-    N = u.shape[0]
-    X = np.empty((N, n))
-    x = np.array(x0, dtype=float)
-    BU = u @ sys_d.Bd.T
-    Ad = sys_d.Ad
-    for k in range(N):
-        X[k] = x
-        x = Ad @ x + BU[k]
-    y = X @ sys_d.C.T + u @ sys_d.D.T
-    return y, x
+    return StreamingSimulator(ss, sample_rate_hz, x0=x0, hold=HOLD)
 
 
 # =============================================================== hub-load sources
@@ -623,7 +596,7 @@ class VehicleStream:
         self.sample_rate_hz = float(sample_rate_hz)
         self.inputs = tuple(inputs)
         self.layout: LayoutSpec | None = None
-        self._x = np.zeros(0)
+        self._sim: StreamingSimulator | None = None
         self._blocks: dict[str, tuple[int, int]] = {}
         self.set_layout(layout)
 
@@ -634,7 +607,6 @@ class VehicleStream:
         self.dofs = used_dofs(self.models, layout)
         self.channels = tuple(f"{d}:acc" for d in self.dofs)
         sub = T.select(outputs=list(self.channels), inputs=list(self.inputs))
-        self._sys = discretise(sub, self.sample_rate_hz)
         x = np.zeros(T.n_states)
         nv = self.models.vehicle.n_states
         blocks: dict[str, tuple[int, int]] = {}
@@ -643,21 +615,22 @@ class VehicleStream:
             key = f"{e.element_id}@{'-'.join(e.dofs)}"
             blocks[key] = (pos, pos + e.ks.n_states)
             pos += e.ks.n_states
-        if self._x.size:
-            x[:nv] = self._x[:nv]
+        if self._sim is not None:
+            x_old = self._sim.state
+            x[:nv] = x_old[:nv]
             for key, (a, b) in blocks.items():
                 if key in self._blocks:
                     oa, ob = self._blocks[key]
-                    x[a:b] = self._x[oa:ob]
-        self._x, self._blocks, self.layout = x, blocks, layout
+                    x[a:b] = x_old[oa:ob]
+        self._sim, self._blocks, self.layout = streaming(sub, self.sample_rate_hz, x), blocks, layout
 
     def step(self, hub: Block) -> Block:
         """Floor accelerations for one hub-force block (same indices, stamps, flags)."""
         if hub.sample_rate_hz != self.sample_rate_hz:
             raise InputError(f"hub-load block at {hub.sample_rate_hz} Hz, vehicle discretised at "
                              f"{self.sample_rate_hz} Hz")
-        u = hub.select(self.inputs)
-        y, self._x = simulate_block(self._sys, self._x, u)
+        assert self._sim is not None
+        y = self._sim.step(hub.select(self.inputs))
         return replace(hub, data=y, channels=self.channels, units=("m/s^2",) * len(self.channels))
 
 
@@ -706,16 +679,16 @@ class SubjectFilter:
         self.element = element
         self.inputs = tuple(element.rating.inputs)
         self.channels = tuple(r.output for r in element.rating_spec) or tuple(element.rating.outputs)
-        self._sys: Discrete | None = None
-        self._x = np.zeros(element.rating.n_states)
+        self._sim: StreamingSimulator | None = None
         self.gaps = GapTracker()
 
     def step(self, floor: Block) -> tuple[Block, Gap | None]:
         gap = self.gaps.check(floor)
-        if self._sys is None or self._sys.sample_rate_hz != floor.sample_rate_hz:
-            self._sys = discretise(self.element.rating.select(outputs=list(self.channels)), floor.sample_rate_hz)
-        u = floor.select(self.inputs)
-        y, self._x = simulate_block(self._sys, self._x, u)
+        if self._sim is None or self._sim.sample_rate_hz != floor.sample_rate_hz:
+            # a new rate: the state carries over (same continuous model, same coordinates)
+            x = None if self._sim is None else self._sim.state
+            self._sim = streaming(self.element.rating.select(outputs=list(self.channels)), floor.sample_rate_hz, x)
+        y = self._sim.step(floor.select(self.inputs))
         return replace(floor, data=y, channels=self.channels, units=("m/s^2",) * len(self.channels)), gap
 
 
