@@ -48,6 +48,7 @@ BIN = Path(sys.executable).parent
 NODE_SCRIPTS = ("vehicle_node", "subject_node", "rater_node", "layout_advisor_node")
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 RATING_TOPIC = re.compile(r"^/hems/subjects/([^/]+)/rating$")
+WORKDIR = Path(tempfile.gettempdir())  # set to the run's work directory in main()
 
 
 # --- isolation -------------------------------------------------------------------------------
@@ -325,6 +326,7 @@ def main() -> int:
     ap.add_argument("--models", default="demo", help="models spec of the graph (default demo: six subjects)")
     ap.add_argument("--skip-replay", action="store_true")
     ap.add_argument("--skip-realtime", action="store_true")
+    ap.add_argument("--no-record", action="store_true", help="without the MCAP log of the layout advisor")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, MCAP)")
     args = ap.parse_args()
 
@@ -358,6 +360,8 @@ def main() -> int:
         return 1
     print(f"graph_realtime: subjects {', '.join(args.subjects)}; params file {args.params_file}", flush=True)
     workdir = Path(tempfile.mkdtemp(prefix="hems_bench_graph_"))
+    global WORKDIR
+    WORKDIR = workdir
     if args.params_file is None:
         # no params file for these models: a minimal one, so no node or `replay` falls back
         # to config/nodes/demo.yaml (whose layout ids belong to the demo cabin)
@@ -405,12 +409,38 @@ def default_params_file() -> Path | None:
     return p if p.is_file() else None
 
 
-def graph_commands(graph: dict[str, object], vehicle: dict[str, object], record_dir: Path,
+def write_params(base: Path | None, out: Path, graph: dict[str, object],
+                 sections: dict[str, dict[str, object]]) -> Path:
+    """``base`` params file with ``graph`` merged into ``/**`` and ``sections`` into the node sections.
+
+    Written to a file rather than given as ``-p``: a ``-p`` override is a wildcard, and
+    the node sections of the params file (e.g. ``vehicle: pacing: fast``) take precedence
+    over wildcards.
+    """
+    import yaml
+
+    doc = yaml.safe_load(base.read_text()) if base is not None else {}
+    doc = doc or {}
+    doc.setdefault("/**", {}).setdefault("ros__parameters", {}).update(graph)
+    for node, values in sections.items():
+        doc.setdefault(node, {}).setdefault("ros__parameters", {}).update(values)
+    out.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return out
+
+
+def graph_commands(graph: dict[str, object], vehicle: dict[str, object], record_dir: Path | None,
                    params_file: Path | None, subjects: list[str], composed: bool) -> list[tuple[str, list[str]]]:
     """(name, argv) of every graph process; ``graph`` parameters go to every node."""
+    sections = {"vehicle": vehicle}
+    if record_dir is not None:
+        sections["layout_advisor"] = {"record_dir": str(record_dir)}
+    tag = "rt" if vehicle.get("pacing") == "realtime" else "replay"
+    params_file = write_params(params_file, WORKDIR / f"params_{tag}.yaml", graph, sections)
     if composed:
-        argv = [str(BIN / "hems-vibration"), "graph", "--models", str(graph["models"]), "--record-dir", str(record_dir),
+        argv = [str(BIN / "hems-vibration"), "graph", "--models", str(graph["models"]),
                 "--pacing", str(vehicle["pacing"]), "--block-s", str(graph["block_s"])]
+        if record_dir is not None:
+            argv += ["--record-dir", str(record_dir)]
         if params_file is not None:
             argv += ["--config", str(params_file)]
         if graph.get("source") == "model":
@@ -418,12 +448,11 @@ def graph_commands(graph: dict[str, object], vehicle: dict[str, object], record_
         else:
             argv += ["--bag", str(graph["bag_path"])]
         return [("graph", argv)]
-    cmds = [("vehicle", node_argv("vehicle_node", {**graph, **vehicle}, params_file))]
-    cmds += [(f"subject_{s}", node_argv("subject_node", {**graph, "subject_id": s}, params_file)
+    cmds = [("vehicle", node_argv("vehicle_node", {}, params_file))]
+    cmds += [(f"subject_{s}", node_argv("subject_node", {"subject_id": s}, params_file)
               + ["-r", f"__node:=subject_{s}"]) for s in subjects]
-    cmds.append(("rater", node_argv("rater_node", graph, params_file)))
-    cmds.append(("layout_advisor", node_argv("layout_advisor_node", {**graph, "record_dir": str(record_dir)},
-                                             params_file)))
+    cmds.append(("rater", node_argv("rater_node", {}, params_file)))
+    cmds.append(("layout_advisor", node_argv("layout_advisor_node", {}, params_file)))
     return cmds
 
 
@@ -446,11 +475,11 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
     graph_p = {"models": args.models, "source": "model", "sample_rate_hz": args.rate, "block_s": args.block_ms / 1000.0,
                "duration_s": 0.0}  # endless: the bench stops the graph after the measurement
     # the vehicle waits for one floor subscriber per subject + this probe + the MCAP logger
-    vehicle_p = {"pacing": "realtime", "rate_factor": 1.0, "min_floor_subscribers": len(args.subjects) + 2}
+    vehicle_p = {"pacing": "realtime", "rate_factor": 1.0, "min_floor_subscribers": len(args.subjects) + 1 + (not args.no_record)}
     graph = Graph(env, workdir)
     probe.reset()
     try:
-        for name, argv in graph_commands(graph_p, vehicle_p, workdir / "log_rt", args.params_file,
+        for name, argv in graph_commands(graph_p, vehicle_p, None if args.no_record else workdir / "log_rt", args.params_file,
                                          args.subjects, args.composed):
             graph.start(name, argv)
         # warm-up: every subject's ratings flowing
@@ -500,13 +529,13 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
         print("graph_realtime: no strut bag (bags/ is empty and no --bag): replay part skipped")
         return {}
     graph_p = {"models": args.models, "source": "strut_bag", "bag_path": str(bag.resolve()), "block_s": args.replay_block_s}
-    vehicle_p = {"pacing": "fast", "wait_for_recorder": True, "exit_on_end": True,
-                 "min_floor_subscribers": len(args.subjects) + 2}
+    vehicle_p = {"pacing": "fast", "wait_for_recorder": not args.no_record, "exit_on_end": True,
+                 "min_floor_subscribers": len(args.subjects) + 1 + (not args.no_record)}
     graph = Graph(env, workdir)
     probe.reset()
     t_start = time.monotonic()
     try:
-        for name, argv in graph_commands(graph_p, vehicle_p, workdir / "log_replay", args.params_file,
+        for name, argv in graph_commands(graph_p, vehicle_p, None if args.no_record else workdir / "log_replay", args.params_file,
                                          args.subjects, args.composed):
             graph.start(name, argv)
         _wait(lambda: probe.snapshot().end_of_stream_wall is not None, 300, graph, "end of stream")
