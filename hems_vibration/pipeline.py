@@ -1186,13 +1186,17 @@ def load_params_file(path: str | Path, nodes: Sequence[str] = ()) -> dict[str, A
     """Parameters of a ROS 2 params file: the ``/**`` section, then each node's section in ``nodes``."""
     import yaml
 
+    from hems_vibration.yamlio import safe_load
+
     p = Path(path)
     if not p.is_file():
         raise InputError(f"config file {str(p)!r} does not exist")
     try:
-        doc = yaml.safe_load(p.read_text()) or {}
+        doc = safe_load(p.read_text()) or {}
     except yaml.YAMLError as exc:
         raise InputError(f"{p}: not valid YAML: {exc}") from None
+    if not isinstance(doc, Mapping):
+        raise InputError(f"{p}: expected a mapping of node sections at the top level")
     out: dict[str, Any] = {}
     for key in ("/**", *nodes, *(f"/{n}" for n in nodes)):
         sec = doc.get(key)
