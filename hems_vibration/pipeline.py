@@ -44,25 +44,23 @@ from typing import Any
 import numpy as np
 
 from hems_vibration.errors import InputError
+from hems_vibration.iso2631 import EU_ACTION_A8, EU_LIMIT_A8
+from hems_vibration.layouts.cost import TABLE6
 from hems_vibration.signal_block import Block, sample_time_ns
 from hems_vibration.simulate import StreamingSimulator
 from hems_vibration.statespace import StateSpace
 from hems_vibration.subjects.base import FeedbackElement
+from hems_vibration.vehicle.flight_test import ROTOR_SPEED, unit_factor
+from hems_vibration.vehicle.sources import (G0, HUB_FORCES, equivalent_hub_loads,  # noqa: F401 (G0 re-exported)
+                                            harmonic_phasors, table5_hub_loads)
 
-G0 = 9.80665
-HUB_FORCES = ("hub.fx", "hub.fy", "hub.fz")
 PHASE = "rotor.phase"   # Nb/rev phase, rad
-SPEED = "rotor.speed"   # rotor speed, rad/s (recorded with strut data)
-EU_ACTION = 0.5
-EU_LIMIT = 1.15
+SPEED = ROTOR_SPEED     # rotor speed, rad/s (recorded with strut data)
+EU_ACTION = EU_ACTION_A8
+EU_LIMIT = EU_LIMIT_A8
 SOURCES = ("model", "strut_bag", "floor_bag")
-# paper Table 6: cost per role group (pilot, crew, patient, equipment)
-COSTS: dict[str, dict[str, float]] = {
-    "equal": {"pilot": 1.0, "crew": 1.0, "patient": 1.0, "equipment": 1.0},
-    "patient": {"pilot": 1.0, "crew": 0.0, "patient": 1.0, "equipment": 0.0},
-    "two_crew": {"pilot": 1.0, "crew": 1.0, "patient": 0.0, "equipment": 0.0},
-    "equipment": {"pilot": 1.0, "crew": 0.0, "patient": 0.0, "equipment": 1.0},
-}
+#: paper Table 6: cost per role group (pilot, crew, patient, equipment)
+COSTS: dict[str, dict[str, float]] = {cid: dict(w) for cid, (_label, w) in TABLE6.items()}
 
 
 # =============================================================== layout spec
@@ -347,9 +345,11 @@ class HarmonicLoads:
 
 
 def table5_loads(tow_kg: float = 6500.0, frequency_hz: float = 25.0, **kw: Any) -> HarmonicLoads:
-    """Paper Table 5 hub loads at Nb/rev in % of TOW weight: 3.6, 1.4, 16.4 (phases 0)."""
-    w = tow_kg * G0 / 100.0
-    return HarmonicLoads((3.6 * w, 1.4 * w, 16.4 * w), frequency_hz=frequency_hz, **kw)
+    """Paper Table 5 hub loads at Nb/rev (:func:`hems_vibration.vehicle.sources.table5_hub_loads`:
+    % of TOW weight in :data:`~hems_vibration.vehicle.sources.TABLE5_PERCENT_TOW`, phases 0)."""
+    P = table5_hub_loads(tow_kg, frequency_hz).phasors[0]
+    return HarmonicLoads(tuple(float(a) for a in np.abs(P)), tuple(float(p) for p in np.angle(P)),
+                         frequency_hz=frequency_hz, **kw)
 
 
 def model_source(loads: HarmonicLoads, sample_rate_hz: float, duration_s: float,
@@ -379,8 +379,6 @@ def model_source(loads: HarmonicLoads, sample_rate_hz: float, duration_s: float,
 
 def harmonic_fit(t: np.ndarray, x: np.ndarray, frequency_hz: float) -> np.ndarray:
     """Least-squares phasors at one fixed frequency: ``x ~ c + Re(P e^{j w t})``, P [channels]."""
-    from hems_vibration.vehicle.sources import harmonic_phasors
-
     return harmonic_phasors(x, 2 * np.pi * frequency_hz * np.asarray(t, dtype=float))[0]
 
 
@@ -450,8 +448,6 @@ class _Window:
         return float((self.ph[-1] - self.ph[0]) / (len(self.ph) - 1) * self.fs / (2 * np.pi))
 
     def phasors(self) -> np.ndarray:
-        from hems_vibration.vehicle.sources import harmonic_phasors
-
         assert self.x is not None
         return harmonic_phasors(self.x, self.ph)[0]
 
@@ -459,8 +455,6 @@ class _Window:
         """Without a recorded rotor speed: replace the nominal phase by the best-fitting constant
         Nb/rev frequency within +-``span`` (most signal power explained), so a rotor running
         1-2 % off nominal does not smear the window's phasors."""
-        from hems_vibration.vehicle.sources import harmonic_phasors
-
         assert self.x is not None
         f0 = self.frequency_hz()
         n = (self.ph - self.ph[0]) / (2 * np.pi * f0) * self.fs  # sample offsets in the window
@@ -506,14 +500,10 @@ class StrutToHub:
         self._check(nb_rev_hz)
 
     def _check(self, f: float) -> None:
-        from hems_vibration.vehicle.sources import equivalent_hub_loads
-
         equivalent_hub_loads(self.model, np.ones((1, len(self.channels))), [f], self.channels, moments=(),
                              warn=False)
 
     def __call__(self, block: Block) -> Block:
-        from hems_vibration.vehicle.sources import equivalent_hub_loads
-
         x = block.select(self.channels) * self.scale[None, :]
         ph = self.phase(block)
         self.window.add(x, ph, block)
@@ -542,15 +532,6 @@ def strut_response(models: Models, layout: LayoutSpec, strut_channels: Sequence[
     return strut_model(models, layout, strut_channels).freqresp([frequency_hz])[0]
 
 
-def unit_factor(unit: str, quantity: str, where: str) -> float:
-    """SI factor of a recorded unit (``m``, ``mm``, ``um``; ``m/s^2``, ``g``)."""
-    table = {"length": {"m": 1.0, "mm": 1e-3, "um": 1e-6},
-             "acc": {"m/s^2": 1.0, "m/s2": 1.0, "g": G0}}[quantity]
-    if unit not in table:
-        raise InputError(f"{where}: unit {unit!r} is not a {quantity} unit ({', '.join(table)})")
-    return table[unit]
-
-
 def strut_channels_of(block: Block, where: str) -> tuple[str, ...]:
     chans = tuple(c for c in block.channels if c.endswith(":elongation"))
     if not chans:
@@ -560,7 +541,7 @@ def strut_channels_of(block: Block, where: str) -> tuple[str, ...]:
 
 def floor_channels(block: Block) -> Block:
     """Recorded floor block with channels named ``<dof>:acc`` in m/s^2 (``rotor.*`` kept as they are)."""
-    f = np.array([1.0 if c.startswith("rotor.") else unit_factor(u, "acc", f"floor_bag: channel {c!r}")
+    f = np.array([1.0 if c.startswith("rotor.") else unit_factor(u, "accel", f"floor_bag: channel {c!r}")
                   for c, u in zip(block.channels, block.units)])
     names = tuple(c if c.startswith("rotor.") or c.endswith(":acc") else f"{c}:acc" for c in block.channels)
     units = tuple(u if c.startswith("rotor.") else "m/s^2" for c, u in zip(block.channels, block.units))
