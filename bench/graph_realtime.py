@@ -168,7 +168,7 @@ class Probe:
 
     def __init__(self) -> None:
         import rclpy
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         from hems_vibration_msgs.msg import SignalBlock, VibrationIndex
@@ -183,7 +183,9 @@ class Probe:
         self.node.create_subscription(SignalBlock, "/hems/floor_accel", self._on_floor, self.qos)
         self.node.create_subscription(VibrationIndex, "/hems/vi", self._on_vi, self.qos)
         self.node.create_timer(0.2, self._discover)
-        self.executor = MultiThreadedExecutor(num_threads=2)
+        # single-threaded: rclpy's MultiThreadedExecutor busy-polls and would take CPU (and the GIL)
+        # from the graph and from the in-process replay timed below
+        self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
@@ -509,6 +511,8 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
                                        for p in graph.procs) + ")")
     print(f"  data published {data_s:.2f} s in {wall:.2f} s wall (real time ratio {data_s / wall:.3f}); "
           f"floor blocks {len(d.floor)}, lost samples {d.floor_lost_samples}")
+    if data_s / wall < 0.95:
+        print("  WARNING: real time NOT held (the vehicle published less data than wall time passed)")
     print(f"  latency floor block -> SubjectRating: p50 {lat['latency_p50_ms']:.2f} ms, "
           f"p99 {lat['latency_p99_ms']:.2f} ms, max {lat['latency_max_ms']:.2f} ms over "
           f"{lat['blocks_checked']} blocks x {lat['subjects_seen']} subjects; unrated blocks {lat['unrated_blocks']}")
