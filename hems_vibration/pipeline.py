@@ -43,9 +43,10 @@ from typing import Any
 
 import numpy as np
 
+from hems_vibration import iso2631
 from hems_vibration.errors import InputError
-from hems_vibration.iso2631 import EU_ACTION_A8, EU_LIMIT_A8
 from hems_vibration.layouts.cost import TABLE6
+from hems_vibration.rating_stream import ChannelRating, StreamingRater
 from hems_vibration.signal_block import Block, sample_time_ns
 from hems_vibration.simulate import StreamingSimulator
 from hems_vibration.statespace import StateSpace
@@ -56,8 +57,8 @@ from hems_vibration.vehicle.sources import (G0, HUB_FORCES, equivalent_hub_loads
 
 PHASE = "rotor.phase"   # Nb/rev phase, rad
 SPEED = ROTOR_SPEED     # rotor speed, rad/s (recorded with strut data)
-EU_ACTION = EU_ACTION_A8
-EU_LIMIT = EU_LIMIT_A8
+EU_ACTION = iso2631.EU_ACTION_A8
+EU_LIMIT = iso2631.EU_LIMIT_A8
 SOURCES = ("model", "strut_bag", "floor_bag")
 #: paper Table 6: cost per role group (pilot, crew, patient, equipment)
 COSTS: dict[str, dict[str, float]] = {cid: dict(w) for cid, (_label, w) in TABLE6.items()}
@@ -682,17 +683,11 @@ def weighting_gain(weighting: str, freqs_hz: float | np.ndarray) -> np.ndarray:
     return np.abs(frequency_response(weighting, np.atleast_1d(np.asarray(freqs_hz, dtype=float))))
 
 
-def comfort_labels(aw: float) -> str:
-    """ISO 2631-1 Annex C labels whose (overlapping) band holds ``aw``, joined with '; '."""
-    from hems_vibration import iso2631
-
-    return "; ".join(iso2631.comfort_labels(aw))
-
-
 @dataclass(frozen=True)
 class Metrics:
     """Running ISO 2631 metrics of one weighted channel (m/s^2, VDV m/s^1.75, A(8) m/s^2).
 
+    The SubjectRating view of a :class:`hems_vibration.rating_stream.ChannelRating`:
     running_rms: exponential, tau = 1 s (ISO 2631-1 Eq. 3); mtvv: its maximum so far;
     a8: daily exposure *projected* to an 8 h day at this a_w (SubjectRating.a8: equals a_w),
     what the EU action/limit values are checked against while the flight goes on.
@@ -708,33 +703,19 @@ class Metrics:
     lost_s: float = 0.0
     comfort: str = ""
 
-
-class OneChannelRater:
-    """One subject's rating channel on :class:`hems_vibration.rating_stream.StreamingRater`."""
-
-    def __init__(self, weighting: str, k: float, sample_rate_hz: float) -> None:
-        from hems_vibration.rating_stream import StreamingRater
-
-        self.rater = StreamingRater(("a",), sample_rate_hz, weighting, k)
-        self.fs = sample_rate_hz
-
-    def update(self, x: np.ndarray) -> None:
-        self.rater.update(np.asarray(x, dtype=float).reshape(-1, 1))
-
-    def gap(self, samples: int) -> None:
-        self.rater.gap(int(samples))
-
-    def metrics(self) -> Metrics:
-        r = self.rater.result("a")
+    @classmethod
+    def of(cls, r: ChannelRating | None) -> Metrics:
+        """From a rater's current rating (None: nothing rated yet)."""
+        if r is None:
+            return cls(0, 0, 0, 0, 0, 0, comfort="; ".join(iso2631.comfort_labels(0.0)))
         crest = r.crest_factor if math.isfinite(r.crest_factor) else 0.0
-        return Metrics(exposure_s=r.exposure_s, aw=r.aw, running_rms=r.running_rms_exp, mtvv=r.mtvv_exp,
-                       vdv=r.vdv, crest_factor=crest, a8=r.aw, lost_s=r.gap_s,
-                       comfort="; ".join(r.comfort))
+        return cls(exposure_s=r.exposure_s, aw=r.aw, running_rms=r.running_rms_exp, mtvv=r.mtvv_exp,
+                   vdv=r.vdv, crest_factor=crest, a8=r.aw, lost_s=r.gap_s, comfort="; ".join(r.comfort))
 
 
-def make_rater(weighting: str, k: float, sample_rate_hz: float) -> OneChannelRater:
-    """A one-channel streaming rater (weighting, posture factor k, at ``sample_rate_hz``)."""
-    return OneChannelRater(weighting, k, sample_rate_hz)
+def make_rater(weighting: str, k: float, sample_rate_hz: float) -> StreamingRater:
+    """A one-channel (``"a"``) streaming rater (weighting, posture factor k, at ``sample_rate_hz``)."""
+    return StreamingRater(("a",), sample_rate_hz, weighting, k)
 
 
 # =============================================================== rater bank
@@ -871,11 +852,11 @@ class RaterBank:
                 sr.rater.update(x[pos:pos + take])
             pos += take
             if start + pos == b:
-                sr.aw_at[sec] = sr.rater.metrics().aw
+                sr.aw_at[sec] = sr.rater.result("a").aw
 
     def rating(self, subject_id: str, stamp_ns: int) -> RatingValue:
         sr = self.raters[subject_id]
-        m = sr.rater.metrics() if sr.rater is not None else Metrics(0, 0, 0, 0, 0, 0, comfort=comfort_labels(0.0))
+        m = Metrics.of(sr.rater.result("a") if sr.rater is not None else None)
         p = sr.placement
         return RatingValue(p.subject_id, p.role, p.location, sr.weighting, sr.k, stamp_ns, m)
 
@@ -911,7 +892,7 @@ class RaterBank:
 
     def final_vi(self) -> VIValue:
         """VI of the whole exposure so far (at the latest data time any subject reached)."""
-        aws = tuple((r.rater.metrics().aw if r.rater is not None else 0.0) for r in self.raters.values())
+        aws = tuple((r.rater.result("a").aw if r.rater is not None else 0.0) for r in self.raters.values())
         ends = [sample_time_ns(r.stream_start_ns, r.gaps.next_index, r.fs)
                 for r in self.raters.values() if r.rater is not None and r.gaps.next_index is not None]
         return self._vi(max(ends, default=0), aws, cost_vector(self.layout, self.cost))
