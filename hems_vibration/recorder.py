@@ -104,6 +104,7 @@ class _Bag:
         self.connections: dict[str, Any] = {}
         self.payload_bytes = 0
         self.first_ns: int | None = None
+        self.finished = False
         for t in topics.values():
             self.add(t)
 
@@ -118,7 +119,14 @@ class _Bag:
             self.first_ns = timestamp_ns
 
     def close(self) -> None:
+        """Finish the bag; ``finished`` only once that completed.
+
+        An exception that interrupts this (an asynchronous KeyboardInterrupt) can
+        leave it unfinished for good; it then stays ``<bag>.partial`` and is not
+        reported as complete.
+        """
         self._stack.close()
+        self.finished = (self.path / "metadata.yaml").is_file()
 
 
 class Recorder:
@@ -198,8 +206,10 @@ class Recorder:
             bag = self._bag
             assert bag is not None
             if bag.first_ns is not None and self._must_split(bag, len(raw), timestamp_ns):
+                self._bag = None  # while switching: a failed close must not be retried as "open"
                 bag.close()
-                self._done.append(bag.path)
+                if bag.finished:
+                    self._done.append(bag.path)
                 self._bag = bag = self._open_next()
             bag.write(topic, raw, int(timestamp_ns))
             self._counts[topic] += 1
@@ -213,6 +223,8 @@ class Recorder:
     def _check_open(self) -> None:
         if self._closed:
             raise RecorderError(f"recorder {self.path} is closed")
+        if self._bag is None:
+            raise RecorderError(f"recorder {self.path}: no open bag (switching to the next part failed)")
 
     @property
     def counts(self) -> dict[str, int]:
@@ -247,7 +259,8 @@ class Recorder:
                 bag, self._bag = self._bag, None
                 if bag is not None:
                     bag.close()
-                    self._done.append(bag.path)
+                    if bag.finished:
+                        self._done.append(bag.path)
             return list(self._done)
 
     def __enter__(self) -> "Recorder":

@@ -164,6 +164,31 @@ def test_recorder_split_by_size_and_time(tmp_path: Path) -> None:
     assert [[m.vi for m in read_rosbags(b)[1]["/vi"]] for b in rec.bag_paths] == [[0, 1], [2, 3], [4]]
 
 
+def test_interrupted_split_is_never_reported_complete(tmp_path: Path, monkeypatch) -> None:
+    # an asynchronous KeyboardInterrupt inside finishing a part (seen with rclpy's SIGINT chain)
+    real = bagio._rename_bag
+    calls = {"n": 0}
+
+    def flaky(partial: Path, path: Path) -> None:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        real(partial, path)
+
+    monkeypatch.setattr(bagio, "_rename_bag", flaky)
+    rec = Recorder(tmp_path / "log", split_bytes=2 * len(_block_raw(0)))
+    rec.add_topic("/b", bagio.SIGNAL_BLOCK)
+    for i in range(4):
+        rec.write("/b", _block_raw(i), i)
+    with pytest.raises(KeyboardInterrupt):
+        rec.write("/b", _block_raw(4), 4)  # second part full: finishing it is interrupted
+    with pytest.raises(RecorderError, match="no open bag"):
+        rec.write("/b", _block_raw(5), 5)
+    assert rec.close() == [tmp_path / "log_000"]
+    assert not (tmp_path / "log_001").exists() and (tmp_path / "log_001.partial").is_dir()
+    assert bag_sequences_rosbags(tmp_path / "log_000", "/b") == [0, 1]
+
+
 def test_recorder_is_thread_safe(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "log", split_bytes=50 * len(_block_raw(0)))
     for t in range(4):
