@@ -45,12 +45,13 @@ import numpy as np
 
 from hems_vibration import iso2631
 from hems_vibration.errors import InputError
-from hems_vibration.layouts.cost import TABLE6
+from hems_vibration.layouts.cost import TABLE6, vibration_index
+from hems_vibration.layouts.evaluate import Excitation, Plant, attached_floor_acc, plant_compliance
 from hems_vibration.rating_stream import ChannelRating, StreamingRater
 from hems_vibration.signal_block import Block, sample_time_ns
 from hems_vibration.simulate import StreamingSimulator
 from hems_vibration.statespace import StateSpace
-from hems_vibration.subjects.base import FeedbackElement
+from hems_vibration.subjects.base import FeedbackElement, transmissibility
 from hems_vibration.vehicle.flight_test import ROTOR_SPEED, unit_factor
 from hems_vibration.vehicle.sources import (G0, HUB_FORCES, equivalent_hub_loads,  # noqa: F401 (G0 re-exported)
                                             harmonic_phasors, table5_hub_loads)
@@ -167,6 +168,10 @@ class Models:
     candidates: tuple[LayoutSpec, ...] = ()
     _elements: dict = field(default_factory=dict, repr=False)
     _coupled: dict = field(default_factory=dict, repr=False)
+
+    def plant(self) -> Plant:
+        """The vehicle with the plant elements, as the layout evaluation takes it."""
+        return Plant(self.plant_id, self.vehicle, tuple(self.plant_elements))
 
     def nominal(self) -> Models:
         """The same vehicle and subjects without the plant elements (the paper's normalisation plant)."""
@@ -926,22 +931,29 @@ class RankingValue:
 
 
 def predict_aw(models: Models, layout: LayoutSpec, hub_phasors: np.ndarray, frequency_hz: float) -> np.ndarray:
-    """a_w per subject of ``layout`` for hub-force phasors (N) at one harmonic.
+    """a_w per subject of ``layout`` (its first rating point) for hub-force phasors (N) at one harmonic.
 
-    ``a_w = |W(f) k T(jw) a_floor| / sqrt(2)`` with the floor response of the coupled model.
+    The layout evaluation of :mod:`hems_vibration.layouts.evaluate` (paper Eq. 6):
+    the plant's compliance at the layout's DOFs, the subjects' impedances attached,
+    each subject's transmissibility in series and :func:`hems_vibration.iso2631.harmonic_aw`.
     """
+    elems = [models.element(p) for p in layout.placements]
     dofs = used_dofs(models, layout)
-    T = models.coupled(layout)
-    H = T.select(outputs=[f"{d}:acc" for d in dofs], inputs=list(HUB_FORCES)).freqresp([frequency_hz])[0]
-    a_floor = dict(zip(dofs, H @ np.asarray(hub_phasors, dtype=complex)))
+    f = np.array([float(frequency_hz)])
+    exc = Excitation("hub", f, HUB_FORCES, np.asarray(hub_phasors, dtype=complex).reshape(1, 1, -1))
+    acc = attached_floor_acc(plant_compliance(models.plant(), dofs, exc), elems)[0, :, 0]
+    pos = {d: i for i, d in enumerate(dofs)}
     out = []
-    for p in layout.placements:
-        e = models.element(p)
+    for e in elems:
         r = e.rating_spec[0]
-        Te = e.rating.select(outputs=[r.output]).freqresp([frequency_hz])[0]
-        acc = Te @ np.array([a_floor[d] for d in e.dofs])
-        out.append(float(weighting_gain(r.weighting, frequency_hz)[0] * r.k * abs(acc[0]) / math.sqrt(2)))
+        T = transmissibility(e, f, method="dense")[0, e.rating.outputs.index(r.output)]  # type: ignore[union-attr]
+        out.append(float(iso2631.harmonic_aw(f, np.array([T @ acc[[pos[d] for d in e.dofs]]]), r.weighting, r.k)))
     return np.array(out)
+
+
+def layout_vi(layout: LayoutSpec, cost: Mapping[str, float], aw: Sequence[float] | np.ndarray) -> float:
+    """VI = y^T W y (:func:`hems_vibration.layouts.cost.vibration_index`), W diagonal by role."""
+    return float(vibration_index(np.asarray(aw, dtype=float), np.diag(cost_vector(layout, cost))))
 
 
 def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: np.ndarray,
@@ -957,8 +969,7 @@ def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: 
     scores = []
     for lay in candidates:
         aw = predict_aw(models, lay, hub_phasors, frequency_hz)
-        c = np.array(cost_vector(lay, cost))
-        scores.append((lay, float(np.sum(c * aw * aw)), aw))
+        scores.append((lay, layout_vi(lay, cost, aw), aw))
     base = baseline_vi if baseline_vi is not None else scores[0][1]
     ranked = sorted(scores, key=lambda s: s[1])
     return RankingValue(models.plant_id, cost_id, candidates[0].layout_id, tuple(
@@ -1042,16 +1053,14 @@ class Advisor:
         base = None
         if self.models.plant_elements:  # normalise by the nominal plant's baseline layout (paper)
             nom = self.models.nominal()
-            aw = predict_aw(nom, self.candidates[0], F, f)
-            base = float(np.sum(np.array(cost_vector(self.candidates[0], self.cost)) * aw * aw))
+            base = layout_vi(self.candidates[0], self.cost, predict_aw(nom, self.candidates[0], F, f))
         self.ranking = rank_layouts(self.models, self.candidates, F, f, self.cost, self.cost_id, baseline_vi=base)
         return self.ranking
 
     def predicted_vi(self, layout: LayoutSpec) -> float | None:
         if self.ranked_for is None:
             return None
-        aw = predict_aw(self.models, layout, self.ranked_for, self.frequency_hz)
-        return float(np.sum(np.array(cost_vector(layout, self.cost)) * aw * aw))
+        return layout_vi(layout, self.cost, predict_aw(self.models, layout, self.ranked_for, self.frequency_hz))
 
 
 # =============================================================== configuration

@@ -327,3 +327,30 @@ def test_phasor_estimator_finds_off_nominal_rotor_speed() -> None:
     np.testing.assert_allclose(np.abs(P), amp, rtol=1e-3)
     # at the nominal frequency the same window would be badly smeared
     assert np.abs(pl.harmonic_fit(t[2000:], x[2000:], 25.0)).max() < 0.7 * amp.max()
+
+
+def test_predict_aw_equals_closed_loop_reference(models: pl.Models) -> None:
+    """Layout-core prediction (plant compliance + attached impedances, paper Eq. 6) against the
+    closed-loop state space (coupling.couple, dense frequency response), also with a plant element."""
+    from hems_vibration.subjects.base import transmissibility
+
+    F = np.array([2300.0 * np.exp(0.3j), 900.0, 10450.0 * np.exp(-0.2j)])
+    mass = gm.seated("mass_on_5L", "equipment", "5L")  # a plant element on a point no subject uses in L1
+    for m in (models, replace(models, plant_elements=(mass,), plant_id="with_mass", _coupled={})):
+        for lay in (gm.L1,) + ((gm.L2,) if not m.plant_elements else ()):
+            dofs = pl.used_dofs(m, lay)
+            for f in (8.0, 25.0):
+                T = pl.couple_elements(m.vehicle, pl.layout_elements(m, lay))
+                acc = dict(zip(dofs, T.select(outputs=[d + ":acc" for d in dofs], inputs=list(pl.HUB_FORCES))
+                               .freqresp([f], method="dense")[0] @ F))
+                ref = []
+                for p in lay.placements:
+                    e = m.element(p)
+                    r = e.rating_spec[0]
+                    Te = transmissibility(e, [f], method="dense")[0, e.rating.outputs.index(r.output)]
+                    ref.append(pl.weighting_gain(r.weighting, f)[0] * r.k * abs(Te @ [acc[d] for d in e.dofs])
+                               / math.sqrt(2))
+                np.testing.assert_allclose(pl.predict_aw(m, lay, F, f), ref, rtol=1e-10)
+                vi = pl.layout_vi(lay, pl.COSTS["patient"], ref)
+                c = pl.cost_vector(lay, pl.COSTS["patient"])
+                assert math.isclose(vi, sum(ci * a * a for ci, a in zip(c, ref)), rel_tol=1e-12)

@@ -44,6 +44,7 @@ __all__ = [
     "RatingColumn",
     "ElementBuilder",
     "plant_compliance",
+    "attached_floor_acc",
     "subject_tables",
     "rating_columns",
     "evaluate_choice",
@@ -258,6 +259,15 @@ def plant_compliance(plant: Plant, dofs: Sequence[str], excitation: Excitation) 
         K=np.ascontiguousarray(H_EE[:, :n, :n]),
         u0=np.ascontiguousarray(u0[:, :n, :]),
     )
+
+
+def attached_floor_acc(comp: PlantCompliance, elements: Sequence[FeedbackElement]) -> np.ndarray:
+    """Floor acceleration at ``comp.dofs`` [n_h x n_att x n_case] (m/s^2) with
+    ``elements`` attached (their DOFs among ``comp.dofs``): ``(I + K Z) u = u0``,
+    ``a = -w^2 u`` -- the fast path's solve for one layout given as elements."""
+    Z = _element_impedance_blocks(elements, comp.dofs, comp.freqs_hz)
+    u = np.linalg.solve(np.eye(len(comp.dofs))[None] + comp.K @ Z, comp.u0)
+    return -(comp.omega**2)[:, None, None] * u
 
 
 # ---------------------------------------------------------------------------- subject side
