@@ -187,14 +187,16 @@ class Probe:
         # from the graph and from the in-process replay timed below
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # shutdown
-            pass
+        while not self._stop.is_set():
+            try:
+                self.executor.spin_once(timeout_sec=0.1)
+            except Exception:  # context shut down
+                return
 
     def _discover(self) -> None:
         from hems_vibration_msgs.msg import SubjectRating
@@ -250,6 +252,8 @@ class Probe:
                              list(d.vi), d.vi_last_wall, d.end_of_stream_wall)
 
     def close(self) -> None:
+        self._stop.set()
+        self.thread.join(5)
         self.executor.shutdown(timeout_sec=2)
         self.node.destroy_node()
         self.rclpy.try_shutdown()
