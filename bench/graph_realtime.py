@@ -342,7 +342,8 @@ def main() -> int:
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     os.environ["PYTHONUNBUFFERED"] = "1"
     env = dict(os.environ)
-    print(f"graph_realtime: ROS_DOMAIN_ID={domain} LOCALHOST, {os.cpu_count()} CPUs", flush=True)
+    print(f"graph_realtime: ROS_DOMAIN_ID={domain} LOCALHOST, {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.2f} (a shared machine makes every number here noisy)", flush=True)
 
     nan = float("nan")
     results = {"cpu_fraction": nan, "latency_p50_ms": nan, "latency_p99_ms": nan, "dropped_blocks": -1,
@@ -389,6 +390,7 @@ def main() -> int:
             shutil.rmtree(workdir, ignore_errors=True)
         else:
             print(f"graph_realtime: work directory kept: {workdir}")
+    results["loadavg_1min"] = os.getloadavg()[0]
     print(" ".join(f"{k}={_fmt(v)}" for k, v in results.items()) + f" status={status}")
     return 0 if status == "ok" else 1
 
