@@ -79,6 +79,13 @@ def _check_rate(sample_rate_hz: float) -> float:
     return fs
 
 
+def _discrete(model: StateSpace, fs: float, Ad: np.ndarray, Bd: np.ndarray, D: np.ndarray) -> DiscreteStateSpace:
+    """``(Ad, Bd, C, D)`` at ``fs`` with ``model``'s names, units and output matrix."""
+    return DiscreteStateSpace(Ad=Ad, Bd=Bd, C=np.array(model.C), D=D, sample_rate_hz=fs, inputs=model.inputs,
+                              outputs=model.outputs, input_units=model.input_units,
+                              output_units=model.output_units, name=model.name)
+
+
 def discretize_zoh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpace:
     """Exact zero-order-hold discretisation (matrix exponential of the augmented matrix)."""
     fs = _check_rate(sample_rate_hz)
@@ -87,18 +94,7 @@ def discretize_zoh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpa
     aug[:n, :n] = model.A
     aug[:n, n:] = model.B
     E = scipy.linalg.expm(aug / fs)
-    return DiscreteStateSpace(
-        Ad=E[:n, :n].copy(),
-        Bd=E[:n, n:].copy(),
-        C=np.array(model.C),
-        D=np.array(model.D),
-        sample_rate_hz=fs,
-        inputs=model.inputs,
-        outputs=model.outputs,
-        input_units=model.input_units,
-        output_units=model.output_units,
-        name=model.name,
-    )
+    return _discrete(model, fs, E[:n, :n].copy(), E[:n, n:].copy(), np.array(model.D))
 
 
 def discretize_foh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpace:
@@ -111,18 +107,7 @@ def discretize_foh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpa
     aug[n : n + m, n + m :] = np.eye(m)
     E = scipy.linalg.expm(aug)
     Ad, G1, G2 = E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
-    return DiscreteStateSpace(
-        Ad=Ad.copy(),
-        Bd=G1 - G2 + Ad @ G2,
-        C=np.array(model.C),
-        D=np.array(model.D) + model.C @ G2,
-        sample_rate_hz=fs,
-        inputs=model.inputs,
-        outputs=model.outputs,
-        input_units=model.input_units,
-        output_units=model.output_units,
-        name=model.name,
-    )
+    return _discrete(model, fs, Ad.copy(), G1 - G2 + Ad @ G2, np.array(model.D) + model.C @ G2)
 
 
 def _check_hold(hold: str) -> str:

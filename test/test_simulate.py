@@ -39,12 +39,15 @@ def _modal_model(seed: int = 3, n_pairs: int = 8, m: int = 2, p: int = 3, fast: 
                       ("N",) * m, ("m/s^2",) * p, name="modal")
 
 
-def test_zoh_matches_scipy_cont2discrete():
+@pytest.mark.parametrize("hold, discretize", [("zoh", discretize_zoh), ("foh", discretize_foh)])
+def test_discretisation_matches_scipy_cont2discrete(hold, discretize):
     G = _modal_model()
-    d = discretize_zoh(G, FS)
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method="zoh")
+    d = discretize(G, FS)
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method=hold)
     np.testing.assert_allclose(d.Ad, Ad, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(d.Bd, Bd, rtol=1e-10, atol=1e-14)
+    np.testing.assert_array_equal(d.C, Cd)
+    np.testing.assert_allclose(d.D, Dd, rtol=1e-10, atol=1e-14)
 
 
 def test_streaming_equals_dlsim():
@@ -114,16 +117,6 @@ def test_static_model_and_input_errors():
 
 
 # ------------------------------------------------------------ first-order hold
-
-def test_foh_matches_scipy_cont2discrete():
-    G = _modal_model()
-    d = discretize_foh(G, FS)
-    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method="foh")
-    np.testing.assert_allclose(d.Ad, Ad, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(d.Bd, Bd, rtol=1e-10, atol=1e-14)
-    np.testing.assert_allclose(d.C, Cd, rtol=0, atol=0)
-    np.testing.assert_allclose(d.D, Dd, rtol=1e-10, atol=1e-14)
-
 
 def test_foh_streaming_equals_scipy_foh_dlsim():
     G = _modal_model()
