@@ -188,15 +188,23 @@ class Probe:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._stop = threading.Event()
+        self.errors = 0
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
     def _spin(self) -> None:
+        import traceback
+
         while not self._stop.is_set():
             try:
                 self.executor.spin_once(timeout_sec=0.1)
-            except Exception:  # context shut down
-                return
+            except Exception:
+                if not self.rclpy.ok():
+                    return  # context shut down
+                # a failing callback must not silently end the probe (the numbers would be wrong)
+                self.errors += 1
+                if self.errors <= 3:
+                    traceback.print_exc()
 
     def _discover(self) -> None:
         from hems_vibration_msgs.msg import SubjectRating
