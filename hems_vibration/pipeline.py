@@ -51,7 +51,7 @@ from hems_vibration.rating_stream import ChannelRating, StreamingRater
 from hems_vibration.signal_block import Block, sample_time_ns
 from hems_vibration.simulate import StreamingSimulator
 from hems_vibration.statespace import StateSpace
-from hems_vibration.subjects.base import FeedbackElement, transmissibility
+from hems_vibration.subjects.base import FeedbackElement, impedance, transmissibility
 from hems_vibration.vehicle.flight_test import ROTOR_SPEED, unit_factor
 from hems_vibration.vehicle.sources import (G0, HUB_FORCES, equivalent_hub_loads,  # noqa: F401 (G0 re-exported)
                                             harmonic_phasors, table5_hub_loads)
@@ -931,24 +931,42 @@ class RankingValue:
 
 
 def predict_aw(models: Models, layout: LayoutSpec, hub_phasors: np.ndarray, frequency_hz: float) -> np.ndarray:
-    """a_w per subject of ``layout`` (its first rating point) for hub-force phasors (N) at one harmonic.
+    """a_w per subject of ``layout`` (its first rating point) for hub-force phasors (N) at one harmonic."""
+    return layouts_aw(models, [layout], hub_phasors, frequency_hz)[0]
 
-    The layout evaluation of :mod:`hems_vibration.layouts.evaluate` (paper Eq. 6):
-    the plant's compliance at the layout's DOFs, the subjects' impedances attached,
-    each subject's transmissibility in series and :func:`hems_vibration.iso2631.harmonic_aw`.
+
+def layouts_aw(models: Models, layouts: Sequence[LayoutSpec], hub_phasors: np.ndarray,
+               frequency_hz: float) -> list[np.ndarray]:
+    """a_w per subject (first rating point) of each layout for hub-force phasors (N) at one harmonic.
+
+    The layout evaluation of :mod:`hems_vibration.layouts.evaluate` (paper Eq. 6): the
+    plant's compliance once over every DOF the layouts use, each layout's subject
+    impedances attached, each subject's transmissibility in series and
+    :func:`hems_vibration.iso2631.harmonic_aw`. Impedance and transmissibility of an
+    element are computed once (``method="dense"``: the stretcher model is stiff).
     """
-    elems = [models.element(p) for p in layout.placements]
-    dofs = used_dofs(models, layout)
     f = np.array([float(frequency_hz)])
+    dofs = tuple(dict.fromkeys(d for lay in layouts for d in used_dofs(models, lay)))
     exc = Excitation("hub", f, HUB_FORCES, np.asarray(hub_phasors, dtype=complex).reshape(1, 1, -1))
-    acc = attached_floor_acc(plant_compliance(models.plant(), dofs, exc), elems)[0, :, 0]
+    comp = plant_compliance(models.plant(), dofs, exc)
     pos = {d: i for i, d in enumerate(dofs)}
+    resp: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def response(e: FeedbackElement) -> tuple[np.ndarray, np.ndarray]:
+        """(impedance [1 x d x d], primary rating row of the transmissibility [d]) at f."""
+        if id(e) not in resp:
+            row = e.rating.outputs.index(e.rating_spec[0].output)  # type: ignore[union-attr]
+            resp[id(e)] = (impedance(e, f, method="dense"), transmissibility(e, f, method="dense")[0, row])
+        return resp[id(e)]
+
     out = []
-    for e in elems:
-        r = e.rating_spec[0]
-        T = transmissibility(e, f, method="dense")[0, e.rating.outputs.index(r.output)]  # type: ignore[union-attr]
-        out.append(float(iso2631.harmonic_aw(f, np.array([T @ acc[[pos[d] for d in e.dofs]]]), r.weighting, r.k)))
-    return np.array(out)
+    for lay in layouts:
+        elems = [models.element(p) for p in lay.placements]
+        acc = attached_floor_acc(comp, elems, [response(e)[0] for e in elems])[0, :, 0]
+        out.append(np.array([float(iso2631.harmonic_aw(f, np.array([response(e)[1] @ acc[[pos[d] for d in e.dofs]]]),
+                                                       e.rating_spec[0].weighting, e.rating_spec[0].k))
+                             for e in elems]))
+    return out
 
 
 def layout_vi(layout: LayoutSpec, cost: Mapping[str, float], aw: Sequence[float] | np.ndarray) -> float:
@@ -966,10 +984,8 @@ def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: 
     """
     if not candidates:
         raise InputError("ranking: no candidate layouts")
-    scores = []
-    for lay in candidates:
-        aw = predict_aw(models, lay, hub_phasors, frequency_hz)
-        scores.append((lay, layout_vi(lay, cost, aw), aw))
+    scores = [(lay, layout_vi(lay, cost, aw), aw)
+              for lay, aw in zip(candidates, layouts_aw(models, candidates, hub_phasors, frequency_hz))]
     base = baseline_vi if baseline_vi is not None else scores[0][1]
     ranked = sorted(scores, key=lambda s: s[1])
     return RankingValue(models.plant_id, cost_id, candidates[0].layout_id, tuple(

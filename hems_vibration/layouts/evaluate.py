@@ -197,14 +197,16 @@ class SubjectTable:
 
 # ---------------------------------------------------------------------------- plant side
 def _element_impedance_blocks(
-    elements: Sequence[FeedbackElement], dofs: Sequence[str], freqs_hz: np.ndarray
+    elements: Sequence[FeedbackElement], dofs: Sequence[str], freqs_hz: np.ndarray,
+    impedances: Sequence[np.ndarray] | None = None,
 ) -> np.ndarray:
-    """Sum of element impedances scattered to ``dofs``: [n_h x n x n]."""
+    """Sum of element impedances (computed, or given per element) scattered to ``dofs``: [n_h x n x n]."""
     pos = {d: i for i, d in enumerate(dofs)}
     Z = np.zeros((freqs_hz.size, len(dofs), len(dofs)), dtype=complex)
-    for e in elements:
+    for i, e in enumerate(elements):
         idx = [pos[d] for d in e.dofs]
-        Z[:, np.array(idx)[:, None], np.array(idx)[None, :]] += impedance(e, freqs_hz, method="dense")
+        Ze = impedance(e, freqs_hz, method="dense") if impedances is None else impedances[i]
+        Z[:, np.array(idx)[:, None], np.array(idx)[None, :]] += Ze
     return Z
 
 
@@ -261,11 +263,14 @@ def plant_compliance(plant: Plant, dofs: Sequence[str], excitation: Excitation) 
     )
 
 
-def attached_floor_acc(comp: PlantCompliance, elements: Sequence[FeedbackElement]) -> np.ndarray:
+def attached_floor_acc(comp: PlantCompliance, elements: Sequence[FeedbackElement],
+                       impedances: Sequence[np.ndarray] | None = None) -> np.ndarray:
     """Floor acceleration at ``comp.dofs`` [n_h x n_att x n_case] (m/s^2) with
     ``elements`` attached (their DOFs among ``comp.dofs``): ``(I + K Z) u = u0``,
-    ``a = -w^2 u`` -- the fast path's solve for one layout given as elements."""
-    Z = _element_impedance_blocks(elements, comp.dofs, comp.freqs_hz)
+    ``a = -w^2 u`` -- the fast path's solve for one layout given as elements.
+    ``impedances``: the elements' [n_h x d x d] impedances at ``comp.freqs_hz``
+    when the caller already has them (default: computed, ``method="dense"``)."""
+    Z = _element_impedance_blocks(elements, comp.dofs, comp.freqs_hz, impedances)
     u = np.linalg.solve(np.eye(len(comp.dofs))[None] + comp.K @ Z, comp.u0)
     return -(comp.omega**2)[:, None, None] * u
 
