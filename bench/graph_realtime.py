@@ -584,21 +584,24 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
         print(f"graph_realtime: hems-vibration replay failed ({rc.returncode}):\n{rc.stderr[-2000:]}")
         off_cold = float("nan")
     else:
-        # the same command in this process, warm (imports done): its compute time, comparable
-        # with the graph's first-block -> final-VI time (which excludes the nodes' start-up)
-        import contextlib
-        import io
-
-        from hems_vibration.cli import main as cli_main
-
-        times = []
-        for _ in range(2):
-            t1 = time.monotonic()
-            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-                code = cli_main(cmd[1:])
-            times.append(time.monotonic() - t1)
-        off = data_s / times[-1] if code == 0 else float("nan")
-        print(f"  hems-vibration replay in this process (warm): {times[-1]:.2f} s ({off:.1f}x real time)")
+        # the same command run twice in one fresh process (no DDS, no probe), the second run
+        # timed: its compute, comparable with the graph's first-block -> final-VI time (which
+        # excludes the nodes' start-up). A fresh process: timed inside this one it was erratic.
+        script = ("import contextlib, io, sys, time\n"
+                  "from hems_vibration.cli import main\n"
+                  "for i in range(2):\n"
+                  "    t = time.monotonic()\n"
+                  "    with contextlib.redirect_stdout(io.StringIO()):\n"
+                  "        code = main(sys.argv[1:])\n"
+                  "    dt = time.monotonic() - t\n"
+                  "print(f'WARM {code} {dt}')\n")
+        warm = subprocess.run([sys.executable, "-c", script, *cmd[1:]], env=env, cwd=REPO,
+                              capture_output=True, text=True)
+        m = re.search(r"^WARM (\d+) ([0-9.]+)$", warm.stdout, re.M)
+        code, dt = (int(m.group(1)), float(m.group(2))) if m else (1, float("nan"))
+        off = data_s / dt if code == 0 else float("nan")
+        times = [dt]
+        print(f"  hems-vibration replay, warm (2nd run in one process): {times[-1]:.2f} s ({off:.1f}x real time)")
     print(f"  graph replay: {data_s:.1f} s of data, first floor block -> final VI {graph_wall:.2f} s "
           f"({rf:.1f}x real time); incl. start-up {total_wall:.2f} s ({data_s / total_wall:.1f}x); "
           f"{len(d.vi)} VI messages")
