@@ -556,19 +556,36 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
         for name, argv in graph_commands(graph_p, vehicle_p, None if args.no_record else workdir / "log_replay", args.params_file,
                                          args.subjects, args.composed):
             graph.start(name, argv)
-        _wait(lambda: probe.snapshot().end_of_stream_wall is not None, 300, graph, "end of stream")
+        timing = "probe"
+        try:
+            _wait(lambda: probe.snapshot().end_of_stream_wall is not None, 300, graph, "end of stream")
 
-        def settled() -> bool:  # final VI in: no new VI for 2 s after the end of stream
-            d = probe.snapshot()
-            return d.vi_last_wall is not None and time.monotonic() - max(d.vi_last_wall,
-                                                                           d.end_of_stream_wall) > 2.0
-        _wait(settled, 120, graph, "the final VI")
+            def settled() -> bool:  # final VI in: no new VI for 2 s after the end of stream
+                d = probe.snapshot()
+                return d.vi_last_wall is not None and time.monotonic() - max(d.vi_last_wall,
+                                                                               d.end_of_stream_wall) > 2.0
+            _wait(settled, 120, graph, "the final VI")
+        except RuntimeError as exc:
+            # the probe can miss a sub-second replay (discovery of the new vehicle not finished);
+            # then time it from the vehicle's own log: first block published -> end of stream acked
+            span = vehicle_log_span(graph.procs[0].log)
+            if "ended without" not in str(exc) or graph.procs[0].popen.returncode != 0 or span is None:
+                raise
+            timing = "vehicle_log"
         d = probe.snapshot()
     finally:
         graph.stop()
-    data_s = d.floor_samples / float(probe_rate(d, args.rate))
-    graph_wall = d.vi_last_wall - d.floor_first_wall
-    total_wall = d.vi_last_wall - t_start
+    if timing == "probe":
+        data_s = d.floor_samples / float(probe_rate(d, args.rate))
+        graph_wall = d.vi_last_wall - d.floor_first_wall
+        total_wall = d.vi_last_wall - t_start
+    else:
+        from hems_vibration import pipeline as pl
+
+        data_s = pl.bag_duration_s(str(bag), "")
+        graph_wall = span[1] - span[0]
+        total_wall = time.monotonic() - t_start
+        print("  (graph replay timed from the vehicle's log: the probe missed the short stream)")
     t0 = time.monotonic()
     cmd = [str(BIN / "hems-vibration"), "replay", str(bag), "--models", args.models,
            "--block-s", str(args.replay_block_s), "--no-progress"]
@@ -610,6 +627,14 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
     return {"replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
             "offline_replay_cold_realtime_factor": off_cold, "graph_replay_with_startup_realtime_factor":
             data_s / total_wall, "replay_data_s": data_s}
+
+
+def vehicle_log_span(log: Path) -> tuple[float, float] | None:
+    """Wall times (s since the epoch) of the vehicle's "streaming" and "end of stream" log lines."""
+    text = log.read_text(errors="replace")
+    start = re.search(r"\[INFO\] \[([0-9.]+)\] \[vehicle\]: streaming", text)
+    end = re.search(r"\[INFO\] \[([0-9.]+)\] \[vehicle\]: end of stream", text)
+    return (float(start.group(1)), float(end.group(1))) if start and end else None
 
 
 def probe_rate(d: ProbeData, default: float) -> float:
