@@ -1,0 +1,151 @@
+"""Configuration of the graph and the offline twin (flat mapping or ROS 2 params file)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hems_vibration.errors import InputError
+from hems_vibration.graph_core.layout_spec import LayoutSpec
+from hems_vibration.graph_core.models import Models
+from hems_vibration.layouts.cost import TABLE6
+
+SOURCES = ("model", "strut_bag", "floor_bag")
+#: paper Table 6: cost per role group (pilot, crew, patient, equipment)
+COSTS: dict[str, dict[str, float]] = {cid: dict(w) for cid, (_label, w) in TABLE6.items()}
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Everything the graph and the offline twin need (units SI, times in s of data).
+
+    models: spec for :func:`load_models`; layout_id: initial layout among the
+    candidates ("" = the first; ``layout`` overrides it); source: ``model`` |
+    ``strut_bag`` | ``floor_bag``; bag_path/bag_topic for the bag sources ("" =
+    ``/hems/strut_elongation`` or ``/hems/floor_accel``); sample_rate_hz/duration_s
+    for ``model`` (duration 0 = endless, live only); block_s: block length;
+    nb_rev_hz: blade-passage frequency; tow_kg, rpm_variation, noise_fraction, seed:
+    the model source's loads; hub_window_s: phasor window of the strut conversion;
+    advisor_window_s and rerank_threshold (relative change of the hub phasors) for the
+    advisor; cost_id one of :data:`COSTS`.
+    """
+
+    models: str = "demo"
+    layout_id: str = ""
+    source: str = "model"
+    bag_path: str = ""
+    bag_topic: str = ""
+    sample_rate_hz: float = 1000.0
+    duration_s: float = 10.0
+    block_s: float = 1.0
+    nb_rev_hz: float = 25.0
+    tow_kg: float = 6500.0
+    rpm_variation: float = 0.0
+    noise_fraction: float = 0.0
+    seed: int = 0
+    hub_window_s: float = 1.0
+    advisor_window_s: float = 2.0
+    rerank_threshold: float = 0.05
+    cost_id: str = "equal"
+    layout: LayoutSpec | None = None
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise InputError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
+        if self.source != "model" and not self.bag_path:
+            raise InputError(f"source {self.source!r} needs bag_path")
+        for name in ("sample_rate_hz", "block_s", "nb_rev_hz", "hub_window_s", "advisor_window_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be finite and > 0, got {v!r}")
+        if self.cost_id not in COSTS:
+            raise InputError(f"cost_id {self.cost_id!r} unknown (known: {', '.join(COSTS)})")
+
+    @property
+    def cost(self) -> dict[str, float]:
+        return dict(COSTS[self.cost_id])
+
+    @property
+    def topic(self) -> str:
+        return self.bag_topic or ("/hems/floor_accel" if self.source == "floor_bag" else "/hems/strut_elongation")
+
+    def initial_layout(self, models: Models) -> LayoutSpec:
+        if self.layout is not None:
+            return self.layout
+        if not models.candidates:
+            raise InputError("no layout: the models have no candidate layouts")
+        if not self.layout_id:
+            return models.candidates[0]
+        for c in models.candidates:
+            if c.layout_id == self.layout_id:
+                return c
+        raise InputError(f"layout_id {self.layout_id!r} is not among the candidates "
+                         f"({', '.join(c.layout_id for c in models.candidates)})")
+
+
+SCALAR_FIELDS = tuple(f for f in GraphConfig.__dataclass_fields__ if f != "layout")
+
+
+def config_from_mapping(d: Mapping[str, Any], where: str = "config") -> GraphConfig:
+    """GraphConfig from a flat mapping; unknown keys are errors naming ``where``."""
+    bad = sorted(set(d) - set(SCALAR_FIELDS))
+    if bad:
+        raise InputError(f"{where}: unknown key(s) {', '.join(bad)} (known: {', '.join(SCALAR_FIELDS)})")
+    kw = {}
+    for k, v in d.items():
+        default = GraphConfig.__dataclass_fields__[k].default
+        try:
+            kw[k] = type(default)(v) if not isinstance(v, bool) else v
+        except (TypeError, ValueError):
+            raise InputError(f"{where}: {k} = {v!r} is not a {type(default).__name__}") from None
+    if "bag_path" in kw:
+        kw["bag_path"] = resolve_bag_path(kw["bag_path"])
+    return GraphConfig(**kw)
+
+
+def load_params_file(path: str | Path, nodes: Sequence[str] = ()) -> dict[str, Any]:
+    """Parameters of a ROS 2 params file: the ``/**`` section, then each node's section in ``nodes``."""
+    import yaml
+
+    from hems_vibration.yamlio import safe_load
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"config file {str(p)!r} does not exist")
+    try:
+        doc = safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise InputError(f"{p}: not valid YAML: {exc}") from None
+    if not isinstance(doc, Mapping):
+        raise InputError(f"{p}: expected a mapping of node sections at the top level")
+    out: dict[str, Any] = {}
+    for key in ("/**", *nodes, *(f"/{n}" for n in nodes)):
+        sec = doc.get(key)
+        if sec is None:
+            continue
+        if not isinstance(sec, Mapping) or not isinstance(sec.get("ros__parameters"), Mapping):
+            raise InputError(f"{p}: section {key!r} needs a 'ros__parameters' mapping")
+        out.update(sec["ros__parameters"])
+    return out
+
+
+def config_from_params_file(path: str | Path, nodes: Sequence[str] = ("vehicle",)) -> GraphConfig:
+    """GraphConfig from the graph fields of a ROS 2 params file (other node parameters ignored)."""
+    params = load_params_file(path, nodes)
+    return config_from_mapping({k: v for k, v in params.items() if k in SCALAR_FIELDS}, str(path))
+
+
+def resolve_bag_path(path: str) -> str:
+    """A relative bag path as given (cwd), else relative to the source tree / installed share dir."""
+    from hems_vibration.resources import data_path
+
+    p = Path(path)
+    if not path or p.is_absolute() or p.exists():
+        return path
+    try:
+        return str(data_path(p))
+    except FileNotFoundError:
+        return path  # reported by check_source, naming the path as given

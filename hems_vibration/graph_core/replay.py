@@ -1,0 +1,247 @@
+"""The offline twin: the whole graph as one synchronous chain over a bag or the model source."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hems_vibration.errors import InputError
+from hems_vibration.graph_core.advisor import Advisor, RankingValue
+from hems_vibration.graph_core.config import GraphConfig
+from hems_vibration.graph_core.layout_spec import LayoutSpec
+from hems_vibration.graph_core.models import Models, load_models
+from hems_vibration.graph_core.rater_bank import RaterBank, RatingValue, VIValue
+from hems_vibration.graph_core.sources import (StrutToHub, floor_channels, model_source, strut_channels_of,
+                                               strut_model, table5_loads)
+from hems_vibration.graph_core.subject_filter import SubjectFilter
+from hems_vibration.graph_core.vehicle_stream import VehicleStream
+from hems_vibration.signal_block import Block
+from hems_vibration.vehicle.flight_test import unit_factor
+
+
+def check_source(cfg: GraphConfig) -> None:
+    """Fail early, naming bag and topic, for a missing/unreadable bag or a topic of the wrong type."""
+    if cfg.source == "model":
+        return
+    from hems_vibration import bagio
+
+    have = bagio.topics(cfg.bag_path)
+    if cfg.topic not in have:
+        raise InputError(f"{cfg.bag_path}: no topic {cfg.topic!r} in the bag (topics: {', '.join(sorted(have)) or 'none'})")
+    if have[cfg.topic] != bagio.SIGNAL_BLOCK:
+        raise InputError(f"{cfg.bag_path}: topic {cfg.topic!r} has message type {have[cfg.topic]}, "
+                         f"expected {bagio.SIGNAL_BLOCK}")
+
+
+def hub_blocks(cfg: GraphConfig, models: Models, layout: LayoutSpec) -> tuple[Iterator[Block], Any]:
+    """Source blocks for ``cfg`` and the converter state (StrutToHub or None).
+
+    ``model`` and ``strut_bag`` give hub-force blocks; ``floor_bag`` floor blocks.
+    """
+    from hems_vibration import bagio
+
+    if cfg.source == "model":
+        loads = table5_loads(cfg.tow_kg, cfg.nb_rev_hz, rpm_variation=cfg.rpm_variation,
+                             noise_fraction=cfg.noise_fraction, seed=cfg.seed)
+        return model_source(loads, cfg.sample_rate_hz, cfg.duration_s, cfg.block_s), None
+    topic = cfg.topic
+    raw = rechunk(bagio.read_blocks(cfg.bag_path, topic), cfg.block_s)
+    if cfg.source == "floor_bag":
+        return (floor_channels(b) for b in raw), None
+    state: dict[str, Any] = {}
+
+    def convert() -> Iterator[Block]:
+        where = f"{cfg.bag_path}: topic {topic!r}"
+        for b in raw:
+            if "conv" not in state:
+                # the equivalent hub forces are those of the cabin flown: the initial layout
+                chans = strut_channels_of(b, where)
+                scale = [unit_factor(b.units[b.channels.index(c)], "length", f"{where}: channel {c!r}")
+                         for c in chans]
+                state["conv"] = StrutToHub(strut_model(models, layout, chans), chans, scale, cfg.nb_rev_hz,
+                                           cfg.hub_window_s)
+            yield state["conv"](b)
+    return convert(), state
+
+
+def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:
+    """Re-cut a stream into blocks of ``block_s``; a gap or channel change flushes (sequence renumbered).
+
+    Cuts depend only on sample indices, so the graph and the replay see the same blocks;
+    gaps stay gaps (the next block starts at the later ``first_sample_index``).
+    """
+    seq = 0
+    nb = 0
+    pending: Block | None = None
+
+    def emit(b: Block, eos: bool) -> Block:
+        nonlocal seq
+        out = replace(b, sequence=seq, end_of_stream=eos)
+        seq += 1
+        return out
+
+    for b in blocks:
+        if nb == 0:
+            nb = max(1, int(round(block_s * b.sample_rate_hz)))
+        if pending is not None and (b.first_sample_index != pending.next_sample_index
+                                    or b.channels != pending.channels or b.units != pending.units):
+            yield emit(pending, False)
+            pending = None
+        pending = b if pending is None else replace(pending, data=np.vstack([pending.data, b.data]))
+        while pending is not None and pending.samples >= nb:
+            head = replace(pending, data=pending.data[:nb])
+            rest = pending.data[nb:]
+            if rest.shape[0] == 0:
+                yield emit(head, b.end_of_stream)
+                pending = None
+            else:
+                yield emit(head, False)
+                pending = replace(pending, data=rest, first_sample_index=pending.first_sample_index + nb)
+        if b.end_of_stream and pending is not None:
+            yield emit(pending, True)
+            pending = None
+    if pending is not None:
+        yield emit(pending, True)
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Final ratings, VI history and ranking of an offline run."""
+
+    layout: LayoutSpec
+    ratings: tuple[RatingValue, ...]
+    vi: tuple[VIValue, ...]          # per second of data
+    final_vi: VIValue
+    ranking: RankingValue | None
+    hub_phasors: np.ndarray | None
+    floor: tuple[Block, ...] = ()    # floor blocks, when keep_floor
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"layout_id": self.layout.layout_id,
+                "ratings": [r.as_dict() for r in self.ratings],
+                "vi": self.final_vi.vi, "vi_subject_ids": list(self.final_vi.subject_ids),
+                "vi_aw": list(self.final_vi.aw), "vi_history": [v.vi for v in self.vi],
+                "ranking": None if self.ranking is None else [
+                    {"layout_id": s.layout_id, "vi": s.vi, "vi_normalized": s.vi_normalized}
+                    for s in self.ranking.layouts]}
+
+
+class Pipeline:
+    """The whole graph as one synchronous chain (what ``replay`` runs)."""
+
+    def __init__(self, cfg: GraphConfig, models: Models) -> None:
+        self.cfg = cfg
+        self.models = models
+        self.layout = cfg.initial_layout(models)
+        self.vehicle: VehicleStream | None = None
+        self.filters: dict[str, SubjectFilter] = {}
+        self.bank = RaterBank(models, self.layout, cfg.cost, cfg.cost_id)
+        self.advisor = Advisor(models, models.candidates or (self.layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
+                               cfg.rerank_threshold, cfg.cost, cfg.cost_id)
+        self._set_filters()
+
+    def _set_filters(self) -> None:
+        new = {}
+        for p in self.layout.placements:
+            f = self.filters.get(p.subject_id)
+            new[p.subject_id] = f if f is not None and f.element is self.models.element(p) \
+                else SubjectFilter(self.models.element(p))
+        self.filters = new
+
+    def set_layout(self, layout: LayoutSpec) -> None:
+        self.layout = layout
+        if self.vehicle is not None:
+            self.vehicle.set_layout(layout)
+        self._set_filters()
+        self.bank.set_layout(layout)
+
+    def floor_block(self, src: Block) -> Block:
+        if self.cfg.source == "floor_bag":
+            return src
+        if self.vehicle is None:
+            self.vehicle = VehicleStream(self.models, self.layout, src.sample_rate_hz)
+        return self.vehicle.step(src)
+
+    def run(self, blocks: Iterable[Block], layout_changes: Mapping[int, LayoutSpec] | None = None,
+            keep_floor: bool = False, progress: Callable[[Block], None] | None = None) -> ReplayResult:
+        """Run source blocks through; ``layout_changes``: block sequence -> layout applied before it."""
+        vis: list[VIValue] = []
+        floors: list[Block] = []
+        for src in blocks:
+            if layout_changes and src.sequence in layout_changes:
+                self.set_layout(layout_changes[src.sequence])
+            floor = self.floor_block(src)
+            if keep_floor:
+                floors.append(floor)
+            self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
+            for sid, f in self.filters.items():
+                acc, _gap = f.step(floor)
+                self.bank.feed(sid, acc)
+            vis.extend(self.bank.pop_vi())
+            if progress is not None:
+                progress(src)
+        return ReplayResult(self.layout, tuple(self.bank.final_ratings()), tuple(vis), self.bank.final_vi(),
+                            self.advisor.ranking, self.advisor.ranked_for, tuple(floors))
+
+
+class Progress:
+    """A one-line progress bar on stderr (data seconds done / total)."""
+
+    def __init__(self, total_s: float | None, stream: Any = None) -> None:
+        self.total_s = total_s
+        self.stream = stream if stream is not None else sys.stderr
+        self.done_s = 0.0
+
+    def __call__(self, b: Block) -> None:
+        self.done_s = b.next_sample_index / b.sample_rate_hz
+        if self.total_s:
+            frac = min(1.0, self.done_s / self.total_s)
+            bar = "#" * int(30 * frac)
+            self.stream.write(f"\rreplay [{bar:<30}] {100 * frac:5.1f}% {self.done_s:8.1f} s of data")
+        else:
+            self.stream.write(f"\rreplay {self.done_s:8.1f} s of data")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def bag_duration_s(path: str | Path, topic: str) -> float | None:
+    """Data duration of ``topic`` in a bag from its metadata (None when unknown)."""
+    try:
+        from rosbags.highlevel import AnyReader
+
+        from hems_vibration import bagio
+
+        with AnyReader([Path(path)], default_typestore=bagio.typestore()) as r:
+            return (r.end_time - r.start_time) / 1e9 or None
+    except Exception:
+        return None
+
+
+def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None = None,
+           progress: bool = True, keep_floor: bool = False,
+           layout_changes: Mapping[int, LayoutSpec] | None = None) -> ReplayResult:
+    """The offline twin: ratings, VI and ranking from a bag (or the model source) without DDS."""
+    if bag_path is not None:
+        cfg = replace(cfg, bag_path=str(bag_path),
+                      source=cfg.source if cfg.source != "model" else "strut_bag")
+    check_source(cfg)
+    models = models if models is not None else load_models(cfg.models)
+    pipe = Pipeline(cfg, models)
+    blocks, _state = hub_blocks(cfg, models, pipe.layout)
+    bar = None
+    if progress:
+        total = cfg.duration_s if cfg.source == "model" else bag_duration_s(cfg.bag_path, cfg.topic)
+        bar = Progress(total)
+    try:
+        return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
