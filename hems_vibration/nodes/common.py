@@ -83,17 +83,38 @@ class GraphNodeMixin:
 
 def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = None,
               multithreaded: bool = False, until_finished: Callable[[Sequence[Any]], bool] | None = None) -> int:
-    """rclpy context, create nodes, spin until shutdown (SIGINT/SIGTERM) or finished; clean exit.
+    """rclpy context, create nodes, spin until SIGINT/SIGTERM or finished; clean exit.
 
-    Returns the worst exit code of the nodes (2 for bad input at start-up).
+    Returns the worst exit code of the nodes (2 for bad input at start-up); 0 after
+    SIGINT or SIGTERM. The shutdown is ours, not rclpy's (as in
+    :func:`hems_vibration.nodes.graph_logger.main`): rclpy's signal handlers shut the
+    context down while the executor may be rebuilding its wait set (it then raises
+    "context is not valid" instead of ``ExternalShutdownException``: exit 1 about a
+    third of the time), and for SIGINT they chain to Python's KeyboardInterrupt, which
+    lands at an arbitrary bytecode -- possibly inside the MCAP logger's ``close()``,
+    leaving the log ``.partial``. So the handlers only set an Event; the loop sees it
+    within one ``spin_once`` timeout and closes resources (logger first) in order.
+    ``multithreaded``: a MultiThreadedExecutor (rclpy Jazzy's polls busily; no node
+    of the graph needs it any more).
     """
+    import signal
+    import threading
+
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=list(args) if args is not None else None)
+    stop = threading.Event()
+    previous: dict[int, Any] = {}
+    try:
+        # before rclpy.init: a signal during start-up also ends the run cleanly
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda _s, _f: stop.set())
+    except ValueError:
+        pass  # not the main thread: the caller owns the signals
+    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Any] = []
     code = 0
-    # rclpy's default signal handlers turn SIGINT and SIGTERM into a context shutdown
     try:
         try:
             nodes = list(make())
@@ -108,10 +129,10 @@ def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = No
                 n.announce()
         done = until_finished or (lambda ns: all(getattr(x, "finished", False) for x in ns))
         try:
-            while rclpy.ok() and not done(nodes):
+            while not stop.is_set() and rclpy.ok() and not done(nodes):
                 ex.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+        except ExternalShutdownException:
+            pass  # someone else shut the context down (rclpy.shutdown() from a callback)
         code = max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
     finally:
         for n in nodes:
@@ -127,6 +148,8 @@ def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = No
             except Exception:  # noqa: BLE001
                 pass
         rclpy.try_shutdown()
+        for sig, h in previous.items():
+            signal.signal(sig, h)
     return code
 
 
