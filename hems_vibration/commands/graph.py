@@ -1,8 +1,10 @@
 """``hems-vibration graph``: the whole node graph in one process (composition).
 
 Vehicle, one subject node per subject of the candidate layouts, rater and
-layout advisor share one rclpy context and a MultiThreadedExecutor (the MCAP
-logger has its own callback group). Configuration: the ROS params file of the
+layout advisor share one rclpy context and a SingleThreadedExecutor (the
+advisor ranks in a worker thread of its own, so the MCAP logger is never
+blocked; SIGINT/SIGTERM end it cleanly with a complete log, see
+:func:`hems_vibration.nodes.common.run_nodes`). Configuration: the ROS params file of the
 graph (``--config``, default ``config/nodes/demo.yaml``) plus options. With a
 finite source it ends after the final ratings, VI and ranking, and prints them.
 """
@@ -88,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"hems-vibration graph: source {cfg.source}"
           + (f" ({cfg.bag_path})" if cfg.source != "model" else f" ({cfg.duration_s:g} s of data)")
           + f", {len(subject_ids)} subjects, models {cfg.models}", flush=True)
-    code = common.run_nodes(make, ros_args, multithreaded=True, until_finished=done)
+    code = common.run_nodes(make, ros_args, until_finished=done)
     rater, advisor = nodes.get("rater"), nodes.get("advisor")
     if code == 0 and rater is not None and rater.final is not None:
         fin = rater.final

@@ -7,17 +7,25 @@ layouts (:func:`hems_vibration.pipeline.rank_layouts`), re-ranks when the estima
 moves by more than ``rerank_threshold``, publishes ``/hems/layout_ranking``
 (transient local) and logs the measured VI of the active layout (``/hems/vi``)
 against its prediction. With ``record_dir`` set it hosts the
-:class:`~hems_vibration.nodes.graph_logger.GraphLogger` (its own callback group;
-spin with a MultiThreadedExecutor so ranking never blocks logging).
+:class:`~hems_vibration.nodes.graph_logger.GraphLogger`.
+
+The advisor core (estimate, ~1 s of dense solves per ranking) runs in one worker
+thread, fed in block order; its results are applied in the same order by the
+executor thread, woken by a guard condition. So the logger's callbacks are
+never blocked by ranking and a SingleThreadedExecutor suffices (rclpy Jazzy's
+MultiThreadedExecutor polls busily: 0.46 core instead of 0.11 for this node).
+All use of ``self.advisor`` happens in the worker.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from hems_vibration import pipeline as pl
@@ -37,13 +45,15 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
                                   self.cfg.cost_id)
         from hems_vibration_msgs.msg import CabinLayout, LayoutRanking, SignalBlock, VibrationIndex
 
-        group = MutuallyExclusiveCallbackGroup()  # ranking work; the logger has a group of its own
+        # the advisor core's worker; results applied in submission order (see module doc)
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="layout_advisor")
+        self._pending: deque[tuple[Future, Callable[[Any], None]]] = deque()
+        self._wake = self.create_guard_condition(self._apply_results)
         self.pub_rank = self.create_publisher(LayoutRanking, common.RANKING, common.latched_qos())
         topic = common.FLOOR if self.cfg.source == "floor_bag" else common.HUB
-        self.create_subscription(SignalBlock, topic, self._on_block, common.block_qos(), callback_group=group)
-        self.create_subscription(VibrationIndex, common.VI, self._on_vi, common.block_qos(), callback_group=group)
-        self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos(),
-                                 callback_group=group)
+        self.create_subscription(SignalBlock, topic, self._on_block, common.block_qos())
+        self.create_subscription(VibrationIndex, common.VI, self._on_vi, common.block_qos())
+        self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
         self.logger = None
         if self.p["record_dir"]:
             from hems_vibration.nodes.graph_logger import GraphLogger
@@ -55,13 +65,13 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
         self._ack_layout: str | None = None
         if self.logger is not None:
-            self.create_timer(0.1, self._ack_recorder, callback_group=group)
+            self._ack_timer = self.create_timer(0.1, self._ack_recorder)
         self._rating_subs: dict[str, Any] = {}
         self.running: dict[str, float] = {}
         self.measured: float | None = None
         self.predicted: float | None = None
         self.stream_ended = False
-        self.vi_final_seen = False
+        self.vi_latest_ns = -1  # data stamp of the latest /hems/vi
         self.end_ns = 0
         self.final: dict[str, Any] | None = None
 
@@ -76,8 +86,28 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
                 self.get_logger().error(str(exc))
                 return
             self._ack_layout = self.layout.layout_id
+            if self.logger is not None:
+                self._ack_timer.reset()
             self._follow_ratings()
-            self.predicted = self.advisor.predicted_vi(self.layout)
+            lay = self.layout
+            self._submit(lambda: self.advisor.predicted_vi(lay), lambda v: setattr(self, "predicted", v))
+
+    # ------------------------------------------------------------- worker
+    def _submit(self, job: Callable[[], Any], apply: Callable[[Any], None]) -> None:
+        """Run ``job`` in the worker; ``apply(result)`` later in the executor thread, in submission order."""
+        fut = self._worker.submit(job)
+        self._pending.append((fut, apply))
+        fut.add_done_callback(lambda _f: self._wake.trigger())
+
+    def _apply_results(self) -> None:
+        while self._pending and self._pending[0][0].done():
+            fut, apply = self._pending.popleft()
+            try:
+                result = fut.result()
+            except InputError as exc:
+                self.fail(exc)
+                continue
+            apply(result)
 
     def _follow_ratings(self) -> None:
         from hems_vibration_msgs.msg import SubjectRating
@@ -113,17 +143,29 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
             self.pub_ack.publish(String(data=f"layout {self._ack_layout} recorder"))
             self._ack_layout = None
+            self._ack_timer.cancel()  # until the next layout
 
     def _on_block(self, msg: Any) -> None:
+        if self.finished:
+            return
         try:
             b = from_msg(msg)
-            ranking = self.advisor.add(b, self.layout)
         except InputError as exc:
             self.fail(exc)
             return
+        lay = self.layout
+
+        def job() -> tuple[Any, float | None]:
+            ranking = self.advisor.add(b, lay)
+            return ranking, (self.advisor.predicted_vi(lay) if ranking is not None else None)
+
+        self._submit(job, lambda res: self._ranked(b, *res))
+
+    def _ranked(self, b: Any, ranking: Any, predicted: float | None) -> None:
+        """Executor thread: the advisor's result for block ``b`` (in block order)."""
         if ranking is not None:
             self.pub_rank.publish(convert.ranking_to_msg(ranking, b.end_ns))
-            self.predicted = self.advisor.predicted_vi(self.layout)
+            self.predicted = predicted
             best = ranking.layouts[0]
             now = self.measured_running_vi()
             self.get_logger().info(f"ranking at {b.end_ns / 1e9:.3f} s: best {best.layout_id} "
@@ -137,12 +179,12 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
     def _on_vi(self, msg: Any) -> None:
         self.measured = float(msg.vi)
-        if self.stream_ended and convert.stamp_ns(msg.header) >= self.end_ns:
-            self.vi_final_seen = True
+        # the final VI may arrive before the worker is through the end-of-stream block: keep its stamp
+        self.vi_latest_ns = max(self.vi_latest_ns, convert.stamp_ns(msg.header))
         self._maybe_finish()
 
     def _maybe_finish(self) -> None:
-        if self.final is not None or not (self.stream_ended and self.vi_final_seen):
+        if self.final is not None or not (self.stream_ended and self.vi_latest_ns >= self.end_ns):
             return
         r = self.advisor.ranking
         self.final = {
@@ -163,6 +205,8 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             self.finished = True
 
     def close(self) -> None:
+        # the logger first: a ranking still running must not delay a complete log
+        self._worker.shutdown(wait=False, cancel_futures=True)
         if self.logger is not None:
             bags = self.logger.close()
             for b in bags or []:
@@ -170,7 +214,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.run_nodes(lambda: [LayoutAdvisorNode()], args, multithreaded=True)
+    return common.single_node_main(LayoutAdvisorNode, args)
 
 
 if __name__ == "__main__":

@@ -51,7 +51,8 @@ class RaterNode(common.GraphNodeMixin, Node):
         self.last: dict[str, pl.RatingValue] = {}
         self.final: dict[str, Any] | None = None
         self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
-        self.create_timer(0.01, self._tick)
+        # polls for the subjects' publishers only while a layout ack is pending (see subject.py)
+        self._ack_timer = self.create_timer(0.01, self._tick, autostart=False)
         self.create_timer(1.0, self._publish_diagnostics)
 
     def announce(self) -> None:
@@ -90,6 +91,7 @@ class RaterNode(common.GraphNodeMixin, Node):
                 self.watch.seen(common.subject_accel_topic(sid), time.monotonic())
         self.layout = lay
         self._ack_layout = lay.layout_id
+        self._ack_timer.reset()
 
     def _tick(self) -> None:
         if self._ack_layout is not None and self.layout is not None and all(
@@ -98,6 +100,8 @@ class RaterNode(common.GraphNodeMixin, Node):
 
             self.pub_ack.publish(String(data=f"layout {self._ack_layout} rater"))
             self._ack_layout = None
+        if self._ack_layout is None:
+            self._ack_timer.cancel()
 
     # ------------------------------------------------------------- blocks
     def _on_accel(self, sid: str, msg: Any) -> None:

@@ -41,7 +41,9 @@ class SubjectNode(common.GraphNodeMixin, Node):
         self.layout_id = ""
         self._ack_pending: str | None = None
         self.lost_samples = 0
-        self.create_timer(0.01, self._tick)
+        # polls for the rater's subscription only while a layout ack is pending (an always-on
+        # 100 Hz timer cost each subject process ~0.02 core of executor wake-ups)
+        self._ack_timer = self.create_timer(0.01, self._tick, autostart=False)
 
     def announce(self) -> None:
         common.ready_line(f"subject {self.subject_id}")
@@ -61,6 +63,8 @@ class SubjectNode(common.GraphNodeMixin, Node):
             self.placement = p
             self.layout_id = lay.layout_id
             self._ack_pending = lay.layout_id if p is not None else None
+            if self._ack_pending is not None:
+                self._ack_timer.reset()
         except InputError as exc:
             self.fail(exc)
 
@@ -71,6 +75,8 @@ class SubjectNode(common.GraphNodeMixin, Node):
 
             self.pub_ack.publish(String(data=f"layout {self._ack_pending} {self.subject_id}"))
             self._ack_pending = None
+        if self._ack_pending is None:
+            self._ack_timer.cancel()
 
     def _on_floor(self, msg: Any) -> None:
         if self.filter is None or self.finished:
