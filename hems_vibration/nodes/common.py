@@ -99,6 +99,7 @@ def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = No
     """
     import signal
     import threading
+    import time
 
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
@@ -131,6 +132,12 @@ def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = No
         try:
             while not stop.is_set() and rclpy.ok() and not done(nodes):
                 ex.spin_once(timeout_sec=0.1)
+            if not stop.is_set():
+                # finished: messages already acknowledged to a reader of this process (e.g. the
+                # latched ranking to the MCAP logger) may still wait in its queue -- take them
+                drain_until = time.monotonic() + 0.25
+                while rclpy.ok() and time.monotonic() < drain_until:
+                    ex.spin_once(timeout_sec=0.05)
         except ExternalShutdownException:
             pass  # someone else shut the context down (rclpy.shutdown() from a callback)
         code = max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
