@@ -65,8 +65,10 @@ class VehicleNode(common.GraphNodeMixin, Node):
         self._t0_data: int | None = None
         self.pub_layout.publish(convert.layout_to_msg(self.layout, self._next.stamp_ns, effective=True))
         self._layout_acks = self._expected_layout_acks()
-        self.create_timer(0.002 if self.fast else min(0.01, self.cfg.block_s / self.p["rate_factor"] / 4),
-                          self._tick)
+        # realtime: one tick per block period (capped at 50 ms), phased in _work so a block is due a
+        # quarter period before its tick -- polling at 100 Hz cost this process ~0.03 core for nothing
+        self._period_s = min(0.05, max(0.002, self.cfg.block_s / self.p["rate_factor"]))
+        self._timer = self.create_timer(0.002 if self.fast else self._period_s, self._tick)
 
     def announce(self) -> None:
         common.ready_line("vehicle")
@@ -125,6 +127,10 @@ class VehicleNode(common.GraphNodeMixin, Node):
                 return
             self.started = True
             self._t0_wall = time.monotonic()
+            if not self.fast:
+                until = self._timer.time_until_next_call()
+                if until is not None:  # this tick's scheduled time, less a quarter period of margin
+                    self._t0_wall += until / 1e9 - 1.25 * self._period_s
             self.get_logger().info(f"streaming: source {self.cfg.source}, layout {self.layout.layout_id}, "
                                    f"pacing {self.p['pacing']}")
         if self.ended:
