@@ -19,10 +19,10 @@ Public API (used by the layout_advisor node and runnable standalone)::
   ``/hems/layout_ranking``), so a late-joining logger still gets the latched
   message. QoS is chosen from the publishers present at first discovery.
 * All its callbacks are in one :class:`MutuallyExclusiveCallbackGroup` of its
-  own; spin the host node with a ``MultiThreadedExecutor`` and ranking work in
-  other groups never blocks logging. Cost of that: rclpy Jazzy's
-  MultiThreadedExecutor polls busily (a layout_advisor with 50 ms blocks used
-  0.46 core with it, 0.11 core single-threaded, logging included).
+  own. The host must not block its executor thread for long: the
+  layout_advisor runs its ranking in a worker thread and spins single-threaded
+  (rclpy Jazzy's MultiThreadedExecutor polls busily: a layout_advisor with 50 ms
+  blocks used 0.46 core with it, 0.11 core single-threaded, logging included).
 * The bag is ``output_dir/<bag_name>`` (default ``hems_graph_<UTC time>``); with
   ``split_bytes``/``split_seconds`` consecutive bags ``<bag_name>_000``, ``_001``, ...
   A latched message is recorded once, in the part that was open when it
@@ -32,7 +32,8 @@ Public API (used by the layout_advisor node and runnable standalone)::
   node uses ``use_sim_time`` with a replay's ``/clock``), as ``ros2 bag record`` does.
 * Closing: the host node must call :meth:`GraphLogger.close` on the way out (a
   ``finally`` around spinning); the logger also closes itself on rclpy context
-  shutdown. rclpy's default signal handlers turn SIGINT and SIGTERM into a
+  shutdown. The node executables do this in
+  :func:`hems_vibration.nodes.common.run_nodes`. rclpy's default signal handlers turn SIGINT and SIGTERM into a
   context shutdown (``ExternalShutdownException`` out of ``spin``), but for
   SIGINT they *also* chain to Python's handler, whose KeyboardInterrupt lands
   at an arbitrary later point of the main thread -- it can interrupt
