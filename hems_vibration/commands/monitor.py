@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
 
 from hems_vibration.errors import InputError
@@ -36,14 +37,23 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"monitor --period must be > 0 s, got {args.period}")
     if args.timeout is not None and not args.timeout > 0:
         raise InputError(f"monitor --timeout must be > 0 s, got {args.timeout}")
+    from hems_vibration.nodes.common import stop_on_signals
+
+    # our handlers, not rclpy's: see hems_vibration.nodes.common.run_nodes for the races
+    with stop_on_signals() as stop:
+        return _monitor(args, stop)
+
+
+def _monitor(args: argparse.Namespace, stop: threading.Event) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     from hems_vibration.nodes.monitor import Monitor, render
 
     tty = sys.stdout.isatty() and not args.no_tty
     timeout = args.timeout if args.timeout is not None else (10.0 if args.once else None)
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = rclpy.create_node("hems_monitor")
@@ -52,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         executor.add_node(node)
         start = time.monotonic()
         next_draw = start
-        while True:
+        while not stop.is_set():
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
             if args.once:
@@ -77,6 +87,9 @@ def run(args: argparse.Namespace) -> int:
                 next_draw = now + args.period
             if timeout is not None and now - start > timeout:
                 return 0
+        if tty:
+            sys.stdout.write("\n")
+        return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         if tty:
             sys.stdout.write("\n")

@@ -12,8 +12,11 @@ applies a layout change at the same block).
 
 from __future__ import annotations
 
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from hems_vibration.errors import InputError
@@ -81,6 +84,29 @@ class GraphNodeMixin:
         self.finished = True
 
 
+@contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """SIGINT/SIGTERM set the yielded Event instead of raising; handlers restored on exit.
+
+    Use with ``rclpy.init(..., signal_handler_options=SignalHandlerOptions.NO)`` and a
+    loop that spins with a timeout until the Event is set (see :func:`run_nodes` for
+    why rclpy's own handlers are not good enough). Outside the main thread the
+    caller owns the signals and the Event is never set by one.
+    """
+    stop = threading.Event()
+    previous: dict[int, Any] = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda _s, _f: stop.set())
+    except ValueError:
+        pass  # not the main thread
+    try:
+        yield stop
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
 def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = None,
               multithreaded: bool = False, until_finished: Callable[[Sequence[Any]], bool] | None = None) -> int:
     """rclpy context, create nodes, spin until SIGINT/SIGTERM or finished; clean exit.
@@ -97,22 +123,19 @@ def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = No
     ``multithreaded``: a MultiThreadedExecutor (rclpy Jazzy's polls busily; no node
     of the graph needs it any more).
     """
-    import signal
-    import threading
+    # handlers before rclpy.init: a signal during start-up also ends the run cleanly
+    with stop_on_signals() as stop:
+        return _run_nodes(make, args, multithreaded, until_finished, stop)
+
+
+def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, multithreaded: bool,
+               until_finished: Callable[[Sequence[Any]], bool] | None, stop: threading.Event) -> int:
     import time
 
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    stop = threading.Event()
-    previous: dict[int, Any] = {}
-    try:
-        # before rclpy.init: a signal during start-up also ends the run cleanly
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, lambda _s, _f: stop.set())
-    except ValueError:
-        pass  # not the main thread: the caller owns the signals
     rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Any] = []
     code = 0
@@ -155,8 +178,6 @@ def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = No
             except Exception:  # noqa: BLE001
                 pass
         rclpy.try_shutdown()
-        for sig, h in previous.items():
-            signal.signal(sig, h)
     return code
 
 

@@ -200,12 +200,6 @@ class GraphLogger:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Standalone logger node (tests, ad-hoc recording); see the module doc."""
-    import signal
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
     parser = argparse.ArgumentParser(prog="graph_logger", description="Record ROS topics to MCAP bags.")
     parser.add_argument("--output-dir", required=True, type=Path)
     parser.add_argument("--topics", nargs="*", default=None, help="topic names (default: every topic)")
@@ -215,14 +209,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--status-period", type=float, default=0.0, help="print STATUS every S s (0: never)")
     args, ros_args = parser.parse_known_args(argv)
 
+    from hems_vibration.nodes.common import stop_on_signals
+
     # rclpy's own SIGINT handler chains to Python's, which raises KeyboardInterrupt at an
     # arbitrary later bytecode of the main thread -- possibly inside close(), leaving the
     # bag unfinished (seen in test_recorder). So: no rclpy handlers; SIGINT/SIGTERM only set
     # a flag, the loop below sees it within 0.1 s and closes the log in order.
+    with stop_on_signals() as stop:
+        return _main(args, ros_args, stop)
+
+
+def _main(args: argparse.Namespace, ros_args: list[str], stop: threading.Event) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda _s, _f: stop.set())
     logger: GraphLogger | None = None
     try:
         node = rclpy.create_node("graph_logger")
