@@ -42,6 +42,8 @@ def floor_sequences(bag: Path) -> list[int]:
 
     with AnyReader([bag], default_typestore=bagio.typestore()) as r:
         conns = [c for c in r.connections if c.topic == "/hems/floor_accel"]
+        if not conns:  # the logger had not discovered the topic yet; messages([]) would mean "all"
+            return []
         return [from_msg(r.deserialize(raw, c.msgtype)).sequence for c, _t, raw in r.messages(connections=conns)]
 
 
