@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -79,13 +78,7 @@ def read_user_file(path: str | Path) -> tuple[dict[str, Any], str]:
                     {"output": o, "weighting": w, "k": float(k)} for o, w, k in zip(outs, wts, kk)
                 ]
         return d, where
-    try:
-        data = yamlio.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise InputError(f"{where}: invalid YAML: {exc}") from None
-    if not isinstance(data, Mapping):
-        raise InputError(f"{where}: expected a mapping")
-    return dict(data), where
+    return yamlio.load_mapping(p, "user element file"), where
 
 
 def _matrix(d: Mapping[str, Any], key: str, where: str) -> np.ndarray:

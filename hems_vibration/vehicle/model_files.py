@@ -229,12 +229,7 @@ def load_npz_model(path: str | Path) -> VehicleModelFile:
         raise ModelFileError(f"{src}: no such model file")
     if not side.is_file():
         raise ModelFileError(f"{src}: sidecar {side.name} with the names and units is missing")
-    try:
-        meta = yamlio.safe_load(side.read_text())
-    except yaml.YAMLError as exc:
-        raise ModelFileError(f"{side}: invalid YAML: {exc}") from None
-    if not isinstance(meta, dict):
-        raise ModelFileError(f"{side}: expected a mapping")
+    meta = yamlio.load_mapping(side, "model sidecar", error=ModelFileError)
     if meta.get("format") != FORMAT:
         raise ModelFileError(f"{side}: field 'format' must be {FORMAT!r}, got {meta.get('format')!r}")
     want_sha = (meta.get("arrays") or {}).get("sha256")
