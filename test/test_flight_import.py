@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import scipy.io
 
+from matlab_files import write_mat73
 from hems_vibration import bagio
 from hems_vibration.cli import main
 from hems_vibration.errors import InputError
@@ -91,27 +92,6 @@ def test_csv_with_integer_ns_epoch_time_column(tmp_path):
 
 
 # ----------------------------------------------------------------- MATLAB in g
-
-def write_mat73(path, variables):
-    import h5py
-
-    with h5py.File(path, "w", userblock_size=512) as f:
-        refs = f.create_group("#refs#")
-        k = 0
-        for name, val in variables.items():
-            if isinstance(val, list):
-                rr = []
-                for s in val:
-                    d = refs.create_dataset(f"r{k}", data=np.array([[ord(c)] for c in s], dtype=np.uint16))
-                    d.attrs["MATLAB_class"] = np.bytes_("char")
-                    rr.append(d.ref)
-                    k += 1
-                ds = f.create_dataset(name, data=np.array(rr, dtype=h5py.ref_dtype).reshape(-1, 1))
-                ds.attrs["MATLAB_class"] = np.bytes_("cell")
-            else:
-                ds = f.create_dataset(name, data=np.atleast_2d(np.asarray(val, dtype=float)).T)
-                ds.attrs["MATLAB_class"] = np.bytes_("double")
-
 
 @pytest.mark.parametrize("version", ["v5", "v7.3"])
 def test_mat_in_g_gives_exact_values_units_and_stamps(tmp_path, version):

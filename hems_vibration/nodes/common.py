@@ -20,6 +20,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from hems_vibration.errors import InputError
+from hems_vibration.signal_block import Block, from_msg
 
 FLOOR = "/hems/floor_accel"
 HUB = "/hems/hub_loads"
@@ -82,6 +83,16 @@ class GraphNodeMixin:
         print(f"hems_vibration {self.get_name()} error: {exc}", file=sys.stderr, flush=True)  # type: ignore
         self.exit_code = code
         self.finished = True
+
+    def block_or_fail(self, msg: Any) -> Block | None:
+        """The SignalBlock of ``msg``; None (after :meth:`fail`) for a finished node or a malformed block."""
+        if self.finished:
+            return None
+        try:
+            return from_msg(msg)
+        except InputError as exc:
+            self.fail(exc)
+            return None
 
 
 @contextmanager

@@ -31,7 +31,6 @@ from rclpy.node import Node
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.nodes import common, convert, params
-from hems_vibration.signal_block import from_msg
 
 
 class LayoutAdvisorNode(common.GraphNodeMixin, Node):
@@ -146,12 +145,8 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             self._ack_timer.cancel()  # until the next layout
 
     def _on_block(self, msg: Any) -> None:
-        if self.finished:
-            return
-        try:
-            b = from_msg(msg)
-        except InputError as exc:
-            self.fail(exc)
+        b = self.block_or_fail(msg)
+        if b is None:
             return
         lay = self.layout
 

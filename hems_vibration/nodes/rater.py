@@ -24,7 +24,7 @@ from hems_vibration import diagnostics
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.nodes import common, convert, params
-from hems_vibration.signal_block import Block, from_msg
+from hems_vibration.signal_block import Block
 
 
 class RaterNode(common.GraphNodeMixin, Node):
@@ -105,12 +105,8 @@ class RaterNode(common.GraphNodeMixin, Node):
 
     # ------------------------------------------------------------- blocks
     def _on_accel(self, sid: str, msg: Any) -> None:
-        if self.finished:
-            return
-        try:
-            b = from_msg(msg)
-        except InputError as exc:
-            self.fail(exc)
+        b = self.block_or_fail(msg)
+        if b is None:
             return
         self.watch.seen(common.subject_accel_topic(sid), time.monotonic())
         self.queues[sid].append(b)
