@@ -19,10 +19,12 @@ gives ``z[k+1] = e^(lam dt) z[k] + phi(lam) V^-1 B u[k]`` with
 matrix, written per mode (FOH: the same recursion with
 ``w = (phi + (e^(lam dt) - 1) phi2) V^-1 B u`` and ``phi2 = (e^(lam dt) - 1 - lam dt)/(lam^2 dt)``,
 the feedthrough becoming ``D + C G2``). Only one mode of each complex-conjugate pair is
-propagated (``y = Re(2 c z)``), and the within-block recursion of each mode
-is a vectorised prefix sum, so a block costs a handful of array operations
-whatever its length. The output product ``C x`` is then one real matrix
-product per block, which is the practical floor of the method.
+propagated (``y = Re(2 c z)``). A block is cut into chunks of a few samples,
+each lifted into one linear map (free response of the chunk-start state plus
+the in-chunk Toeplitz of Markov parameters), so a block costs one product for
+the chunk increments, a short scan over the chunk starts and one product for
+all outputs, whatever its length; the output product ``C x`` it contains is
+the practical floor of any output-per-sample method (``docs/dynamics.md`` §5).
 """
 
 from __future__ import annotations
@@ -40,12 +42,17 @@ __all__ = ["DiscreteStateSpace", "discretize_zoh", "discretize_foh", "StreamingS
 #: input holds: zero-order (piecewise constant) and first-order (piecewise linear)
 HOLDS = ("zoh", "foh")
 
-#: largest decay exponent (natural log) a mode may have over one block for the
-#: prefix-sum form; faster modes use a short exact convolution instead.
-_MAX_BLOCK_DECAY = 300.0
-#: a mode whose per-sample factor |e^(lam dt)| is below this has forgotten
-#: its past after a few samples (|.|^l < 1e-17 for l <= 7).
-_MIN_SAMPLE_FACTOR = 1e-17
+#: longest chunk (samples): the lifted tables grow as chunk^2 m p
+_MAX_CHUNK = 32
+#: cost-model constants (microseconds) fitted to numpy/OpenBLAS timings on the
+#: bench machine: one ufunc call, one complex element of an element-wise pass,
+#: one multiply-add of a matrix product, packing one weight of a product
+_UFUNC_US = 0.35
+_ELEMENT_US = 1.5e-3
+_MAC_US = 0.025e-3
+_WEIGHT_US = 0.18e-3
+#: blocks between checks for decayed (near-subnormal) modal states
+_FLUSH_EVERY = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,10 +133,11 @@ class StreamingSimulator:
     ``step(u)`` takes one block ``[samples x n_inputs]`` (any length >= 1) and
     returns ``[samples x n_outputs]``; the state carries over to the next call,
     so splitting a signal into blocks of any sizes gives the same output.
-    ``max_block`` only sizes the pre-computed power tables (longer blocks are
-    processed in pieces). ``hold``: ``"zoh"`` (:func:`discretize_zoh`) or
-    ``"foh"`` (:func:`discretize_foh`; ``x0`` and :attr:`state` are then the
-    causal FOH state ``x - G2 u``).
+    ``max_block`` bounds the samples processed in one pass (work buffers);
+    ``chunk`` fixes the chunk length in samples (default: chosen per block length
+    from the model's size, see :meth:`chunk_for`). ``hold``: ``"zoh"``
+    (:func:`discretize_zoh`) or ``"foh"`` (:func:`discretize_foh`; ``x0`` and
+    :attr:`state` are then the causal FOH state ``x - G2 u``).
     """
 
     def __init__(
@@ -137,19 +145,24 @@ class StreamingSimulator:
         model: StateSpace,
         sample_rate_hz: float,
         x0: np.ndarray | None = None,
-        max_block: int = 64,
+        max_block: int = 1024,
         hold: str = "zoh",
+        chunk: int | None = None,
     ) -> None:
         self.model = model
         self.hold = _check_hold(hold)
         self.sample_rate_hz = _check_rate(sample_rate_hz)
         self.dt = 1.0 / self.sample_rate_hz
         self._max_block = int(max(1, max_block))
+        if chunk is not None and not (isinstance(chunk, (int, np.integer)) and 1 <= chunk <= _MAX_CHUNK):
+            raise InputError(f"simulator {model.name!r}: chunk must be an integer in 1..{_MAX_CHUNK}, got {chunk!r}")
+        self._chunk = None if chunk is None else int(chunk)
         n, m, p = model.n_states, model.n_inputs, model.n_outputs
         self._n, self._m, self._p = n, m, p
         self._DT = np.ascontiguousarray(model.D.T)
         mf = model.modal_form if n else None
         self._dense = n > 0 and mf.kind != "modal"
+        self._modal = n > 0 and not self._dense
         if self._dense:
             # defective / ill-conditioned eigenvectors: exact dense recursion
             dss = _discretize(model, self.sample_rate_hz, self.hold)
@@ -158,6 +171,9 @@ class StreamingSimulator:
             self._DT = np.ascontiguousarray(dss.D.T)
         elif n:
             self._setup_modal(mf)
+        self._tables: dict[int, _ChunkTables] = {}
+        self._plans: dict[int, tuple[int, int, int]] = {}
+        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.reset(x0)
 
     # ------------------------------------------------------------ set-up
@@ -190,52 +206,55 @@ class StreamingSimulator:
             G2 = ((V[:, keep] * (fac * phi2)[None, :]) @ (Vinv[keep] @ self.model.B)).real
             self._DT = np.ascontiguousarray((self.model.D + self.model.C @ G2).T)
             phi = phi + np.expm1(ldt) * phi2
-        L = self._max_block
-        decay = -ldt.real  # per-sample log decay
-        fast = (decay * L > _MAX_BLOCK_DECAY) | (np.abs(ld) < _MIN_SAMPLE_FACTOR)
-        order = np.concatenate([np.flatnonzero(~fast), np.flatnonzero(fast)])
-        keep, fac, lam, ld, phi = keep[order], fac[order], lam[order], ld[order], phi[order]
-        ns = int((~fast).sum())
-        nf = int(fast.sum())
-        nc = ns + nf
-        self._ns, self._nf, self._nc = ns, nf, nc
+        self._nc = keep.size
         self._V = V[:, keep]
         self._Vinv = Vinv[keep]
         self._fac = fac
         self._ld = ld
-        Bt = phi[:, None] * (self._Vinv @ self.model.B)  # (nc, m) complex: w = Bt u
-        Ct = (self.model.C @ self._V) * fac[None, :]  # (p, nc) complex: y = Re(Ct z)
-        m, p = self._m, self._p
-        # real forms: y = Re(Ct z) = [Re z1, Im z1, ...] @ C2 with C2 rows [Re c; -Im c]
-        C2 = np.empty((2 * nc, p))
-        C2[0::2] = Ct.real.T
-        C2[1::2] = -Ct.imag.T
-        self._Cs = np.ascontiguousarray(C2[: 2 * ns])
-        self._Cf = np.ascontiguousarray(C2[2 * ns :])
-        # contiguous work buffers (strided views make the element-wise passes 3x slower)
-        self._S = np.zeros((L + 1, ns), dtype=complex)
-        self._F = np.zeros((L + 1, nf), dtype=complex)
-        self._Y = np.zeros((L, p))
-        self._Bt2 = np.empty((m, 2 * nc))  # u @ Bt2 = interleaved complex w
-        self._Bt2[:, 0::2] = Bt.real.T
-        self._Bt2[:, 1::2] = Bt.imag.T
-        k = np.arange(L + 1)[:, None]
-        lds = ld[:ns]
-        self._pow = lds[None, :] ** k  # lam_d^k, k = 0..L
-        self._ipow = lds[None, :] ** (-k[1:])  # lam_d^-(j+1), j = 0..L-1
-        if nf:
-            mag = np.clip(np.abs(ld[ns:]), 1e-300, 1.0 - 1e-16)
-            taps = int(np.clip(np.ceil(np.log(1e-17) / np.log(mag)).max(), 1, L))
-            self._taps = taps
-            fpow = ld[ns:][None, :] ** np.arange(taps + 1)[:, None]  # (taps+1, nf)
-            # powers below 1e-200 contribute nothing at double precision; as
-            # subnormals they would slow every pass that touches them ~10x
-            fpow[np.abs(fpow) < 1e-200] = 0.0
-            self._fpow = fpow
-            self._fpow_rev = np.ascontiguousarray(fpow[:taps][::-1].T)  # (nf, taps): lag taps-1 .. 0
-            self._Wpad = np.zeros((L + taps, nf), dtype=complex)
-        else:
-            self._taps = 0
+        self._Bt = phi[:, None] * (self._Vinv @ self.model.B)  # (nc, m): z[k+1] = ld z[k] + Bt u[k]
+        self._Ct = (self.model.C @ self._V) * fac[None, :]  # (p, nc): y = Re(Ct z) + D u
+
+    def chunk_for(self, samples: int) -> int:
+        """Chunk length (samples) used for a block of ``samples``: fixed, or by cost.
+
+        A block of N samples in chunks of c costs a sequential scan over the
+        N/c chunk starts and one product of ``N p (2 nc + c m)`` multiply-adds
+        whose ``(2 nc + c m) c p`` weights the BLAS packs on every call: long
+        chunks mean a short scan but large weights. The costs are weighed with
+        constants fitted to timings on the bench machine; the choice changes
+        only the speed, every chunk length gives the same output to round-off.
+        """
+        if self._chunk is not None:
+            return self._chunk
+        N = int(samples)
+        nc, m, p = getattr(self, "_nc", 0), max(self._m, 1), max(self._p, 1)
+
+        def cost_us(c: int, nb: int) -> float:
+            rows = 2 * nc + c * m
+            scan = nb * 2 * (_UFUNC_US + nc * _ELEMENT_US)
+            return scan + _MAC_US * nb * rows * c * p + _WEIGHT_US * rows * c * p
+
+        best, best_cost = 1, np.inf
+        for c in range(1, min(_MAX_CHUNK, N) + 1):
+            nb, t = divmod(N, c)
+            cost = cost_us(c, nb) + (cost_us(t, 1) if t else 0.0)
+            if cost < best_cost * (1 - 1e-9):
+                best, best_cost = c, cost
+        return best
+
+    def _plan(self, N: int) -> tuple[int, int, int]:
+        """``(c, full chunks, tail samples)`` for a piece of N samples (cached)."""
+        pl = self._plans.get(N)
+        if pl is None:
+            c = min(self.chunk_for(N), N)
+            pl = self._plans[N] = (c, N // c, N % c)
+        return pl
+
+    def _table(self, c: int) -> _ChunkTables:
+        t = self._tables.get(c)
+        if t is None:
+            t = self._tables[c] = _chunk_tables(self._ld, self._Bt, self._Ct, self._DT, c)
+        return t
 
     # ------------------------------------------------------------ state
     def reset(self, x0: np.ndarray | None = None) -> None:
@@ -254,7 +273,7 @@ class StreamingSimulator:
         else:
             self._z = self._Vinv @ x.astype(complex)
         self._samples = 0
-        self._view_cache: dict[int, tuple] = {}
+        self._steps = 0
 
     @property
     def state(self) -> np.ndarray:
@@ -280,78 +299,128 @@ class StreamingSimulator:
                 f"simulator {self.model.name!r}: input block must be [samples x {self._m}], got {u.shape}"
             )
         N = u.shape[0]
-        L = self._max_block
-        if N <= L:
-            y = self._step_piece(u)
-        else:
-            y = np.empty((N, self._p))
-            for a in range(0, N, L):
-                b = min(N, a + L)
-                y[a:b] = self._step_piece(u[a:b])
+        y = np.empty((N, self._p))
+        if N:
+            if not u.flags.c_contiguous:
+                u = np.ascontiguousarray(u)
+            L = self._max_block
+            if N <= L:
+                self._step_piece(u, y)
+            else:
+                for a in range(0, N, L):
+                    self._step_piece(u[a : a + L], y[a : a + L])
         self._samples += N
+        if self._modal:
+            self._steps += 1
+            if self._steps % _FLUSH_EVERY == 0:
+                # Flush states far below any physical scale: multiplied by ld^c
+                # chunk after chunk once the input stops, they would become
+                # subnormal, and subnormals slow every floating-point pass that
+                # touches them ~10x. (1e-150 of a unit-scaled response is below
+                # round-off.) Every few blocks is enough: a slow mode takes
+                # thousands of chunks to decay from 1e-150 to 1e-308, and a fast
+                # one passes through the subnormal range within a chunk or two.
+                tiny = np.abs(self._z) < 1e-150
+                if tiny.any():
+                    self._z[tiny] = 0.0
         return y
 
-    def _views(self, N: int) -> tuple:
-        """Slices of the work buffers and tables for a piece of N samples (cached)."""
-        v = self._view_cache.get(N)
-        if v is None:
-            S = self._S[: N + 1]
-            v = (S, S[1:], S[:N].view(float), self._ipow[:N], self._pow[: N + 1], self._Y[:N])
-            if self._nf:
-                Wpad = self._Wpad[: N + self._taps]
-                win = np.lib.stride_tricks.sliding_window_view(Wpad, self._taps, axis=0)  # (N+1, nf, taps)
-                v = v + (Wpad[self._taps :], win)
-            self._view_cache[N] = v
-        return v
-
-    def _step_piece(self, u: np.ndarray) -> np.ndarray:
-        N = u.shape[0]
-        if self._n == 0:
-            return u @ self._DT
-        if self._dense:
-            X = np.empty((N, self._n))
+    def _step_piece(self, u: np.ndarray, y: np.ndarray) -> None:
+        if self._modal:
+            c, nb, t = self._plan(u.shape[0])
+            if t == 0:
+                self._chunks(u, c, nb, y)
+                return
+            if nb:
+                self._chunks(u[: nb * c], c, nb, y[: nb * c])
+            self._chunks(u[nb * c :], t, 1, y[nb * c :])
+        elif self._n == 0:
+            np.matmul(u, self._DT, out=y)
+        else:
+            X = np.empty((u.shape[0], self._n))
             x = self._x
             Ad, Bd = self._Ad, self._Bd
-            for k in range(N):
+            for k in range(u.shape[0]):
                 X[k] = x
                 x = Ad @ x + Bd @ u[k]
             self._x = x
-            return X @ self._CT + u @ self._DT
-        ns, nf = self._ns, self._nf
-        W = (u @ self._Bt2).view(complex)  # (N, nc): w[k] = Bt u[k]
-        S, S1, Sf, ipow, pow_, Y = self._views(N)[:6]
-        z = self._z
-        if ns:
-            # z[k] = ld^k (z0 + sum_{j<k} ld^-(j+1) w[j]): one prefix sum per block
-            S[0] = z[:ns]
-            np.multiply(W[:, :ns] if nf else W, ipow, out=S1)
-            np.cumsum(S, axis=0, out=S)
-            np.multiply(S, pow_, out=S)
-            np.matmul(Sf, self._Cs, out=Y)
-            Y += u @ self._DT
-            z[:ns] = S[N]
-        else:
-            np.matmul(u, self._DT, out=Y)
-        if nf:
-            # fast modes forget within `taps` samples (|ld|^taps < 1e-17): truncated
-            # exact recursion z[k] = ld^k z0 + sum_{l<min(k,taps)} ld^l w[k-1-l],
-            # evaluated as one windowed product (rows of Wpad: w[-taps .. N-1],
-            # the past being summarised by z0)
-            Wnew, win = self._views(N)[6:]
-            Wnew[:] = W[:, ns:]
-            F = np.einsum("kij,ij->ki", win, self._fpow_rev)
-            kk = min(self._taps, N) + 1
-            F[:kk] += self._fpow[:kk] * z[ns:]
-            Y += F[:N].view(float) @ self._Cf
-            z[ns:] = F[N]
-        # Flush states far below any physical scale: multiplied by ld^k (down to
-        # e^-300 within a piece) they would otherwise become subnormal, and
-        # subnormals slow every floating-point pass that touches them ~10x.
-        # (A state of 1e-150 of a unit-scaled response is below round-off.)
-        tiny = np.abs(z) < 1e-150
-        if tiny.any():
-            z[tiny] = 0.0
-        return Y.copy()
+            np.matmul(X, self._CT, out=y)
+            y += u @ self._DT
+
+    def _chunks(self, u: np.ndarray, c: int, nb: int, y: np.ndarray) -> None:
+        """``nb`` consecutive chunks of ``c`` samples: ``u [nb c x m]`` -> ``y [nb c x p]``, in place."""
+        T = self._table(c)
+        key = (c, nb)
+        buf = self._buffers.get(key)
+        if buf is None:
+            X = np.zeros((nb + 1, 2 * self._nc + c * self._m))
+            buf = self._buffers[key] = (X, X[:, : 2 * self._nc].view(complex), np.empty(self._nc, complex))
+        X, Z, tmp = buf
+        nc2 = 2 * self._nc
+        Ub = u.reshape(nb, c * self._m)
+        # rows 1..nb: chunk increments r_b = sum_j ld^(c-1-j) Bt u[b c + j] (re/im
+        # interleaved), turned in place into the chunk-start states
+        # Z_b = lc Z_(b-1) + r_(b-1). Only positive powers of ld appear, so fast
+        # (heavily damped) modes need no special treatment.
+        np.matmul(Ub, T.R2, out=X[1:, :nc2])
+        Z[0] = self._z
+        # sequential over the chunks (nb steps of two nc-element operations): a
+        # log-depth scan does fewer steps but on (nb x nc) arrays, and complex
+        # element-wise passes cost more than the calls they would save
+        lc = T.lc
+        for b in range(1, nb + 1):
+            np.multiply(Z[b - 1], lc, out=tmp)
+            Z[b] += tmp
+        self._z = Z[nb].copy()
+        X[:nb, nc2:] = Ub
+        # one product: the free response of every chunk-start state and the
+        # in-chunk forced response (lower block-triangular Toeplitz of Markov parameters)
+        np.matmul(X[:nb], T.M, out=y.reshape(nb, c * self._p))
+
+
+@dataclass(frozen=True, eq=False)
+class _ChunkTables:
+    """Lifted one-chunk map of the modal recursion for a chunk of ``c`` samples.
+
+    ``[Re/Im z_0 | u_0 .. u_(c-1)] @ M = [y_0 .. y_(c-1)]`` and
+    ``z_c = lc * z_0 + [u_0 .. u_(c-1)] @ R2`` (R2 gives re/im interleaved).
+    """
+
+    M: np.ndarray  # (2 nc + c m, c p)
+    R2: np.ndarray  # (c m, 2 nc)
+    lc: np.ndarray  # (nc,) complex: ld^c
+
+
+def _flush(a: np.ndarray) -> np.ndarray:
+    # powers below 1e-200 contribute nothing at double precision; as subnormals
+    # they would slow every product that touches them ~10x
+    a[np.abs(a) < 1e-200] = 0.0
+    return a
+
+
+def _chunk_tables(ld: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, DT: np.ndarray, c: int) -> _ChunkTables:
+    nc, (p, m) = ld.size, DT.T.shape
+    P = _flush(ld[None, :] ** np.arange(c)[:, None])  # (c, nc): ld^r
+    # free response y_r = Re(Ct diag(ld^r) z_0): rows [Re z; Im z] interleaved per mode
+    CP = Ct[None, :, :] * P[:, None, :]  # (c, p, nc)
+    M = np.zeros((2 * nc + c * m, c, p))
+    M[0 : 2 * nc : 2] = CP.real.transpose(2, 0, 1)
+    M[1 : 2 * nc : 2] = -CP.imag.transpose(2, 0, 1)
+    # forced response y_r = sum_(j<=r) h[r-j] u_j: h[0] = D, h[l] = Re(Ct diag(ld^(l-1)) Bt)
+    h = np.empty((c, p, m))
+    h[0] = DT.T
+    for lag in range(1, c):
+        h[lag] = ((Ct * P[lag - 1][None, :]) @ Bt).real
+    H = M[2 * nc :].reshape(c, m, c, p)
+    for j in range(c):
+        for r in range(j, c):
+            H[j, :, r, :] = h[r - j].T
+    Rc = _flush(ld[None, :] ** np.arange(c - 1, -1, -1)[:, None])[:, None, :] * Bt.T[None, :, :]  # (c, m, nc)
+    R2 = np.empty((c, m, nc, 2))
+    R2[..., 0] = Rc.real
+    R2[..., 1] = Rc.imag
+    return _ChunkTables(M=np.ascontiguousarray(M.reshape(2 * nc + c * m, c * p)),
+                        R2=np.ascontiguousarray(R2.reshape(c * m, 2 * nc)), lc=_flush(ld**c))
 
 
 def simulate(

@@ -64,7 +64,7 @@ def test_streaming_equals_dlsim():
     Ad, Bd = discretize_zoh(G, FS).Ad, discretize_zoh(G, FS).Bd
     x_next = Ad @ x_ref[-1] + Bd @ u[-1]
     np.testing.assert_allclose(sim.state, x_next, rtol=0, atol=1e-9 * np.abs(x_next).max())
-    assert sim._nf > 0  # the fast-pole branch was exercised
+    assert np.abs(sim._ld).min() < 1e-80  # a pole that forgets within one sample was streamed
 
 
 def test_block_boundaries_do_not_matter():
@@ -80,6 +80,44 @@ def test_block_boundaries_do_not_matter():
     assert a == len(u)
     np.testing.assert_allclose(np.concatenate(parts), whole, rtol=0, atol=1e-12 * np.abs(whole).max())
     assert sim.samples_done == len(u)
+
+
+@pytest.mark.parametrize("hold", ["zoh", "foh"])
+@pytest.mark.parametrize("chunk", [1, 3, 7, 16, 32])
+def test_every_chunk_length_gives_the_dlsim_output(chunk, hold):
+    # the lifted chunk tables (free response, Toeplitz of Markov parameters,
+    # chunk increments) against the plain recursion, with partial last chunks
+    # (50 = 7 * 7 + 1) and poles that forget within one sample
+    G = _modal_model(seed=11)
+    rng = np.random.default_rng(6)
+    u = rng.standard_normal((700, G.n_inputs))
+    x0 = rng.standard_normal(G.n_states)
+    sys_d = scipy.signal.cont2discrete((G.A, G.B, G.C, G.D), 1 / FS, method=hold)
+    _, y_ref, x_ref = scipy.signal.dlsim(sys_d, u, x0=x0)
+    sim = StreamingSimulator(G, FS, x0=x0, hold=hold, chunk=chunk)
+    assert sim.chunk_for(50) == chunk
+    y = np.concatenate([sim.step(u[a : a + 50]) for a in range(0, len(u), 50)])
+    assert np.abs(y - y_ref).max() <= 1e-9 * np.abs(y_ref).max()
+    x_next = sys_d[0] @ x_ref[-1] + sys_d[1] @ u[-1]
+    np.testing.assert_allclose(sim.state, x_next, rtol=0, atol=1e-9 * np.abs(x_next).max())
+
+
+def test_chunk_choice_and_errors():
+    G = _modal_model()
+    sim = StreamingSimulator(G, FS)
+    for n in (1, 7, 50, 64, 1000):
+        assert 1 <= sim.chunk_for(n) <= min(n, 32)
+    for bad in (0, 33, 2.5, "5"):
+        with pytest.raises(InputError, match="chunk"):
+            StreamingSimulator(G, FS, chunk=bad)
+
+
+def test_decayed_states_are_flushed_not_left_subnormal():
+    G = _modal_model(seed=2)
+    sim = StreamingSimulator(G, FS, x0=np.full(G.n_states, 1e-160))  # far below round-off of any response
+    for _ in range(16):
+        y = sim.step(np.zeros((50, G.n_inputs)))
+    assert np.all(sim.state == 0.0) and np.all(y == 0.0)
 
 
 def test_sine_steady_state_rms_matches_frequency_response():
@@ -130,7 +168,7 @@ def test_foh_streaming_equals_scipy_foh_dlsim():
     assert np.abs(y - y_ref).max() <= 1e-9 * np.abs(y_ref).max()
     x_next = sys_d[0] @ x_ref[-1] + sys_d[1] @ u[-1]  # the causal FOH state carried on
     np.testing.assert_allclose(sim.state, x_next, rtol=0, atol=1e-9 * np.abs(x_next).max())
-    assert sim._nf > 0
+    assert np.abs(sim._ld).min() < 1e-80
 
 
 def test_foh_block_boundaries_do_not_matter():
