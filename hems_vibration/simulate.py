@@ -173,7 +173,7 @@ class StreamingSimulator:
             self._setup_modal(mf)
         self._tables: dict[int, _ChunkTables] = {}
         self._plans: dict[int, tuple[int, int, int]] = {}
-        self._buffers: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.reset(x0)
 
     # ------------------------------------------------------------ set-up
@@ -350,11 +350,12 @@ class StreamingSimulator:
     def _chunks(self, u: np.ndarray, c: int, nb: int, y: np.ndarray) -> None:
         """``nb`` consecutive chunks of ``c`` samples: ``u [nb c x m]`` -> ``y [nb c x p]``, in place."""
         T = self._table(c)
-        key = (c, nb)
-        buf = self._buffers.get(key)
-        if buf is None:
+        buf = self._buffers.get(c)
+        if buf is None or buf[0].shape[0] < nb + 1:
+            # one work buffer per chunk length, grown to the longest block seen
+            # (block lengths vary in replays; a buffer per length would pile up)
             X = np.zeros((nb + 1, 2 * self._nc + c * self._m))
-            buf = self._buffers[key] = (X, X[:, : 2 * self._nc].view(complex), np.empty(self._nc, complex))
+            buf = self._buffers[c] = (X, X[:, : 2 * self._nc].view(complex), np.empty(self._nc, complex))
         X, Z, tmp = buf
         nc2 = 2 * self._nc
         Ub = u.reshape(nb, c * self._m)
@@ -362,7 +363,7 @@ class StreamingSimulator:
         # interleaved), turned in place into the chunk-start states
         # Z_b = lc Z_(b-1) + r_(b-1). Only positive powers of ld appear, so fast
         # (heavily damped) modes need no special treatment.
-        np.matmul(Ub, T.R2, out=X[1:, :nc2])
+        np.matmul(Ub, T.R2, out=X[1 : nb + 1, :nc2])
         Z[0] = self._z
         # sequential over the chunks (nb steps of two nc-element operations): a
         # log-depth scan does fewer steps but on (nb x nc) arrays, and complex
