@@ -48,9 +48,13 @@ _MAX_CHUNK = 32
 #: bench machine: one ufunc call, one complex element of an element-wise pass,
 #: one multiply-add of a matrix product, packing one weight of a product
 _UFUNC_US = 0.35
-_ELEMENT_US = 1.5e-3
+_ELEMENT_US = 1.3e-3
 _MAC_US = 0.025e-3
 _WEIGHT_US = 0.18e-3
+#: largest log decay over a block for the closed-form scan (inverse powers <= e^300)
+_MAX_SCAN_DECAY = 300.0
+#: plans (tables and buffers) kept, one per block length met
+_MAX_PLANS = 16
 #: blocks between checks for decayed (near-subnormal) modal states
 _FLUSH_EVERY = 8
 
@@ -172,8 +176,7 @@ class StreamingSimulator:
         elif n:
             self._setup_modal(mf)
         self._tables: dict[int, _ChunkTables] = {}
-        self._plans: dict[int, tuple[int, int, int]] = {}
-        self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._plans: dict[int, _Plan] = {}
         self.reset(x0)
 
     # ------------------------------------------------------------ set-up
@@ -206,6 +209,11 @@ class StreamingSimulator:
             G2 = ((V[:, keep] * (fac * phi2)[None, :]) @ (Vinv[keep] @ self.model.B)).real
             self._DT = np.ascontiguousarray((self.model.D + self.model.C @ G2).T)
             phi = phi + np.expm1(ldt) * phi2
+        # slowest-decaying modes first: the scan over chunk starts treats a prefix
+        # of them in closed form, the fast rest step by step (see _scan_plan)
+        order = np.argsort(-ldt.real, kind="stable")
+        keep, fac, ld, phi = keep[order], fac[order], ld[order], phi[order]
+        self._decay = -ldt.real[order]  # per-sample log decay, ascending
         self._nc = keep.size
         self._V = V[:, keep]
         self._Vinv = Vinv[keep]
@@ -217,21 +225,30 @@ class StreamingSimulator:
     def chunk_for(self, samples: int) -> int:
         """Chunk length (samples) used for a block of ``samples``: fixed, or by cost.
 
-        A block of N samples in chunks of c costs a sequential scan over the
-        N/c chunk starts and one product of ``N p (2 nc + c m)`` multiply-adds
-        whose ``(2 nc + c m) c p`` weights the BLAS packs on every call: long
-        chunks mean a short scan but large weights. The costs are weighed with
-        constants fitted to timings on the bench machine; the choice changes
-        only the speed, every chunk length gives the same output to round-off.
+        A block of N samples in nb chunks of c costs the scan over the chunk
+        starts (three passes over ``(nb + 1) x nc`` and a product with an
+        ``(nb + 1)^2`` triangle) and one product of ``N p (2 nc + c m)``
+        multiply-adds whose ``(2 nc + c m) c p`` weights the BLAS packs on every
+        call: long chunks mean a short scan but large weights. The costs are
+        weighed with constants fitted to timings on the bench machine; the
+        choice changes only the speed, every chunk length gives the same
+        output to round-off.
         """
         if self._chunk is not None:
             return self._chunk
         N = int(samples)
-        nc, m, p = getattr(self, "_nc", 0), max(self._m, 1), max(self._p, 1)
+        if not self._modal:
+            return 1
+        nc, m, p = self._nc, max(self._m, 1), max(self._p, 1)
 
         def cost_us(c: int, nb: int) -> float:
+            ns, nf = _scan_classes(self._decay, c, nb)
+            scan = 0.0
+            if ns:
+                scan += 3 * _UFUNC_US + 2 * (nb + 1) * ns * _ELEMENT_US + (nb + 1) ** 2 * 2 * ns * _MAC_US
+            if nf > ns:
+                scan += nb * 2 * (_UFUNC_US + (nf - ns) * _ELEMENT_US)
             rows = 2 * nc + c * m
-            scan = nb * 2 * (_UFUNC_US + nc * _ELEMENT_US)
             return scan + _MAC_US * nb * rows * c * p + _WEIGHT_US * rows * c * p
 
         best, best_cost = 1, np.inf
@@ -242,12 +259,19 @@ class StreamingSimulator:
                 best, best_cost = c, cost
         return best
 
-    def _plan(self, N: int) -> tuple[int, int, int]:
-        """``(c, full chunks, tail samples)`` for a piece of N samples (cached)."""
+    def _plan(self, N: int) -> _Plan:
+        """Tables and buffers for a piece of N samples (cached; bounded, block lengths vary in replays)."""
         pl = self._plans.get(N)
         if pl is None:
+            if len(self._plans) >= _MAX_PLANS:
+                del self._plans[next(iter(self._plans))]
             c = min(self.chunk_for(N), N)
-            pl = self._plans[N] = (c, N // c, N % c)
+            nb, t = divmod(N, c)
+            pl = self._plans[N] = _Plan(
+                nb * c,
+                (self._table(c), _scan_tables(self._ld, self._decay, c, nb, self._m)) if nb else None,
+                (self._table(t), _scan_tables(self._ld, self._decay, t, 1, self._m)) if t else None,
+            )
         return pl
 
     def _table(self, c: int) -> _ChunkTables:
@@ -327,13 +351,14 @@ class StreamingSimulator:
 
     def _step_piece(self, u: np.ndarray, y: np.ndarray) -> None:
         if self._modal:
-            c, nb, t = self._plan(u.shape[0])
-            if t == 0:
-                self._chunks(u, c, nb, y)
+            pl = self._plans.get(u.shape[0]) or self._plan(u.shape[0])
+            if pl.tail is None:
+                self._chunks(u, y, *pl.full)
                 return
-            if nb:
-                self._chunks(u[: nb * c], c, nb, y[: nb * c])
-            self._chunks(u[nb * c :], t, 1, y[nb * c :])
+            k = pl.split
+            if k:
+                self._chunks(u[:k], y[:k], *pl.full)
+            self._chunks(u[k:], y[k:], *pl.tail)
         elif self._n == 0:
             np.matmul(u, self._DT, out=y)
         else:
@@ -347,36 +372,93 @@ class StreamingSimulator:
             np.matmul(X, self._CT, out=y)
             y += u @ self._DT
 
-    def _chunks(self, u: np.ndarray, c: int, nb: int, y: np.ndarray) -> None:
+    def _chunks(self, u: np.ndarray, y: np.ndarray, T: _ChunkTables, sc: _Scan) -> None:
         """``nb`` consecutive chunks of ``c`` samples: ``u [nb c x m]`` -> ``y [nb c x p]``, in place."""
-        T = self._table(c)
-        buf = self._buffers.get(c)
-        if buf is None or buf[0].shape[0] < nb + 1:
-            # one work buffer per chunk length, grown to the longest block seen
-            # (block lengths vary in replays; a buffer per length would pile up)
-            X = np.zeros((nb + 1, 2 * self._nc + c * self._m))
-            buf = self._buffers[c] = (X, X[:, : 2 * self._nc].view(complex), np.empty(self._nc, complex))
-        X, Z, tmp = buf
+        X, Z, nb = sc.X, sc.Z, sc.nb
         nc2 = 2 * self._nc
-        Ub = u.reshape(nb, c * self._m)
+        Ub = u.reshape(nb, -1)
         # rows 1..nb: chunk increments r_b = sum_j ld^(c-1-j) Bt u[b c + j] (re/im
         # interleaved), turned in place into the chunk-start states
-        # Z_b = lc Z_(b-1) + r_(b-1). Only positive powers of ld appear, so fast
-        # (heavily damped) modes need no special treatment.
-        np.matmul(Ub, T.R2, out=X[1 : nb + 1, :nc2])
+        # Z_b = lc Z_(b-1) + r_(b-1), row 0 being the state carried in
+        np.matmul(Ub, T.R2, out=X[1:, :nc2])
         Z[0] = self._z
-        # sequential over the chunks (nb steps of two nc-element operations): a
-        # log-depth scan does fewer steps but on (nb x nc) arrays, and complex
-        # element-wise passes cost more than the calls they would save
-        lc = T.lc
-        for b in range(1, nb + 1):
-            np.multiply(Z[b - 1], lc, out=tmp)
-            Z[b] += tmp
+        if sc.ns:
+            # slow modes in closed form, three passes whatever nb:
+            # Z_b = lc^b (z_0 + sum_(j<b) lc^-(j+1) r_j), the sum a product with
+            # a lower-triangular matrix of ones (numpy's cumsum is far slower)
+            np.multiply(sc.Zs, sc.ipow, out=sc.W)
+            np.matmul(sc.ones, sc.W2, out=sc.S2)
+            np.multiply(sc.S, sc.pow, out=sc.Zs)
+        if sc.mid is not None:
+            # modes whose inverse powers would overflow but which do not forget
+            # within a chunk: step by step over the chunks
+            lc, tmp, rows = T.lc[sc.ns : sc.nf], sc.tmp, sc.mid
+            for b in range(1, nb + 1):
+                np.multiply(rows[b - 1], lc, out=tmp)
+                rows[b] += tmp
+        # modes from nf on forget within one chunk (|lc| < 1e-17): Z_b = r_(b-1), in place already
         self._z = Z[nb].copy()
         X[:nb, nc2:] = Ub
         # one product: the free response of every chunk-start state and the
         # in-chunk forced response (lower block-triangular Toeplitz of Markov parameters)
-        np.matmul(X[:nb], T.M, out=y.reshape(nb, c * self._p))
+        np.matmul(X[:nb], T.M, out=y.reshape(nb, -1))
+
+
+@dataclass(frozen=True, eq=False)
+class _Plan:
+    """A piece of ``split`` samples in full chunks, then a partial chunk (``tail``, or None)."""
+
+    split: int
+    full: tuple[_ChunkTables, _Scan] | None
+    tail: tuple[_ChunkTables, _Scan] | None
+
+
+@dataclass(frozen=True, eq=False)
+class _Scan:
+    """Buffers and tables of the scan over ``nb`` chunk starts (modes ``[0, ns)`` in closed form)."""
+
+    nb: int
+    X: np.ndarray  # (nb + 1, 2 nc + c m): [re/im chunk-start states | chunk inputs]
+    Z: np.ndarray  # complex view of X[:, :2 nc]
+    ns: int  # modes [0, ns): closed form; [ns, nf): step by step; [nf, nc): forget within a chunk
+    nf: int
+    Zs: np.ndarray  # Z[:, :ns]
+    ipow: np.ndarray  # (nb + 1, ns): lc^-b (row 0: 1)
+    pow: np.ndarray  # (nb + 1, ns): lc^b
+    ones: np.ndarray  # (nb + 1, nb + 1) lower triangular
+    W: np.ndarray  # (nb + 1, ns) complex work buffer, W2 its real view
+    W2: np.ndarray
+    S: np.ndarray  # (nb + 1, ns) complex work buffer, S2 its real view
+    S2: np.ndarray
+    mid: list | None  # row views Z[b, ns:nf] of the step-by-step modes
+    tmp: np.ndarray
+
+
+def _scan_classes(decay: np.ndarray, c: int, nb: int) -> tuple[int, int]:
+    """``(ns, nf)`` for per-sample log decays ``decay`` (ascending) and nb chunks of c samples.
+
+    Closed form while the inverse powers stay below e^_MAX_SCAN_DECAY; a mode
+    whose chunk factor is below 1e-17 (decay * c > 39.1) contributes nothing
+    from one chunk to the next at double precision.
+    """
+    ns = int(np.searchsorted(decay * (c * nb), _MAX_SCAN_DECAY, side="right"))
+    nf = max(ns, int(np.searchsorted(decay * c, -np.log(1e-17), side="right")))
+    return ns, nf
+
+
+def _scan_tables(ld: np.ndarray, decay: np.ndarray, c: int, nb: int, m: int) -> _Scan:
+    nc = ld.size
+    ns, nf = _scan_classes(decay, c, nb)
+    X = np.zeros((nb + 1, 2 * nc + c * m))
+    Z = X[:, : 2 * nc].view(complex)
+    b = np.arange(nb + 1)[:, None]
+    lcs = ld[:ns] ** c
+    W = np.zeros((nb + 1, ns), dtype=complex)
+    S = np.zeros((nb + 1, ns), dtype=complex)
+    mid = [Z[k, ns:nf] for k in range(nb + 1)] if nf > ns else None
+    return _Scan(nb=nb, X=X, Z=Z, ns=ns, nf=nf, Zs=Z[:, :ns], ipow=lcs[None, :] ** (-b), pow=_flush(lcs[None, :] ** b),
+                 ones=np.tril(np.ones((nb + 1, nb + 1))), W=W, W2=W.view(float), S=S, S2=S.view(float),
+                 mid=mid, tmp=np.empty(nf - ns, dtype=complex))
 
 
 @dataclass(frozen=True, eq=False)

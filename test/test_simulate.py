@@ -7,7 +7,7 @@ import pytest
 import scipy.signal
 
 from hems_vibration.errors import InputError
-from hems_vibration.simulate import StreamingSimulator, discretize_foh, discretize_zoh, simulate
+from hems_vibration.simulate import StreamingSimulator, _scan_classes, discretize_foh, discretize_zoh, simulate
 from hems_vibration.statespace import StateSpace
 
 FS = 1000.0
@@ -96,10 +96,36 @@ def test_every_chunk_length_gives_the_dlsim_output(chunk, hold):
     _, y_ref, x_ref = scipy.signal.dlsim(sys_d, u, x0=x0)
     sim = StreamingSimulator(G, FS, x0=x0, hold=hold, chunk=chunk)
     assert sim.chunk_for(50) == chunk
+    ns, nf = _scan_classes(sim._decay, chunk, 50 // chunk)
+    assert 0 < ns < sim._decay.size and nf < sim._decay.size  # closed-form and forgetting modes
+    assert (nf > ns) == (chunk == 1)  # chunk 1: the -3e4 rad/s pole is stepped chunk by chunk
     y = np.concatenate([sim.step(u[a : a + 50]) for a in range(0, len(u), 50)])
     assert np.abs(y - y_ref).max() <= 1e-9 * np.abs(y_ref).max()
     x_next = sys_d[0] @ x_ref[-1] + sys_d[1] @ u[-1]
     np.testing.assert_allclose(sim.state, x_next, rtol=0, atol=1e-9 * np.abs(x_next).max())
+
+
+@pytest.mark.parametrize("chunk", [None, 1, 10])
+def test_closed_form_scan_at_its_decay_limit(chunk):
+    # a real pole decaying by e^290 over a 50-sample block (inverse powers up to
+    # e^290 in the closed-form scan) next to a 2 Hz mode, states of mixed scale
+    A = np.zeros((3, 3))
+    A[0, 0] = -5.8e3
+    w, z = 2 * np.pi * 2.0, 0.01
+    A[1:, 1:] = [[-z * w, w], [-w, -z * w]]
+    T, _ = np.linalg.qr(np.random.default_rng(8).standard_normal((3, 3)))
+    rng = np.random.default_rng(9)
+    G = StateSpace(T @ A @ T.T, rng.standard_normal((3, 2)), rng.standard_normal((2, 3)), np.zeros((2, 2)),
+                   ("a", "b"), ("y0", "y1"), ("N", "N"), ("m", "m"))
+    u = rng.standard_normal((1000, 2)) * np.repeat(10.0 ** rng.uniform(-6, 6, 20), 50)[:, None]
+    x0 = rng.standard_normal(3)
+    _, y_ref, _ = scipy.signal.dlsim(discretize_zoh(G, FS).as_scipy(), u, x0=x0)
+    sim = StreamingSimulator(G, FS, x0=x0, chunk=chunk)
+    y = np.concatenate([sim.step(u[a : a + 50]) for a in range(0, len(u), 50)])
+    # block by block against the block's own scale (inputs span 12 decades)
+    for a in range(0, len(u), 50):
+        scale = np.abs(y_ref[a : a + 50]).max()
+        assert np.abs(y[a : a + 50] - y_ref[a : a + 50]).max() <= 1e-9 * scale
 
 
 def test_chunk_choice_and_errors():
