@@ -374,20 +374,19 @@ class StreamingSimulator:
 
     def _chunks(self, u: np.ndarray, y: np.ndarray, T: _ChunkTables, sc: _Scan) -> None:
         """``nb`` consecutive chunks of ``c`` samples: ``u [nb c x m]`` -> ``y [nb c x p]``, in place."""
-        X, Z, nb = sc.X, sc.Z, sc.nb
-        nc2 = 2 * self._nc
+        Z, nb = sc.Z, sc.nb
         Ub = u.reshape(nb, -1)
         # rows 1..nb: chunk increments r_b = sum_j ld^(c-1-j) Bt u[b c + j] (re/im
         # interleaved), turned in place into the chunk-start states
         # Z_b = lc Z_(b-1) + r_(b-1), row 0 being the state carried in
-        np.matmul(Ub, T.R2, out=X[1:, :nc2])
+        np.matmul(Ub, T.R2, out=sc.X_r)
         Z[0] = self._z
         if sc.ns:
             # slow modes in closed form, three passes whatever nb:
             # Z_b = lc^b (z_0 + sum_(j<b) lc^-(j+1) r_j), the sum a product with
             # a lower-triangular matrix of ones (numpy's cumsum is far slower)
             np.multiply(sc.Zs, sc.ipow, out=sc.W)
-            np.matmul(sc.ones, sc.W2, out=sc.S2)
+            np.dot(sc.ones, sc.W2, out=sc.S2)
             np.multiply(sc.S, sc.pow, out=sc.Zs)
         if sc.mid is not None:
             # modes whose inverse powers would overflow but which do not forget
@@ -398,10 +397,10 @@ class StreamingSimulator:
                 rows[b] += tmp
         # modes from nf on forget within one chunk (|lc| < 1e-17): Z_b = r_(b-1), in place already
         self._z = Z[nb].copy()
-        X[:nb, nc2:] = Ub
+        sc.X_u[...] = Ub
         # one product: the free response of every chunk-start state and the
         # in-chunk forced response (lower block-triangular Toeplitz of Markov parameters)
-        np.matmul(X[:nb], T.M, out=y.reshape(nb, -1))
+        np.dot(sc.X_m, T.M, out=y.reshape(nb, -1))  # np.dot: less call overhead than matmul
 
 
 @dataclass(frozen=True, eq=False)
@@ -420,6 +419,9 @@ class _Scan:
     nb: int
     X: np.ndarray  # (nb + 1, 2 nc + c m): [re/im chunk-start states | chunk inputs]
     Z: np.ndarray  # complex view of X[:, :2 nc]
+    X_r: np.ndarray  # X[1:, :2 nc], the chunk increments
+    X_u: np.ndarray  # X[:nb, 2 nc:], the chunk inputs
+    X_m: np.ndarray  # X[:nb], the rows multiplied by M
     ns: int  # modes [0, ns): closed form; [ns, nf): step by step; [nf, nc): forget within a chunk
     nf: int
     Zs: np.ndarray  # Z[:, :ns]
@@ -456,7 +458,7 @@ def _scan_tables(ld: np.ndarray, decay: np.ndarray, c: int, nb: int, m: int) -> 
     W = np.zeros((nb + 1, ns), dtype=complex)
     S = np.zeros((nb + 1, ns), dtype=complex)
     mid = [Z[k, ns:nf] for k in range(nb + 1)] if nf > ns else None
-    return _Scan(nb=nb, X=X, Z=Z, ns=ns, nf=nf, Zs=Z[:, :ns], ipow=lcs[None, :] ** (-b), pow=_flush(lcs[None, :] ** b),
+    return _Scan(nb=nb, X=X, Z=Z, X_r=X[1:, : 2 * nc], X_u=X[:nb, 2 * nc :], X_m=X[:nb], ns=ns, nf=nf, Zs=Z[:, :ns], ipow=lcs[None, :] ** (-b), pow=_flush(lcs[None, :] ** b),
                  ones=np.tril(np.ones((nb + 1, nb + 1))), W=W, W2=W.view(float), S=S, S2=S.view(float),
                  mid=mid, tmp=np.empty(nf - ns, dtype=complex))
 
