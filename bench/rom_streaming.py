@@ -4,7 +4,9 @@ A 200-state stable structural ROM (100 modes, 0.5-150 Hz, 1.5 % damping,
 orthogonally mixed so it is not handed over in diagonal form), 6 inputs
 (hub loads), 30 outputs (floor accelerations, with feed-through), 60 s at
 1 kHz fed in 50 ms blocks. Baseline: ``scipy.signal.dlsim`` on the same
-exactly discretised model, in the same process. Also reports the share of
+exactly discretised model, in the same process, on the whole signal (the
+headline ``speedup_vs_dlsim``) and, for reference, block by block with the
+state carried (what streaming with scipy takes). Also reports the share of
 the streaming time spent in the output product ``C x`` (the floor of the
 method: one [samples x states] @ [states x outputs] product per block).
 
@@ -77,6 +79,24 @@ def main() -> None:
     _, y = stream()
     err = float(np.abs(y - y_ref).max() / np.abs(y_ref).max())
 
+    # what streaming with scipy takes: dlsim block by block, the state carried
+    # (reported beside the headline, which is the whole-signal dlsim above)
+    Ad, Bd = dss.Ad, dss.Bd
+    t_blocks = np.inf
+    for _ in range(a.repeat):
+        x = np.zeros(G.n_states)
+        y_blk = np.empty_like(y_ref)
+        t0 = time.perf_counter()
+        i = 0
+        for b in blocks:
+            _, yb, xb = scipy.signal.dlsim(dss.as_scipy(), b, x0=x)
+            y_blk[i : i + len(b)] = yb
+            x = Ad @ xb[-1] + Bd @ b[-1]
+            i += len(b)
+        t_blocks = min(t_blocks, time.perf_counter() - t0)
+    if not np.allclose(y_blk, y_ref, rtol=0, atol=1e-9 * np.abs(y_ref).max()):
+        raise SystemExit("block-by-block dlsim differs from the whole-signal dlsim")
+
     # the output product alone: one [samples x states] @ [states x outputs] real
     # product per block, the work no output-per-sample method can avoid
     Zs = np.random.default_rng(2).standard_normal((L, G.n_states))
@@ -95,11 +115,13 @@ def main() -> None:
           f"{a.seconds:g} s at {a.rate:g} Hz in {L}-sample blocks ({len(blocks)} blocks)")
     print(f"streaming simulator: {t_stream * 1e3:8.1f} ms  ({t_stream / len(blocks) * 1e6:.1f} us/block, "
           f"{chunk}-sample chunks)")
-    print(f"scipy.signal.dlsim:  {t_dlsim * 1e3:8.1f} ms")
+    print(f"scipy.signal.dlsim:  {t_dlsim * 1e3:8.1f} ms  (whole signal; block by block, state carried: "
+          f"{t_blocks * 1e3:.1f} ms)")
     print(f"output product C x:  {best_cx * 1e3:8.1f} ms  ({100 * best_cx / t_stream:.0f} % of the streaming time)")
     print(f"max |y - y_dlsim| / max |y_dlsim| = {err:.2e}")
     print(f"speedup_vs_dlsim={speedup:.1f} realtime_factor={rtf:.0f} cx_share={best_cx / t_stream:.2f} "
-          f"us_per_block={t_stream / len(blocks) * 1e6:.1f} chunk={chunk} max_rel_err={err:.1e}")
+          f"us_per_block={t_stream / len(blocks) * 1e6:.1f} chunk={chunk} max_rel_err={err:.1e} "
+          f"speedup_vs_dlsim_per_block={t_blocks / t_stream:.1f}")
 
 
 if __name__ == "__main__":
