@@ -265,14 +265,14 @@ class StreamingSimulator:
         if pl is None:
             if len(self._plans) >= _MAX_PLANS:
                 del self._plans[next(iter(self._plans))]
-            c = min(self.chunk_for(N), N)
+            c = min(self.chunk_for(N), N)  # so at least one full chunk
             nb, t = divmod(N, c)
-            pl = self._plans[N] = _Plan(
-                nb * c,
-                (self._table(c), _scan_tables(self._ld, self._decay, c, nb, self._m)) if nb else None,
-                (self._table(t), _scan_tables(self._ld, self._decay, t, 1, self._m)) if t else None,
-            )
+            pl = self._plans[N] = _Plan(nb * c, self._table_and_scan(c, nb), self._table_and_scan(t, 1) if t else None)
         return pl
+
+    def _table_and_scan(self, c: int, nb: int) -> tuple[_ChunkTables, _Scan]:
+        T = self._table(c)
+        return T, _scan_tables(T.lc, self._decay, c, nb, self._m)
 
     def _table(self, c: int) -> _ChunkTables:
         t = self._tables.get(c)
@@ -351,14 +351,13 @@ class StreamingSimulator:
 
     def _step_piece(self, u: np.ndarray, y: np.ndarray) -> None:
         if self._modal:
-            pl = self._plans.get(u.shape[0]) or self._plan(u.shape[0])
+            pl = self._plan(u.shape[0])
             if pl.tail is None:
                 self._chunks(u, y, *pl.full)
-                return
-            k = pl.split
-            if k:
+            else:
+                k = pl.split
                 self._chunks(u[:k], y[:k], *pl.full)
-            self._chunks(u[k:], y[k:], *pl.tail)
+                self._chunks(u[k:], y[k:], *pl.tail)
         elif self._n == 0:
             np.matmul(u, self._DT, out=y)
         else:
@@ -391,7 +390,7 @@ class StreamingSimulator:
         if sc.mid is not None:
             # modes whose inverse powers would overflow but which do not forget
             # within a chunk: step by step over the chunks
-            lc, tmp, rows = T.lc[sc.ns : sc.nf], sc.tmp, sc.mid
+            lc, tmp, rows = sc.lc_mid, sc.tmp, sc.mid
             for b in range(1, nb + 1):
                 np.multiply(rows[b - 1], lc, out=tmp)
                 rows[b] += tmp
@@ -408,7 +407,7 @@ class _Plan:
     """A piece of ``split`` samples in full chunks, then a partial chunk (``tail``, or None)."""
 
     split: int
-    full: tuple[_ChunkTables, _Scan] | None
+    full: tuple[_ChunkTables, _Scan]
     tail: tuple[_ChunkTables, _Scan] | None
 
 
@@ -433,6 +432,7 @@ class _Scan:
     S: np.ndarray  # (nb + 1, ns) complex work buffer, S2 its real view
     S2: np.ndarray
     mid: list | None  # row views Z[b, ns:nf] of the step-by-step modes
+    lc_mid: np.ndarray  # (nf - ns,) complex: their chunk factors ld^c
     tmp: np.ndarray
 
 
@@ -448,19 +448,21 @@ def _scan_classes(decay: np.ndarray, c: int, nb: int) -> tuple[int, int]:
     return ns, nf
 
 
-def _scan_tables(ld: np.ndarray, decay: np.ndarray, c: int, nb: int, m: int) -> _Scan:
-    nc = ld.size
+def _scan_tables(lc: np.ndarray, decay: np.ndarray, c: int, nb: int, m: int) -> _Scan:
+    """Scan tables for nb chunks of c samples; ``lc`` = ld^c (nc,), ``decay`` per sample, ascending."""
+    nc = lc.size
     ns, nf = _scan_classes(decay, c, nb)
     X = np.zeros((nb + 1, 2 * nc + c * m))
     Z = X[:, : 2 * nc].view(complex)
     b = np.arange(nb + 1)[:, None]
-    lcs = ld[:ns] ** c
     W = np.zeros((nb + 1, ns), dtype=complex)
     S = np.zeros((nb + 1, ns), dtype=complex)
-    mid = [Z[k, ns:nf] for k in range(nb + 1)] if nf > ns else None
-    return _Scan(nb=nb, X=X, Z=Z, X_r=X[1:, : 2 * nc], X_u=X[:nb, 2 * nc :], X_m=X[:nb], ns=ns, nf=nf, Zs=Z[:, :ns], ipow=lcs[None, :] ** (-b), pow=_flush(lcs[None, :] ** b),
-                 ones=np.tril(np.ones((nb + 1, nb + 1))), W=W, W2=W.view(float), S=S, S2=S.view(float),
-                 mid=mid, tmp=np.empty(nf - ns, dtype=complex))
+    return _Scan(
+        nb=nb, X=X, Z=Z, X_r=X[1:, : 2 * nc], X_u=X[:nb, 2 * nc :], X_m=X[:nb], ns=ns, nf=nf, Zs=Z[:, :ns],
+        ipow=lc[None, :ns] ** (-b), pow=_flush(lc[None, :ns] ** b), ones=np.tril(np.ones((nb + 1, nb + 1))),
+        W=W, W2=W.view(float), S=S, S2=S.view(float),
+        mid=[Z[k, ns:nf] for k in range(nb + 1)] if nf > ns else None, lc_mid=lc[ns:nf].copy(),
+        tmp=np.empty(nf - ns, dtype=complex))
 
 
 @dataclass(frozen=True, eq=False)
