@@ -62,6 +62,22 @@ def _shm_files() -> set[str]:
     return {f for pat in SHM_PATTERNS for f in glob.glob(pat)}
 
 
+def _shm_in_use() -> set[str]:
+    """/dev/shm files some live process has mapped or open (another test run's, say)."""
+    used: set[str] = set()
+    for proc in glob.glob("/proc/[0-9]*"):
+        try:
+            with open(f"{proc}/maps") as fh:
+                used.update(line.split(None, 5)[-1].strip() for line in fh if "/dev/shm/" in line)
+            for fd in os.listdir(f"{proc}/fd"):
+                target = os.readlink(f"{proc}/fd/{fd}")
+                if target.startswith("/dev/shm/"):
+                    used.add(target)
+        except OSError:
+            continue
+    return used
+
+
 class RosProcess:
     """A child process whose combined stdout/stderr is collected line by line."""
 
@@ -185,7 +201,8 @@ def ros_procs(request: pytest.FixtureRequest) -> Iterator[RosProcesses]:
         rep = getattr(request.node, "rep_call", None)
         if rep is not None and rep.failed and mgr.procs:
             sys.stderr.write(f"\n---- output of the processes of {request.node.name} ----\n{mgr.output()}\n")
-        for f in _shm_files() - before:
+        # only what no live process still uses: concurrent test runs share /dev/shm
+        for f in _shm_files() - before - _shm_in_use():
             try:
                 os.unlink(f)
             except OSError:
