@@ -17,16 +17,27 @@ Conventions:
 - ``gap(n)`` records that ``n`` samples were lost. Nothing is filled in: the
   metrics are those of the received samples joined end to end, and
   ``exposure_s`` counts received samples only.
-- The filters start in the steady state of the first sample (``initial=
-  "steady"``), so an offset such as the 1 g of an accelerometer produces no
-  start-up transient; ``settle_s`` seconds at the start can further be run
-  through the filters but left out of every metric and of the exposure.
+- Clean start (``initial="steady"``): the first ``lead_in_s`` seconds
+  (:data:`LEAD_IN_S`, 1 s) are held back, every filter starts in the steady
+  state of their *mean* (per channel), and then those samples are filtered and
+  rated like any other. An offset such as the 1 g of an accelerometer produces
+  no start-up transient, and neither does the noise of one sample (starting
+  from the first sample alone makes its noise a false step: on a stationary
+  record the crest factor, MTVV, VDV and MSDV then rise by up to 2 orders of
+  magnitude). The residual step is the lead-in mean's error, the noise divided
+  by ``sqrt(lead-in samples)``. Until the lead-in is complete a result is
+  provisional (``ChannelRating.settled`` False): it uses the mean of the
+  samples received so far and is recomputed once the lead-in is complete.
+  ``initial="zero"`` starts from rest, no lead-in. ``settle_s`` seconds at the
+  start can further be run through the filters but left out of every metric
+  and of the exposure; results are ``settled`` once both have passed.
 - Sample rates at which the digital weighting is more than ``max_error``
   (5 %) off the analog one in its band are refused, naming the minimum rate.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -39,12 +50,17 @@ from hems_vibration.errors import InputError
 from hems_vibration.weighting import (DEFAULT_MAX_ERROR, Weighting, check_sample_rate, digital_sos,
                                       get_weighting, steady_state_zi)
 
-__all__ = ["ChannelRating", "Gap", "StreamingRater", "rate_record"]
+__all__ = ["LEAD_IN_S", "ChannelRating", "Gap", "StreamingRater", "rate_record"]
 
 # Linear running sums are cumulative from an epoch start that moves every
 # _EPOCH_WINDOWS windows (at fixed sample indices, so still block-independent):
 # this bounds the cancellation in S[i] - S[i-W] on day-long streams.
 _EPOCH_WINDOWS = 64
+
+# Default lead-in (s) whose mean starts the filters: one running-rms window, so the
+# first running rms (complete at tau = 1 s) is also the first settled one. It averages
+# white noise down by sqrt(fs) (~30x at 1 kHz) and a tone at f to within ~1/(pi f 1 s).
+LEAD_IN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -64,6 +80,9 @@ class ChannelRating:
     exponential, tau = 1 s); ``mtvv`` / ``mtvv_exp``: their maxima; ``vdv`` in
     m/s^1.75; ``msdv`` (Wf, k = 1, m/s^1.5) or None when not requested;
     ``a8`` assumes the exposure of the day equals ``exposure_s``.
+    ``startup_s``: received seconds before the rating is settled (the longer of
+    the lead-in and ``settle_s``); ``settled`` False: fewer have been received, the
+    filter start is provisional and the values will still be revised.
     """
 
     channel: str
@@ -85,6 +104,8 @@ class ChannelRating:
     flags: iso2631.ValidityFlags
     gaps: tuple[Gap, ...]
     gap_s: float
+    settled: bool = True
+    startup_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -101,14 +122,15 @@ class StreamingRater:
 
     ``channels``: names; ``weightings``: one name/:class:`Weighting` for all or
     one per channel; ``k``: scalar or one per channel; ``msdv``: also run Wf on
-    every channel for the motion sickness dose value.
+    every channel for the motion sickness dose value; ``lead_in_s``: seconds whose
+    mean starts the filters (``initial="steady"``, see the module docstring).
     """
 
     def __init__(self, channels: Sequence[str], sample_rate_hz: float,
                  weightings: str | Weighting | Sequence[str | Weighting] = "Wk",
                  k: float | Sequence[float] = 1.0, *, tau_s: float = iso2631.TAU_S,
                  msdv: bool = False, settle_s: float = 0.0, initial: str = "steady",
-                 max_error: float = DEFAULT_MAX_ERROR, design: str = "optimized") -> None:
+                 lead_in_s: float = LEAD_IN_S, max_error: float = DEFAULT_MAX_ERROR, design: str = "optimized") -> None:
         self._channels = tuple(str(c) for c in channels)
         n_ch = len(self._channels)
         if n_ch == 0 or len(set(self._channels)) != n_ch:
@@ -137,8 +159,15 @@ class StreamingRater:
             _Group(w, np.array([i for i, wi in enumerate(wlist) if wi == w]), digital_sos(w, fs, design))
             for w in dict.fromkeys(wlist))
         self._wf_sos = digital_sos("Wf", fs, design) if msdv else None
+        if not (math.isfinite(settle_s) and settle_s >= 0):
+            raise InputError(f"settle_s must be a non-negative number of seconds, got {settle_s!r}")
+        if not (math.isfinite(lead_in_s) and lead_in_s >= 0):
+            raise InputError(f"lead_in_s must be a non-negative number of seconds, got {lead_in_s!r}")
         self._initial = initial
         self._settle_n = int(round(settle_s * fs))
+        # at least the first sample; from rest nothing needs to be held back
+        self._lead_n = max(1, int(round(lead_in_s * fs))) if initial == "steady" else 1
+        self._startup_n = max(self._lead_n if initial == "steady" else 0, self._settle_n)
         self._W = iso2631.window_samples(fs, tau_s)
         self._epoch = _EPOCH_WINDOWS * self._W
         alpha = iso2631.exponential_coefficient(fs, tau_s)
@@ -149,7 +178,10 @@ class StreamingRater:
         # along contiguous rows (reductions over axis 0 of [samples x 12] are ~10x slower).
         self._zi: list[np.ndarray] | None = None  # per group (n_sections, n_group, 2)
         self._wf_zi: np.ndarray | None = None
-        self._received = 0  # samples received (incl. settling)
+        self._lead: list[np.ndarray] = []  # held-back lead-in blocks [channels x m] until the filters start
+        self._lead_count = 0
+        self._received = 0  # samples received (incl. settling and the held-back lead-in)
+        self._filtered = 0  # samples run through the filters
         self._n = 0  # samples rated
         self._hist = np.zeros((n_ch, self._W))  # S of the last W rated samples, oldest first
         self._S = np.zeros(n_ch)  # cumulative sum of squares since the epoch start
@@ -175,8 +207,18 @@ class StreamingRater:
 
     @property
     def exposure_s(self) -> float:
-        """Rated time: received samples after settling, gaps excluded (s)."""
-        return self._n / self._fs
+        """Rated time: received samples after settling (held-back lead-in included), gaps excluded (s)."""
+        return max(0, self._received - self._settle_n) / self._fs
+
+    @property
+    def startup_s(self) -> float:
+        """Received seconds before results are settled: the longer of the lead-in and ``settle_s``."""
+        return self._startup_n / self._fs
+
+    @property
+    def settled(self) -> bool:
+        """Whether the start-up is over: the filter start is final and the settling left out."""
+        return self._received >= self._startup_n
 
     @property
     def received_samples(self) -> int:
@@ -210,19 +252,41 @@ class StreamingRater:
         if m == 0:
             return
         xt = np.ascontiguousarray(x.T)
-        if self._zi is None:
-            self._init_filters(xt[:, 0])
+        self._received += m
+        if self._zi is not None:
+            self._filter(xt)
+            return
+        self._lead.append(xt)
+        self._lead_count += m
+        if self._lead_count >= self._lead_n:
+            self._start()
+
+    def _start(self) -> None:
+        """Start the filters from the mean of the lead-in, then filter and rate every held-back sample.
+
+        The mean is over exactly the first ``lead_n`` samples (or all received, when
+        called early for a provisional result) and the held-back samples then pass the
+        filters in order, so the outcome does not depend on how the lead-in was blocked.
+        """
+        xt = self._lead[0] if len(self._lead) == 1 else np.concatenate(self._lead, axis=1)
+        self._lead, self._lead_count = [], 0
+        self._init_filters(np.mean(xt[:, :self._lead_n], axis=1))
+        self._filter(xt)
+
+    def _filter(self, xt: np.ndarray) -> None:
+        """Weight ``xt`` [channels x m] with the running filters and rate what is past the settling."""
+        m = xt.shape[1]
         if len(self._groups) == 1 and len(self._groups[0].columns) == len(xt):
             y, self._zi[0] = signal.sosfilt(self._groups[0].sos, xt, axis=-1, zi=self._zi[0])
         else:
             y = np.empty_like(xt)
             for g_i, g in enumerate(self._groups):
                 y[g.columns], self._zi[g_i] = signal.sosfilt(g.sos, xt[g.columns], axis=-1, zi=self._zi[g_i])
-        skip = min(m, max(0, self._settle_n - self._received))
+        skip = min(m, max(0, self._settle_n - self._filtered))
         if self._wf_sos is not None:
             ywf, self._wf_zi = signal.sosfilt(self._wf_sos, xt, axis=-1, zi=self._wf_zi)
             self._wf_sumsq += np.einsum("ij,ij->i", ywf[:, skip:], ywf[:, skip:])
-        self._received += m
+        self._filtered += m
         if skip < m:
             y = y[:, skip:]
             if self._scale is not None:
@@ -238,6 +302,7 @@ class StreamingRater:
             self._gaps.append(Gap(self._received, n, n / self._fs))
 
     def _init_filters(self, x0: np.ndarray) -> None:
+        """Filter states for input ``x0`` (one value per channel) held forever ("steady"), or rest ("zero")."""
         def zi(sos: np.ndarray, cols: np.ndarray | slice) -> np.ndarray:
             if self._initial == "steady":
                 return np.ascontiguousarray(steady_state_zi(sos, x0[cols]).transpose(0, 2, 1))
@@ -287,10 +352,26 @@ class StreamingRater:
 
     def results(self) -> tuple[ChannelRating, ...]:
         """Current ratings of all channels, in channel order."""
-        return tuple(self._result(j) for j in range(len(self._channels)))
+        view = self._started()
+        return tuple(view._result(j) for j in range(len(self._channels)))
+
+    def _started(self) -> StreamingRater:
+        """This rater if its filters have started, else a copy started on the lead-in received so far.
+
+        What a provisional result reports: the stream as if it ended now (a lead-in
+        shorter than ``lead_in_s``). The rater itself keeps waiting for the full lead-in.
+        """
+        if self._zi is not None or self._lead_count == 0:
+            return self
+        view = copy.deepcopy(self)
+        view._start()
+        return view
 
     def _result(self, j: int) -> ChannelRating:
+        if self._zi is None and self._lead_count:
+            return self._started()._result(j)
         n, fs, W = self._n, self._fs, self._W
+        settled, startup_s = self.settled, self.startup_s
         t = n / fs
         gaps = tuple(self._gaps)
         gap_s = float(sum(g.duration_s for g in gaps))
@@ -298,7 +379,8 @@ class StreamingRater:
         if n == 0:
             flags = iso2631.ValidityFlags(False, False, False)
             return ChannelRating(self._channels[j], self._weightings[j].name, float(self._k[j]), fs, 0.0,
-                                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, wf, 0.0, (), flags, gaps, gap_s)
+                                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, wf, 0.0, (), flags, gaps, gap_s,
+                                 settled, startup_s)
         aw = math.sqrt((self._sumsq_epochs[j] + self._S[j]) / n)
         mtvv = math.sqrt(max(self._win_max[j], 0.0) / W)
         vdv = float((self._sum4[j] / fs) ** 0.25)
@@ -312,7 +394,8 @@ class StreamingRater:
             mtvv=mtvv, mtvv_exp=math.sqrt(max(self._exp_max[j], 0.0)), vdv=vdv, peak=peak,
             crest_factor=crest, msdv=wf, a8=float(iso2631.a8(aw, t)),
             comfort=iso2631.comfort_labels(aw),
-            flags=iso2631.validity_flags(aw, crest, mtvv, vdv, t), gaps=gaps, gap_s=gap_s)
+            flags=iso2631.validity_flags(aw, crest, mtvv, vdv, t), gaps=gaps, gap_s=gap_s,
+            settled=settled, startup_s=startup_s)
 
 
 def rate_record(acc: np.ndarray, sample_rate_hz: float, channels: Sequence[str] | None = None,

@@ -7,11 +7,12 @@ import math
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from hems_vibration import iso2631 as iso
 from hems_vibration.errors import InputError
-from hems_vibration.rating_stream import ChannelRating, StreamingRater, rate_record
-from hems_vibration.weighting import filter_digital, min_sample_rate
+from hems_vibration.rating_stream import LEAD_IN_S, ChannelRating, StreamingRater, rate_record
+from hems_vibration.weighting import digital_sos, min_sample_rate
 
 NUMERIC = ("exposure_s", "aw", "running_rms", "running_rms_exp", "mtvv", "mtvv_exp", "vdv", "peak",
            "crest_factor", "msdv", "a8", "gap_s")
@@ -22,6 +23,14 @@ K = (1.0, 1.0, 1.4, 1.0)
 
 def make_rater(fs: float = 400.0, **kw) -> StreamingRater:
     return StreamingRater(CHANNELS, fs, WEIGHTINGS, K, msdv=True, **kw)
+
+
+def weighted(x: np.ndarray, fs: float, weighting: str, lead_in_s: float = LEAD_IN_S) -> np.ndarray:
+    """Reference weighting of a whole 1-D record with scipy: the filter starts in the steady state
+    of the mean of the first ``lead_in_s`` seconds (the rater's documented start)."""
+    sos = digital_sos(weighting, fs)
+    x0 = np.mean(x[:max(1, round(lead_in_s * fs))])
+    return signal.sosfilt(sos, x, zi=signal.sosfilt_zi(sos) * x0)[0]
 
 
 def signals(n: int, fs: float, seed: int = 0) -> np.ndarray:
@@ -88,7 +97,7 @@ def test_block_invariance_with_short_tau_many_epochs():
     feed(b, x, random_sizes(len(x), np.random.default_rng(7)))
     assert_same(a.results(), b.results())
     # epoch restarts keep the linear running rms equal to the direct whole-record computation
-    y = np.column_stack([filter_digital(x[:, j], fs, w) * k for j, (w, k) in enumerate(zip(WEIGHTINGS, K))])
+    y = np.column_stack([weighted(x[:, j], fs, w) * k for j, (w, k) in enumerate(zip(WEIGHTINGS, K))])
     rr = iso.running_rms(y, fs, tau_s=0.05)
     for j, r in enumerate(a.results()):
         assert r.running_rms == pytest.approx(rr[-1, j], rel=1e-10)
@@ -101,8 +110,8 @@ def test_streaming_equals_whole_record_functions():
     r = make_rater(fs)
     r.update(x)
     for j, res in enumerate(r.results()):
-        y = filter_digital(x[:, j], fs, WEIGHTINGS[j]) * K[j]
-        wf = filter_digital(x[:, j], fs, "Wf")
+        y = weighted(x[:, j], fs, WEIGHTINGS[j]) * K[j]
+        wf = weighted(x[:, j], fs, "Wf")
         assert res.channel == CHANNELS[j] and res.weighting == WEIGHTINGS[j] and res.k == K[j]
         assert res.aw == pytest.approx(iso.rms(y), rel=1e-12)
         assert res.vdv == pytest.approx(iso.vdv(y, fs), rel=1e-12)
@@ -198,7 +207,7 @@ def test_settle_excluded_from_metrics_and_exposure():
     r = make_rater(fs, settle_s=2.5)
     feed(r, x, [300, 700, 3000])
     assert r.exposure_s == pytest.approx((4000 - 1000) / fs)
-    y = filter_digital(x[:, 1], fs, "Wk")[1000:]
+    y = weighted(x[:, 1], fs, "Wk")[1000:]
     assert r.result("3L.z").aw == pytest.approx(iso.rms(y), rel=1e-12)
 
 
