@@ -13,6 +13,12 @@ ERROR 2, STALE 3. Statuses:
 * input (``input_status`` / :class:`InputWatch`): STALE when no message arrived
   on an input for more than ``max_age_s`` of *wall* time (never received
   counts as stale), OK otherwise.
+* dropped blocks (:class:`FaultLog`, ``hems/faults/<node>``): WARN once a node
+  dropped a received block (malformed, non-finite, of a foreign stream, out of
+  order, duplicate: :mod:`hems_vibration.block_gate`), with the count per rule
+  and the latest rejections (topic, sequence, rule, subject).
+* VI completeness (``vi_status``, ``hems/vi``): WARN while the VI is rated
+  without one or more subjects (no data from them for ``stale_s``), naming them.
 
 :func:`to_diagnostic_array` converts to ``diagnostic_msgs/DiagnosticArray``
 (imported inside the function: this module does not need ROS).
@@ -129,8 +135,69 @@ class InputWatch:
     def forget(self, name: str) -> None:
         self._last.pop(name, None)
 
+    def stale(self, name: str, now_wall_s: float) -> bool:
+        """Whether ``name`` had no message for more than ``max_age_s`` (never seen: stale)."""
+        t = self._last.get(name)
+        return t is None or now_wall_s - t > self.max_age_s
+
     def statuses(self, now_wall_s: float) -> list[Status]:
         return [input_status(n, t, now_wall_s, self.max_age_s) for n, t in sorted(self._last.items())]
+
+
+class FaultLog:
+    """Blocks a node dropped: count per rule and the latest ``keep`` rejections, as one status.
+
+    ``record`` takes a :class:`hems_vibration.block_gate.Rejection` (duck-typed:
+    topic, sequence, rule, subject, detail).
+    """
+
+    def __init__(self, node: str, keep: int = 16) -> None:
+        self.node = node
+        self.keep = int(keep)
+        self.counts: dict[str, int] = {}
+        self.recent: list[Any] = []
+
+    @property
+    def dropped(self) -> int:
+        return sum(self.counts.values())
+
+    def record(self, rejection: Any) -> None:
+        self.counts[rejection.rule] = self.counts.get(rejection.rule, 0) + 1
+        self.recent = (self.recent + [rejection])[-self.keep:]
+
+    def status(self) -> Status:
+        name = f"hems/faults/{self.node}"
+        n = self.dropped
+        if n == 0:
+            return Status(name, OK, "no block dropped", self.node, (("node", self.node), ("dropped", "0")))
+        last = self.recent[-1]
+        per_rule = ", ".join(f"{r} {c}" for r, c in sorted(self.counts.items()))
+        who = f" ({last.subject})" if last.subject else ""
+        msg = (f"{n} block{'s' if n > 1 else ''} dropped ({per_rule}); latest: {last.topic}{who} "
+               f"block {last.sequence}: {last.rule}")
+        values = [("node", self.node), ("dropped", str(n))]
+        values += [(f"dropped.{r}", str(c)) for r, c in sorted(self.counts.items())]
+        values += [(f"rejected.{i}", f"topic={r.topic} sequence={r.sequence} rule={r.rule} subject={r.subject} "
+                                     f"detail={r.detail}")
+                   for i, r in enumerate(self.recent)]
+        return Status(name, WARN, msg, self.node, tuple(values))
+
+
+def vi_status(layout_id: str, subject_ids: Iterable[str], missing_since_s: Mapping[str, float]) -> Status:
+    """``hems/vi``: OK when the VI holds every subject, WARN naming those rated without (data time, s).
+
+    missing_since_s: subject -> data time (s since the stream start) from which it had no data.
+    """
+    sids = list(subject_ids)
+    gone = [s for s in sids if s in missing_since_s]
+    values = [("layout_id", layout_id), ("complete", "false" if gone else "true"), ("missing", ",".join(gone))]
+    if not gone:
+        return Status("hems/vi", OK, f"VI of layout {layout_id} holds all {len(sids)} subjects", layout_id,
+                      tuple(values))
+    values += [(f"missing_since_s.{s}", f"{missing_since_s[s]:.6g}") for s in gone]
+    since = ", ".join(f"{s} since {missing_since_s[s]:.3f} s" for s in gone)
+    return Status("hems/vi", WARN, f"VI of layout {layout_id} incomplete: no data from {since} "
+                  "(their a_w held at the last value rated)", layout_id, tuple(values))
 
 
 def summary_level(statuses: Iterable[Status]) -> int:

@@ -36,7 +36,8 @@ class MalformedBlockError(InputError):
     Rules: ``data-shape`` (len(data) == samples * len(channels)), ``units-length``
     (len(units) == len(channels)), ``sample-rate`` (finite and > 0),
     ``duplicate-channel`` (channel names unique), ``index`` (first sample index and
-    sequence >= 0).
+    sequence >= 0), ``non-finite`` (every sample finite: one NaN would poison every
+    filter state downstream, so it is refused at the message boundary, :func:`from_msg`).
     """
 
     def __init__(self, rule: str, detail: str) -> None:
@@ -155,6 +156,18 @@ def validate(channels: Sequence[str], units: Sequence[str], sample_rate_hz: floa
         raise MalformedBlockError("duplicate-channel", f"channel {dup!r} appears more than once")
 
 
+def validate_finite(data: np.ndarray, channels: Sequence[str]) -> None:
+    """Raise :class:`MalformedBlockError` (``non-finite``) naming the first NaN/Inf sample and its channel.
+
+    ``data`` is ``[samples x channels]``. Not part of :class:`Block` construction
+    (blocks computed from checked inputs are not re-scanned); :func:`from_msg` runs it.
+    """
+    finite = np.isfinite(data)
+    if not finite.all():
+        i, j = np.argwhere(~finite)[0]
+        raise MalformedBlockError("non-finite", f"sample {int(i)} of channel {channels[j]!r} is {float(data[i, j])!r}")
+
+
 def _split_ns(t_ns: int) -> tuple[int, int]:
     sec, nsec = divmod(int(t_ns), NS_PER_S)
     return sec, nsec
@@ -199,6 +212,7 @@ def from_msg(msg: Any) -> Block:
 
     The stream start time is recovered from the stamp and the sample index, so
     ``from_msg(to_msg(b)) == b`` for any block whose stamp was derived by this module.
+    Raises :class:`MalformedBlockError` for a message breaking any rule, NaN/Inf samples included.
     """
     channels = tuple(msg.channels)
     units = tuple(msg.units)
@@ -206,6 +220,7 @@ def from_msg(msg: Any) -> Block:
     rate = float(msg.sample_rate)
     validate(channels, units, rate, len(msg.data), samples)
     data = _data_from_field(msg.data, samples, len(channels))
+    validate_finite(data, channels)
     stamp = int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
     start = stamp - (sample_time_ns(0, int(msg.first_sample_index), rate))
     return Block(data=data, channels=channels, units=units, sample_rate_hz=rate,

@@ -75,3 +75,30 @@ def test_module_imports_without_ros() -> None:
             "import hems_vibration.diagnostics as d; print(d.subject_status('a', aw=1, a8=1, exposure_s=1).level)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "1"
+
+
+def test_fault_log_counts_rules_and_names_the_latest_rejections() -> None:
+    from hems_vibration.block_gate import Rejection
+
+    log = dg.FaultLog("subject_pilot1", keep=2)
+    assert log.status().level == dg.OK and log.dropped == 0
+    for seq, rule in ((3, "non-finite"), (5, "data-shape"), (9, "non-finite")):
+        log.record(Rejection("/hems/floor_accel", seq, rule, "detail", "pilot1"))
+    s = log.status()
+    assert (s.name, s.level, s.hardware_id) == ("hems/faults/subject_pilot1", dg.WARN, "subject_pilot1")
+    assert s.value("dropped") == "3" and s.value("dropped.non-finite") == "2" and s.value("dropped.data-shape") == "1"
+    assert s.value("rejected.0").startswith("topic=/hems/floor_accel sequence=5 rule=data-shape subject=pilot1")
+    assert "sequence=9 rule=non-finite" in s.value("rejected.1") and "rejected.2" not in dict(s.values)
+    assert "3 blocks dropped (data-shape 1, non-finite 2)" in s.message
+
+
+def test_vi_status_names_missing_subjects() -> None:
+    ok = dg.vi_status("L1", ["pilot1", "crew1"], {})
+    assert ok.level == dg.OK and ok.value("complete") == "true" and ok.value("missing") == ""
+    s = dg.vi_status("L1", ["pilot1", "crew1", "patient"], {"patient": 3.5, "crew1": 2.0})
+    assert s.level == dg.WARN and s.value("complete") == "false" and s.value("missing") == "crew1,patient"
+    assert s.value("missing_since_s.patient") == "3.5" and "crew1 since 2.000 s" in s.message
+    watch = dg.InputWatch(2.0)
+    assert watch.stale("/a", 0.0)
+    watch.seen("/a", 1.0)
+    assert not watch.stale("/a", 3.0) and watch.stale("/a", 3.01)

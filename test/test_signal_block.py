@@ -102,3 +102,19 @@ def test_split_record_marks_end_and_covers_all_samples():
     assert [b.sequence for b in blocks] == [0, 1, 2]
     assert [b.end_of_stream for b in blocks] == [False, False, True]
     assert np.array_equal(np.vstack([b.data for b in blocks]), data)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_non_finite_sample_rejected_naming_sample_and_channel(bad):
+    msg = to_msg(make_block())
+    msg.data[5 * 4 + 2] = bad  # sample 5 of channel 3L.z
+    with pytest.raises(MalformedBlockError) as exc:
+        from_msg(msg)
+    assert exc.value.rule == "non-finite"
+    assert f"sample 5 of channel '3L.z' is {bad!r}" in str(exc.value)
+    # the rosbags dataclass goes through the same rule
+    from hems_vibration.bagio import typestore
+    bag_msg = to_bag_msg(make_block(), typestore())
+    bag_msg.data[0] = bad
+    with pytest.raises(MalformedBlockError, match="non-finite"):
+        from_msg(bag_msg)

@@ -1,4 +1,20 @@
-"""One streaming ISO 2631 rater per subject of the active layout, the VI per second of data."""
+"""One streaming ISO 2631 rater per subject of the active layout, the VI per second of data.
+
+Lost data are counted from the start of each subject's exposure: sample 0 of the
+stream (``stream_start_ns``, the time of sample 0 by the SignalBlock's
+definition) for the subjects of the first layout, the sample at which a later
+layout took effect for a subject it placed. Every sample from there on that was
+not rated is lost -- a missing *leading* block as much as one in the middle, and
+the leading span of a recording that joined a stream late (its blocks still
+count from the stream's sample 0: the exposure before the recording started was
+not measured). Lost samples are left out of the exposure and reported as
+``lost_s``.
+
+A subject whose data stopped coming (a dead or silent node) is declared
+:meth:`RaterBank.absent` by the caller: its data up to a sample index count as
+lost, the VI of those seconds is made with the a_w it had and names it as
+missing (:attr:`VIValue.missing`), and its next block resumes its rating.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +30,7 @@ from hems_vibration import iso2631
 from hems_vibration.errors import InputError
 from hems_vibration.graph_core.layout_spec import LayoutSpec, Placement
 from hems_vibration.graph_core.models import Models
-from hems_vibration.graph_core.subject_filter import GapTracker
+from hems_vibration.graph_core.subject_filter import Gap, GapTracker
 from hems_vibration.rating_stream import ChannelRating, StreamingRater
 from hems_vibration.signal_block import Block, sample_time_ns
 
@@ -103,6 +119,11 @@ class VIValue:
     subject_ids: tuple[str, ...]
     aw: tuple[float, ...]
     cost: tuple[float, ...]
+    missing: tuple[str, ...] = ()  # subjects without data in this second (a_w of their exposure before)
+
+    @property
+    def complete(self) -> bool:
+        return not self.missing
 
 
 def cost_vector(layout: LayoutSpec, cost: Mapping[str, float]) -> tuple[float, ...]:
@@ -111,7 +132,8 @@ def cost_vector(layout: LayoutSpec, cost: Mapping[str, float]) -> tuple[float, .
 
 
 class _SubjectRater:
-    def __init__(self, placement: Placement, weighting: str, k: float, channel: str) -> None:
+    def __init__(self, placement: Placement, weighting: str, k: float, channel: str,
+                 start_index: int | None = 0, start_ns: int | None = None) -> None:
         self.placement = placement
         self.weighting = weighting
         self.k = k
@@ -121,7 +143,13 @@ class _SubjectRater:
         self.stream_start_ns = 0
         self.fs = 0.0
         self.aw_at: dict[int, float] = {}  # second k -> a_w at data time (k+1) s
+        self.absent_at: set[int] = set()  # seconds completed while absent
         self.ended = False
+        # first sample of this subject's exposure (lost data count from here): a sample index,
+        # or a data time converted once the stream's start and rate are known (first block)
+        self.start_index = start_index
+        self.start_ns = start_ns
+        self.absent_since: int | None = None  # sample index from which the subject is absent
 
     def boundary(self, k: int) -> int:
         return math.ceil(Fraction(k + 1) * Fraction(self.fs))
@@ -146,8 +174,16 @@ class RaterBank:
         self.layout = layout
         self.set_layout(layout)
 
-    def set_layout(self, layout: LayoutSpec) -> None:
-        """Unchanged subjects (same id and location) keep their raters; moved or new ones start anew."""
+    def set_layout(self, layout: LayoutSpec, start_ns: int | None = None) -> None:
+        """Unchanged subjects (same id and location) keep their raters; moved or new ones start anew.
+
+        The exposure of a moved or new subject starts where the layout took effect:
+        at data time ``start_ns`` when given (the effective layout's stamp), else at the
+        current position of the stream (the furthest sample any rater reached; sample
+        0 before any data). Lost data of that subject count from there.
+        """
+        first = not self.raters
+        here = max((r.gaps.next_index for r in self.raters.values() if r.gaps.next_index is not None), default=0)
         new: dict[str, _SubjectRater] = {}
         for p in layout.placements:
             old = self.raters.get(p.subject_id)
@@ -158,7 +194,12 @@ class RaterBank:
             if not e.rating_spec:
                 raise InputError(f"subject {p.subject_id!r}: no rating point to rate")
             r = e.rating_spec[0]
-            new[p.subject_id] = _SubjectRater(p, r.weighting, float(r.k), r.output)
+            if first:
+                new[p.subject_id] = _SubjectRater(p, r.weighting, float(r.k), r.output, 0)
+            elif start_ns is not None:
+                new[p.subject_id] = _SubjectRater(p, r.weighting, float(r.k), r.output, None, start_ns)
+            else:
+                new[p.subject_id] = _SubjectRater(p, r.weighting, float(r.k), r.output, here)
         self.raters, self.layout = new, layout
 
     def feed(self, subject_id: str, block: Block) -> RatingValue:
@@ -166,13 +207,9 @@ class RaterBank:
         if sr is None:
             raise InputError(f"rater: subject {subject_id!r} is not in layout {self.layout.layout_id!r}")
         if sr.rater is None:
-            sr.rater = make_rater(sr.weighting, sr.k, block.sample_rate_hz)
-            sr.fs = block.sample_rate_hz
-            sr.stream_start_ns = block.stream_start_ns
-            if block.first_sample_index:
-                # joined mid-stream: seconds already past are not this subject's
-                sr.gaps.next_index = block.first_sample_index
-        gap = sr.gaps.check(block)
+            self._start(sr, block)
+        gap = sr.gaps.check(block)  # raises for a block behind (RaterBank.late says so beforehand)
+        sr.absent_since = None  # data again: the subject is back
         if gap is not None:
             self._advance(sr, gap.first_sample_index, gap.samples, None)
             sr.rater.gap(gap.samples)
@@ -181,6 +218,56 @@ class RaterBank:
         if block.end_of_stream:
             sr.ended = True
         return self.rating(subject_id, block.end_ns)
+
+    @staticmethod
+    def _start(sr: _SubjectRater, block: Block) -> None:
+        """The subject's rater, at the rate and on the stream of its first ``block``."""
+        sr.rater = make_rater(sr.weighting, sr.k, block.sample_rate_hz)
+        sr.fs = block.sample_rate_hz
+        sr.stream_start_ns = block.stream_start_ns
+        if sr.start_index is None:  # the sample at the layout's data time
+            sr.start_index = max(0, round(Fraction(int(sr.start_ns or 0) - block.stream_start_ns)
+                                          * Fraction(sr.fs) / 1_000_000_000))
+        # everything from the start of the exposure on that did not arrive is lost, leading blocks
+        # included; a first block before that start (a layout stamp late by rounding) starts it
+        sr.gaps.next_index = min(sr.start_index, block.first_sample_index)
+
+    def late(self, subject_id: str, block: Block) -> bool:
+        """Whether ``block`` starts inside a span already rated or declared lost (drop it: too late)."""
+        sr = self.raters.get(subject_id)
+        return (sr is not None and sr.rater is not None and sr.gaps.next_index is not None
+                and block.first_sample_index < sr.gaps.next_index)
+
+    def absent(self, subject_id: str, like: Block) -> None:
+        """Declare ``subject_id`` without data up to the end of ``like`` (another subject's block of that time).
+
+        For a subject that stopped delivering (a dead node): its samples up to
+        ``like.next_sample_index`` are lost, the seconds up to there complete with the
+        a_w it had (so the VI of the others goes on, naming it missing), and an
+        ``end_of_stream`` in ``like`` ends it too. A subject that never delivered starts
+        on ``like``'s stream (its whole span is lost). No-op when it is already past.
+        """
+        sr = self.raters.get(subject_id)
+        if sr is None:
+            return
+        if sr.rater is None:
+            self._start(sr, like)
+        until_index = like.next_sample_index
+        sr.ended = sr.ended or like.end_of_stream
+        if sr.gaps.next_index is None or until_index <= sr.gaps.next_index:
+            return
+        if sr.absent_since is None:
+            sr.absent_since = sr.gaps.next_index
+        start = sr.gaps.next_index
+        sr.gaps.lost_samples += until_index - start
+        sr.gaps.gaps.append(Gap(start, until_index - start))
+        sr.gaps.next_index = until_index
+        self._advance(sr, start, until_index - start, None)
+        sr.rater.gap(until_index - start)
+
+    def missing(self) -> dict[str, float]:
+        """Subjects declared absent now -> data time (s since the stream start) from which they are."""
+        return {sid: r.absent_since / r.fs for sid, r in self.raters.items() if r.absent_since is not None}
 
     def _advance(self, sr: _SubjectRater, start: int, n: int, x: np.ndarray | None) -> None:
         """Feed samples [start, start+n) (``x`` None: a gap), recording a_w at every second crossed."""
@@ -197,6 +284,8 @@ class RaterBank:
             pos += take
             if start + pos == b:
                 sr.aw_at[sec] = sr.rater.result("a").aw
+                if sr.absent_since is not None:
+                    sr.absent_at.add(sec)
 
     def rating(self, subject_id: str, stamp_ns: int) -> RatingValue:
         sr = self.raters[subject_id]
@@ -217,16 +306,19 @@ class RaterBank:
                          and r.gaps.next_index >= r.boundary(self._next_second) for r in rs):
             k = self._next_second
             aws = tuple(r.aw_at.get(k, 0.0) for r in rs)
+            missing = tuple(r.placement.subject_id for r in rs if k in r.absent_at)
             stamp = sample_time_ns(rs[0].stream_start_ns, rs[0].boundary(k), rs[0].fs)
-            out.append(self._vi(stamp, aws, cost))
+            out.append(self._vi(stamp, aws, cost, missing))
             for r in rs:
                 r.aw_at.pop(k, None)
+                r.absent_at.discard(k)
             self._next_second += 1
         return out
 
-    def _vi(self, stamp_ns: int, aws: tuple[float, ...], cost: tuple[float, ...]) -> VIValue:
+    def _vi(self, stamp_ns: int, aws: tuple[float, ...], cost: tuple[float, ...],
+            missing: tuple[str, ...] = ()) -> VIValue:
         vi = float(sum(c * a * a for c, a in zip(cost, aws)))
-        v = VIValue(self.layout.layout_id, self.cost_id, stamp_ns, vi, self.layout.subject_ids, aws, cost)
+        v = VIValue(self.layout.layout_id, self.cost_id, stamp_ns, vi, self.layout.subject_ids, aws, cost, missing)
         self._last_vi = v
         return v
 
@@ -239,7 +331,7 @@ class RaterBank:
         aws = tuple((r.rater.result("a").aw if r.rater is not None else 0.0) for r in self.raters.values())
         ends = [sample_time_ns(r.stream_start_ns, r.gaps.next_index, r.fs)
                 for r in self.raters.values() if r.rater is not None and r.gaps.next_index is not None]
-        return self._vi(max(ends, default=0), aws, cost_vector(self.layout, self.cost))
+        return self._vi(max(ends, default=0), aws, cost_vector(self.layout, self.cost), tuple(self.missing()))
 
     def final_ratings(self) -> list[RatingValue]:
         out = []

@@ -19,8 +19,10 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
+from hems_vibration.block_gate import Admitted, BlockGate, Rejection
+from hems_vibration.diagnostics import FaultLog, Status, to_diagnostic_array
 from hems_vibration.errors import InputError
-from hems_vibration.signal_block import Block, from_msg
+from hems_vibration.signal_block import Block
 
 FLOOR = "/hems/floor_accel"
 HUB = "/hems/hub_loads"
@@ -70,12 +72,32 @@ def ready_line(name: str) -> None:
     print(f"hems_vibration {name} ready", flush=True)
 
 
+# wall seconds of silence after which another stream may replace the one a subject follows (a
+# restarted vehicle); shorter would let a rogue publisher take over during a pause of the source
+NEW_STREAM_AFTER_S = 5.0
+
+
 class GraphNodeMixin:
-    """``finished``: the node's work is done (finite stream); ``exit_code``: 0 or the error's code."""
+    """``finished``: the node's work is done (finite stream); ``exit_code``: 0 or the error's code.
+
+    Received blocks go through :meth:`block_or_fail`: one
+    :class:`~hems_vibration.block_gate.BlockGate` per input topic (and subject)
+    admits valid blocks of one stream in order; a rejected block is dropped,
+    counted and reported (log, a ``hems_vibration <node> dropped ...`` line, the
+    ``hems/faults/<node>`` status on ``/diagnostics``, republished every second
+    once there is something to report) -- or, with ``bad_block_policy: fail``,
+    ends the node (exit 2) as before.
+    """
 
     finished: bool = False
     exit_code: int = 0
     print_final: bool = True  # the JSON "final" line (process handshake); the composed graph prints a table
+    # True: the node publishes fault_statuses() with its own periodic /diagnostics (the rater)
+    publishes_own_diagnostics: bool = False
+    _gates: dict[tuple[str, str], BlockGate] | None = None
+    _faults: FaultLog | None = None
+    _fault_timer: Any = None
+    _data_ns: int = 0  # data time of the latest admitted block (stamp of the fault reports)
 
     def fail(self, exc: BaseException, code: int = 2) -> None:
         """Report a fatal input error once and stop the node's work."""
@@ -84,15 +106,86 @@ class GraphNodeMixin:
         self.exit_code = code
         self.finished = True
 
-    def block_or_fail(self, msg: Any) -> Block | None:
-        """The SignalBlock of ``msg``; None (after :meth:`fail`) for a finished node or a malformed block."""
+    # ------------------------------------------------------------- block admission
+    def block_or_fail(self, msg: Any, topic: str | None = None, subject: str = "",
+                      new_stream_after_s: float = NEW_STREAM_AFTER_S) -> Block | None:
+        """The admitted Block of ``msg`` received on ``topic``; None for a finished node or a rejected block.
+
+        ``topic`` None: the node's only SignalBlock subscription. ``subject``: whose
+        data the topic carries (reported). ``new_stream_after_s``: see
+        :class:`~hems_vibration.block_gate.BlockGate` (fixed when the gate is created).
+        """
+        a = self.admit_block(msg, topic, subject, new_stream_after_s)
+        return None if a is None else a.block
+
+    def admit_block(self, msg: Any, topic: str | None = None, subject: str = "",
+                    new_stream_after_s: float = NEW_STREAM_AFTER_S) -> Admitted | None:
+        """As :meth:`block_or_fail`, with whether the block starts a new stream (the node reports it)."""
+        import time
+
         if self.finished:
             return None
-        try:
-            return from_msg(msg)
-        except InputError as exc:
-            self.fail(exc)
+        topic = topic or self._block_topic()
+        if self._gates is None:
+            self._gates = {}
+        gate = self._gates.get((topic, subject))
+        if gate is None:
+            gate = self._gates[(topic, subject)] = BlockGate(topic, subject, new_stream_after_s)
+            self._fault_log()  # the /diagnostics publisher exists before the first rejection
+        res = gate.admit(msg, time.monotonic())
+        if isinstance(res, Rejection):
+            self._rejected(res)
             return None
+        self._data_ns = max(self._data_ns, res.block.end_ns)
+        if res.new_stream:
+            self.get_logger().warning(  # type: ignore[attr-defined]
+                f"{topic}{f' ({subject})' if subject else ''}: a new stream starts at block {res.block.sequence} "
+                f"(sample {res.block.first_sample_index}, stream start {res.block.stream_start_ns} ns)")
+        return res
+
+    def _block_topic(self) -> str:
+        from hems_vibration_msgs.msg import SignalBlock
+
+        topics = {s.topic_name for s in self.subscriptions if s.msg_type is SignalBlock}  # type: ignore
+        return topics.pop() if len(topics) == 1 else "?"
+
+    def _fault_log(self) -> FaultLog:
+        if self._faults is None:
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            self._faults = FaultLog(self.get_name())  # type: ignore[attr-defined]
+            if getattr(self, "pub_diag", None) is None:
+                self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)  # type: ignore
+        return self._faults
+
+    def fault_statuses(self) -> list[Status]:
+        """``hems/faults/<node>`` once a block was dropped (for a node's own diagnostics publication)."""
+        log = self._faults
+        return [log.status()] if log is not None and log.dropped else []
+
+    def _rejected(self, rej: Rejection) -> None:
+        if getattr(self, "p", {}).get("bad_block_policy", "drop") == "fail":
+            self.fail(InputError(f"{rej.describe()} (bad_block_policy: fail)"))
+            return
+        self.report_dropped(rej)
+
+    def report_dropped(self, rej: Rejection) -> None:
+        """Count, log, print and publish a dropped block (whatever the policy: the caller decided)."""
+        log = self._fault_log()
+        log.record(rej)
+        name = self.get_name()  # type: ignore[attr-defined]
+        self.get_logger().warning(f"dropped {rej.describe()}; treated as a gap")  # type: ignore[attr-defined]
+        print(f"hems_vibration {name} dropped topic={rej.topic} sequence={rej.sequence} rule={rej.rule} "
+              f"subject={rej.subject}", flush=True)
+        self._publish_faults()
+        if self._fault_timer is None and not self.publishes_own_diagnostics:
+            # republished: a reader that matched after the rejection still learns of it
+            self._fault_timer = self.create_timer(1.0, self._publish_faults)  # type: ignore[attr-defined]
+
+    def _publish_faults(self) -> None:
+        st = self.fault_statuses()
+        if st:
+            self.pub_diag.publish(to_diagnostic_array(st, self._data_ns))  # type: ignore[attr-defined]
 
 
 @contextmanager
