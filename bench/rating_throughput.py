@@ -21,7 +21,7 @@ import time
 import numpy as np
 from scipy import signal
 
-from hems_vibration.rating_stream import StreamingRater
+from hems_vibration.rating_stream import LEAD_IN_S, StreamingRater
 from hems_vibration.weighting import digital_sos
 
 
@@ -70,7 +70,8 @@ def main() -> None:
 
     # the rater's a_w is the baseline's rms (same filter, same samples)
     aw = np.array([r.aw for r in stream(x, fs, int(fs)).results()])
-    y, _ = signal.sosfilt(sos, x, axis=0, zi=signal.sosfilt_zi(sos)[:, :, None] * x[0][None, None, :])
+    x0 = x[:round(LEAD_IN_S * fs)].mean(axis=0)  # the rater starts its filters from the lead-in mean
+    y, _ = signal.sosfilt(sos, x, axis=0, zi=signal.sosfilt_zi(sos)[:, :, None] * x0[None, None, :])
     assert np.allclose(aw, np.sqrt(np.mean(y * y, axis=0)), rtol=1e-12)
 
     print(f"record: {args.channels} channels x {args.minutes:g} min at {fs:g} Hz = {cs:.3g} channel-samples")
