@@ -8,11 +8,21 @@ Blocks are rated in floor-block order across subjects (a block is rated once
 every subject has delivered it or a later one), so the numbers equal
 ``hems-vibration replay``. At the end of a finite stream it publishes the final
 ratings and VI and prints ``hems_vibration rater final <json>``.
+
+Faults: received blocks go through the shared gate (dropped and reported on
+``/diagnostics``, see :mod:`hems_vibration.block_gate`). A subject that delivered
+nothing for ``stale_s`` of wall time while a block waits for it is rated without:
+its span counts as lost (:meth:`~hems_vibration.graph_core.rater_bank.RaterBank.absent`),
+the others are rated and acknowledged, the VI goes on with its earlier a_w and
+``hems/vi`` on ``/diagnostics`` says it is incomplete, naming who is missing.
+When the subject delivers again (a restarted node), its rating resumes; blocks
+of the span already declared lost are dropped as ``late``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from collections import deque
@@ -23,11 +33,14 @@ from rclpy.node import Node
 from hems_vibration import diagnostics
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
+from hems_vibration.block_gate import Rejection
 from hems_vibration.nodes import common, convert, params
 from hems_vibration.signal_block import Block
 
 
 class RaterNode(common.GraphNodeMixin, Node):
+    publishes_own_diagnostics = True
+
     def __init__(self, name: str = "rater", **kw: Any) -> None:
         super().__init__(name, **kw)
         self.cfg, self.p = params.read_config(self, "rater")
@@ -54,6 +67,9 @@ class RaterNode(common.GraphNodeMixin, Node):
         # polls for the subjects' publishers only while a layout ack is pending (see subject.py)
         self._ack_timer = self.create_timer(0.01, self._tick, autostart=False)
         self.create_timer(1.0, self._publish_diagnostics)
+        # a dead subject sends no callback: look for stale ones while blocks wait
+        self.create_timer(min(0.5, self.p["stale_s"] / 4), self._check_stale)
+        self._missing_reported: set[str] = set()
 
     def announce(self) -> None:
         common.ready_line("rater")
@@ -67,7 +83,8 @@ class RaterNode(common.GraphNodeMixin, Node):
             if self.bank is None:
                 self.bank = pl.RaterBank(self.models, lay, self.cfg.cost, self.cfg.cost_id)
             else:
-                self.bank.set_layout(lay)
+                # new subjects' exposure (and lost data) starts where the layout took effect
+                self.bank.set_layout(lay, start_ns=convert.stamp_ns(msg.header))
                 self.get_logger().info(f"layout {self.layout.layout_id if self.layout else '?'} -> {lay.layout_id}: "
                                        "rater re-wired (unchanged subjects keep their raters)")
         except InputError as exc:
@@ -105,12 +122,31 @@ class RaterNode(common.GraphNodeMixin, Node):
 
     # ------------------------------------------------------------- blocks
     def _on_accel(self, sid: str, msg: Any) -> None:
-        b = self.block_or_fail(msg)
+        topic = common.subject_accel_topic(sid)
+        # one stream per graph run: a subject's output never changes stream (a new one needs a new rater)
+        b = self.block_or_fail(msg, topic, sid, new_stream_after_s=math.inf)
         if b is None:
             return
-        self.watch.seen(common.subject_accel_topic(sid), time.monotonic())
+        if self._ready.layout_id is not None and self.layout is not None:
+            # the stream starts now: the others' silence counts from here, not from the layout
+            for s in self.layout.subject_ids:
+                self.watch.seen(common.subject_accel_topic(s), time.monotonic())
+        self.watch.seen(topic, time.monotonic())
+        if self.bank is not None and self.bank.late(sid, b):
+            self.report_dropped(Rejection(topic, b.sequence, "late", (
+                f"samples {b.first_sample_index}..{b.next_sample_index} were declared lost while {sid} was "
+                f"silent for more than stale_s = {self.p['stale_s']:g} s"), sid, b.first_sample_index))
+            return
         self.queues[sid].append(b)
         self.delivered[sid] = b.sequence
+        try:
+            self._rate_ready()
+        except InputError as exc:
+            self.fail(exc)
+
+    def _check_stale(self) -> None:
+        if self.bank is None or self.layout is None or self.finished or self.final is not None:
+            return
         try:
             self._rate_ready()
         except InputError as exc:
@@ -122,12 +158,23 @@ class RaterNode(common.GraphNodeMixin, Node):
         assert self.bank is not None and self.layout is not None
         sids = self.layout.subject_ids
         while True:
-            heads = [self.queues[s][0].sequence for s in sids if self.queues[s]]
+            heads = [self.queues[s][0] for s in sids if self.queues[s]]
             if not heads:
                 return
-            seq = min(heads)
-            if any(self.delivered.get(s, -1) < seq for s in sids):
-                return  # someone has not delivered this block yet
+            seq = min(h.sequence for h in heads)
+            waiting = [s for s in sids if self.delivered.get(s, -1) < seq]
+            now = time.monotonic()
+            if any(not self.watch.stale(common.subject_accel_topic(s), now) for s in waiting):
+                return  # someone has not delivered this block yet (and may still)
+            like = next(h for h in heads if h.sequence == seq)
+            for s in waiting:  # silent for stale_s: rated without, its span lost
+                self.bank.absent(s, like)
+                if s not in self._missing_reported:
+                    self._missing_reported.add(s)
+                    since = self.bank.missing().get(s, like.first_sample_index / like.sample_rate_hz)
+                    self.get_logger().warning(f"{s}: no data for more than stale_s = {self.p['stale_s']:g} s; "
+                                              f"rated without it from data time {since:.3f} s (lost)")
+                    print(f"hems_vibration rater missing subject={s} since_s={since:.6g} block={seq}", flush=True)
             for s in sids:
                 q = self.queues[s]
                 if q and q[0].sequence == seq:
@@ -142,6 +189,12 @@ class RaterNode(common.GraphNodeMixin, Node):
                               f"lost_s={r.metrics.lost_s:.6g} exposure_s={r.metrics.exposure_s:.6g}", flush=True)
                     self.last[s] = r
                     self.pub_rating[s].publish(convert.rating_to_msg(r))
+                    if s in self._missing_reported:
+                        self._missing_reported.discard(s)
+                        self.get_logger().info(f"{s}: data again from sample {b.first_sample_index}; "
+                                               f"{r.metrics.lost_s:.3f} s lost in all")
+                        print(f"hems_vibration rater resumed subject={s} block={seq} "
+                              f"lost_s={r.metrics.lost_s:.6g}", flush=True)
             for v in self.bank.pop_vi():
                 self.pub_vi.publish(convert.vi_to_msg(v))
                 self._publish_diagnostics(v.stamp_ns)  # once per second of data too, not only per wall second
@@ -159,7 +212,7 @@ class RaterNode(common.GraphNodeMixin, Node):
         self.pub_vi.publish(convert.vi_to_msg(fin))
         self._publish_diagnostics(fin.stamp_ns)
         self.final = {"layout_id": fin.layout_id, "cost_id": fin.cost_id, "vi": fin.vi,
-                      "subject_ids": list(fin.subject_ids), "aw": list(fin.aw),
+                      "subject_ids": list(fin.subject_ids), "aw": list(fin.aw), "missing": list(fin.missing),
                       "ratings": [r.as_dict() for r in ratings]}
         if self.print_final:
             print("hems_vibration rater final " + json.dumps(self.final), flush=True)
@@ -181,6 +234,9 @@ class RaterNode(common.GraphNodeMixin, Node):
                                                  lost_samples=lost, lost_s=r.metrics.lost_s, vdv=r.metrics.vdv))
         if self.final is None:
             st += self.watch.statuses(time.monotonic())
+        if self.layout is not None:
+            st.append(diagnostics.vi_status(self.layout.layout_id, self.layout.subject_ids, self.bank.missing()))
+        st += self.fault_statuses()
         t = stamp_ns if stamp_ns is not None else max((r.stamp_ns for r in self.last.values()), default=0)
         self.pub_diag.publish(diagnostics.to_diagnostic_array(st, t))
 
