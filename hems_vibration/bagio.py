@@ -162,7 +162,10 @@ def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
     """SignalBlocks of ``topic`` (default: the bag's only SignalBlock topic), in bag order.
 
     Raises :class:`InputError` naming the bag and topic for a missing bag, a
-    missing topic, a topic of another type, or a truncated/unreadable bag.
+    missing topic, a topic of another type, a truncated/unreadable bag, a topic
+    without messages (after the iteration: nothing to rate is not an all-clear), or a
+    block whose sample rate, channels or units differ from the first block's (naming
+    the block's index in the topic and its sequence).
     """
     from rosbags.highlevel import AnyReader
 
@@ -187,16 +190,38 @@ def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
             if c.msgtype != SIGNAL_BLOCK:
                 raise InputError(
                     f"{path}: topic {c.topic!r} has message type {c.msgtype}, expected {SIGNAL_BLOCK}")
+        first: Block | None = None
+        count = 0
         try:
             for conn, _t, raw in reader.messages(connections=conns):
                 msg = reader.deserialize(raw, conn.msgtype)
                 try:
-                    yield from_msg(msg)
+                    block = from_msg(msg)
                 except MalformedBlockError as exc:
                     raise InputError(f"{path}: topic {conn.topic!r}: {exc}") from exc
+                if first is None:
+                    first = block
+                else:
+                    _check_same_stream(path, conn.topic, count, first, block)
+                count += 1
+                yield block
         except InputError:
             raise
         except Exception as exc:
             raise InputError(f"{path}: bag is truncated or corrupt: {exc}") from exc
+        if first is None:
+            # rating nothing would report every subject as "not uncomfortable"
+            names = ", ".join(repr(t) for t in sorted({c.topic for c in conns}))
+            raise InputError(f"{path}: topic {names} has no messages: nothing to rate")
     finally:
         reader.close()
+
+
+def _check_same_stream(path: Path, topic: str, index: int, first: Block, b: Block) -> None:
+    """A stream keeps its sample rate, channels and units: a change mid-stream is another recording."""
+    for field, a, c in (("sample rate (Hz)", first.sample_rate_hz, b.sample_rate_hz),
+                        ("channels", first.channels, b.channels), ("units", first.units, b.units)):
+        if a != c:
+            raise InputError(f"{path}: topic {topic!r}: block {index} (sequence {b.sequence}) changes the "
+                             f"{field} from {a!r} to {c!r}; a bag topic must hold one stream (split the "
+                             f"recording)")

@@ -5,8 +5,8 @@ Each subcommand lives in :mod:`hems_vibration.commands.<module>` and exposes
 imported only when their subcommand runs, so ``hems-vibration rate`` never pays
 for rclpy or matplotlib it does not use.
 
-Exit codes: 0 success, 2 bad input (the message names file, field and value),
-1 anything else.
+Exit codes: 0 success, 2 bad input (one line naming file, field and value),
+1 anything else (one line; the traceback only with ``--debug``), 130 Ctrl-C.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 from collections.abc import Sequence
 
 from hems_vibration.errors import InputError
@@ -40,6 +41,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         prog="hems-vibration",
         description="Cabin vibration rating and layout optimisation for HEMS helicopters.",
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="print the Python traceback of an unexpected error (exit 1)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module in SUBCOMMANDS.items():
         if only is not None and name != only:
@@ -52,6 +55,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
                 raise
             continue  # subcommand not built yet
         p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        # also after the subcommand; SUPPRESS keeps a --debug given before it
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
         mod.add_arguments(p)
         p.set_defaults(_module=mod)
     return parser
@@ -69,10 +74,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(mod.run(args) or 0)
     except InputError as exc:
-        print(f"hems-vibration {args.command}: error: {exc}", file=sys.stderr)
+        print(f"hems-vibration {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+        if args.debug:
+            traceback.print_exc()
+        print(f"hems-vibration {args.command}: unexpected error: {type(exc).__name__}: {_one_line(exc)}"
+              + ("" if args.debug else " (run with --debug for the traceback)"), file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    # a YAML or rosbags message may span lines; the contract is one line per error
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ HELP = ("convert recorded strut elongations or floor accelerations (CSV, MATLAB 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", help="recording: .csv, .mat (v5/v7/v7.3) or .h5/.hdf5")
-    parser.add_argument("-o", "--output", required=True, help="bag directory to create (must not exist)")
+    parser.add_argument("-o", "--output", required=True, help="bag directory to create (must not exist; its parent must)")
     parser.add_argument("--map", dest="mapping", action="append", default=[], metavar="SRC=DST",
                         help="source channel -> contract name, e.g. SG1=strut1:elongation or A3L=3L.z:acc "
                              "(repeatable; default: channels already named like that)")
@@ -35,6 +35,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hems_vibration.commands.outputs import check_outputs
+    from hems_vibration.errors import InputError
+
+    check_outputs({"INPUT": args.input}, {"-o": args.output})
+    parent = Path(args.output).parent
+    if not parent.is_dir():
+        raise InputError(f"-o {args.output}: directory {parent} does not exist (create it first)")
     res = import_recording(
         args.input, args.output, topic=args.topic, storage=args.storage, time_column=args.time_column,
         sample_rate_hz=args.sample_rate, start_ns=args.start_ns, group=args.group, mapping=args.mapping,

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from hems_vibration.commands.outputs import atomic_file, atomic_files_in, check_file_output, check_outputs
 from hems_vibration.errors import InputError
 
 HELP = "rank cabin layouts (rule-based enumeration, coupled harmonic rating, VI per cost matrix)"
@@ -35,9 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baseline", help="normalising layout of the nominal plant, e.g. L3 (default: from the file)")
     parser.add_argument("--phase-samples", type=int, help="sampled hub-load phase sets (default: from the file)")
     parser.add_argument("--top", type=int, default=20, help="rows per table (default: %(default)s; 0 = all)")
-    parser.add_argument("--json", metavar="FILE", help="write the full result as JSON")
-    parser.add_argument("--csv", metavar="FILE", help="write one row per plant x condition x cost x layout")
-    parser.add_argument("--png-dir", metavar="DIR", help="write the four figures there")
+    parser.add_argument("--json", metavar="FILE", help="write the full result as JSON (its directory must exist)")
+    parser.add_argument("--csv", metavar="FILE", help="write one row per plant x condition x cost x layout "
+                        "(its directory must exist)")
+    parser.add_argument("--png-dir", metavar="DIR", help="write the four figures there (created if missing)")
     parser.add_argument("--executor", choices=("serial", "process", "dask"), default="process",
                         help="how chunks are evaluated (default: %(default)s; one-chunk runs stay in-process)")
     parser.add_argument("--workers", type=int, help="worker processes / Dask threads")
@@ -70,6 +72,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--chunk-size must be >= 1, got {args.chunk_size}")
     if args.phase_samples is not None and args.phase_samples < 0:
         raise InputError(f"--phase-samples must be >= 0, got {args.phase_samples}")
+    from hems_vibration.layouts.figures import FIGURE_FILES
+
+    if args.png_dir and Path(args.png_dir).exists() and not Path(args.png_dir).is_dir():
+        raise InputError(f"--png-dir {args.png_dir}: exists and is not a directory")
+    png_files = [Path(args.png_dir) / f for f in FIGURE_FILES.values()] if args.png_dir else None
+    check_outputs({"--config": cfg}, {"--json": args.json, "--csv": args.csv, "--png-dir": png_files})
+    for opt in ("json", "csv"):
+        if getattr(args, opt):
+            check_file_output(getattr(args, opt), f"--{opt}")
     study = load_study(cfg)
     plants = _select(study.plants, args.plants, "plant_id", "plants")
     if args.plants and plants[0] is not study.plants[0]:
@@ -85,17 +96,24 @@ def run(args: argparse.Namespace) -> int:
     with open_executor(args.executor, args.workers, args.scheduler) as ex:
         result = run_study(study, ex, chunk_size=args.chunk_size, phase_samples=args.phase_samples,
                            progress=not args.quiet)
-    if not args.quiet:
-        print(format_report(result, top=args.top or None))
+    # files first, each complete or not at all; then the tables (nothing printed for a failed run)
     written = []
     if args.json:
-        written.append(write_json(result, args.json))
+        with atomic_file(args.json, "--json") as tmp:
+            write_json(result, tmp)
+        written.append(args.json)
     if args.csv:
-        written.append(write_csv(result, args.csv))
+        with atomic_file(args.csv, "--csv") as tmp:
+            write_csv(result, tmp)
+        written.append(args.csv)
     if args.png_dir:
         from hems_vibration.layouts.figures import write_figures
 
-        written.extend(write_figures(result, args.png_dir).values())
+        with atomic_files_in(args.png_dir, "--png-dir", create=True) as stage:
+            names = [p.name for p in write_figures(result, stage).values()]
+        written.extend(Path(args.png_dir) / n for n in names)
+    if not args.quiet:
+        print(format_report(result, top=args.top or None))
     for p in written:
         print(f"wrote {p}", file=sys.stderr if args.quiet else sys.stdout)
     if not args.quiet:

@@ -32,6 +32,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--sample-rate must be > 0, got {args.sample_rate}")
     if any(a not in "xyz" for a in args.axes) or not args.axes:
         raise InputError(f"--axes must be letters of xyz, got {args.axes!r}")
+    from pathlib import Path
+
+    from hems_vibration.commands.outputs import check_outputs
+
+    check_outputs({"--profile": args.profile, "--config": args.config}, {"-o": args.output, "--accel-bag": args.accel_bag})
+    for opt, out in (("-o", args.output), ("--accel-bag", args.accel_bag)):
+        if out is not None and not Path(out).parent.is_dir():
+            raise InputError(f"{opt} {out}: directory {Path(out).parent} does not exist (create it first)")
     prof = load_profile(args.profile)
     pts = [p.strip() for p in args.points.split(",")] if args.points else None
     fl = synthesize(prof, args.sample_rate, args.duration, args.config, accel_points=pts, accel_axes=args.axes)

@@ -67,11 +67,20 @@ def draw(path: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from hems_vibration.commands.outputs import atomic_file, check_file_output
+    from hems_vibration.errors import InputError
+
     rates = args.sample_rate or [1000.0, 2000.0, 4000.0]
-    print(factor_table())
-    print()
-    print(error_table(rates))
+    for r in rates:
+        if not (np.isfinite(r) and r > 0):
+            raise InputError(f"--sample-rate must be a positive number of Hz, got {r!r}")
     if args.png:
-        draw(args.png)
+        check_file_output(args.png, "--png")
+    tables = factor_table() + "\n\n" + error_table(rates)
+    if args.png:
+        with atomic_file(args.png, "--png") as tmp:
+            draw(str(tmp))
+    print(tables)
+    if args.png:
         print(f"wrote {args.png}")
     return 0
