@@ -11,11 +11,18 @@ VPY      := $(VENV)/bin/python
 STAMPS   := $(VENV)/.stamps
 MSG_SRC  := $(wildcard msg_defs/msg/*.msg) msg_defs/CMakeLists.txt msg_defs/package.xml
 
-# Loopback only, always: every ROS 2 process started from here keeps its DDS
-# traffic on 127.0.0.1, in a domain of its own.
-export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# Loopback only, always: every ROS 2 process started from here binds every DDS
+# socket to 127.0.0.1, in a domain of its own. tools/ros_env.sh decides the
+# variables (ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT together with
+# FASTRTPS_DEFAULT_PROFILES_FILE=config/dds/fastdds_loopback.xml, never one
+# alone; ROS_LOG_DIR, default out/ros_log, a value you set is kept); make
+# stops if it refuses.
+ROS_ENV := $(shell tools/ros_env.sh --print)
+ifeq ($(filter ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT,$(ROS_ENV)),)
+$(error tools/ros_env.sh refused the ROS 2 environment (see above))
+endif
+$(foreach assignment,$(ROS_ENV),$(eval export $(assignment)))
 export ROS_DOMAIN_ID ?= 77
-export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
 PYTEST_ARGS ?=

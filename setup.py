@@ -36,7 +36,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        *tree("config", ("*.yaml", "*.yml", "*.csv")),
+        *tree("config", ("*.yaml", "*.yml", "*.csv", "*.xml")),  # *.xml: the DDS loopback profile
         *tree("bags", ("*",)),
         *tree("msg_defs", ("*.msg",)),
     ],

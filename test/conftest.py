@@ -2,9 +2,14 @@
 
 ROS 2 isolation: the test session claims a ``ROS_DOMAIN_ID`` of its own (an
 exclusive lock file per domain, so concurrent test runs on one machine never
-share a domain) and sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` so every
-DDS packet of every process it starts stays on 127.0.0.1. Both are set in
-``os.environ`` before any test runs, so child processes inherit them.
+share a domain) and takes the rest of the ROS environment from
+``tools/ros_env.sh`` (the one place that decides it): every DDS socket bound
+to 127.0.0.1 through ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT`` plus the
+Fast DDS profile ``config/dds/fastdds_loopback.xml``, always the two together.
+ROS log files go to a temporary ``ROS_LOG_DIR`` removed at the end of the
+session (never ``~/.ros/log``). All of it is set in ``os.environ`` before any
+test runs, so child processes inherit it; the session refuses to start if the
+script refuses (profile missing, an RMW that does not read it).
 
 ``ros_procs`` starts real OS processes (nodes, tools), waits for a readiness
 line each prints (a handshake, never a sleep), stops them with SIGINT and
@@ -18,9 +23,11 @@ import fcntl
 import glob
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator, Sequence
@@ -31,6 +38,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 SHM_PATTERNS = ("/dev/shm/fastrtps_*", "/dev/shm/sem.fastrtps_*", "/dev/shm/fast_datasharing*")
 _domain_lock = None
+_ros_log_dir: str | None = None
 
 
 def _claim_domain() -> int:
@@ -50,10 +58,37 @@ def _claim_domain() -> int:
     raise RuntimeError("no free ROS_DOMAIN_ID in 20..99")
 
 
+def _ros_env(log_dir: str) -> dict[str, str]:
+    """The variables ``tools/ros_env.sh --print`` decides, for logs in ``log_dir``."""
+    res = subprocess.run(["bash", str(REPO / "tools" / "ros_env.sh"), "--print"], capture_output=True, text=True,
+                         env=dict(os.environ, ROS_LOG_DIR=log_dir), timeout=30)
+    if res.returncode != 0:
+        raise pytest.UsageError(f"tools/ros_env.sh refused the ROS 2 environment:\n{res.stderr}")
+    return dict(line.split("=", 1) for line in res.stdout.splitlines())
+
+
+def keeps_dds_on_loopback(env: dict[str, str]) -> bool:
+    """Whether a process with ``env`` keeps its DDS traffic on 127.0.0.1.
+
+    SYSTEM_DEFAULT only with the loopback profile (alone it discovers by
+    multicast on every interface) and no static peers; LOCALHOST alone keeps
+    the traffic on loopback too, though its sockets listen on every interface
+    (test_loopback_sockets.py shows both).
+    """
+    if env.get("ROS_STATIC_PEERS"):
+        return False
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST":
+        return True
+    return (env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "SYSTEM_DEFAULT"
+            and Path(env.get("FASTRTPS_DEFAULT_PROFILES_FILE", "")).is_file())
+
+
 def pytest_configure(config: pytest.Config) -> None:
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    global _ros_log_dir
+    _ros_log_dir = tempfile.mkdtemp(prefix="hems_vibration_ros_log_")
+    os.environ.update(_ros_env(_ros_log_dir))
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT" and keeps_dds_on_loopback(os.environ)
     os.environ["ROS_DOMAIN_ID"] = str(_claim_domain())
-    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     os.environ["MPLBACKEND"] = "Agg"
     os.environ["PYTHONUNBUFFERED"] = "1"
 
@@ -162,7 +197,7 @@ class RosProcesses:
         """Start ``argv``; if ``ready`` is given, wait until a line matches it."""
         full_env = dict(self.env)
         full_env.update(env or {})
-        assert full_env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "LOCALHOST"
+        assert keeps_dds_on_loopback(full_env), {k: v for k, v in full_env.items() if k.startswith(("ROS_", "FAST"))}
         proc = RosProcess(name, argv, full_env, REPO)
         self.procs.append(proc)
         if ready is not None:
@@ -215,7 +250,10 @@ def ros_domain_id() -> int:
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
-    global _domain_lock
+    global _domain_lock, _ros_log_dir
     if _domain_lock is not None:
         _domain_lock.close()
         _domain_lock = None
+    if _ros_log_dir is not None:
+        shutil.rmtree(_ros_log_dir, ignore_errors=True)
+        _ros_log_dir = None

@@ -18,8 +18,10 @@ def test_200_blocks_of_1000x12_between_processes(ros_procs):
 def test_fixture_sets_loopback_and_domain(ros_procs, ros_domain_id):
     import os
 
-    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    # the two together, never one alone (tools/ros_env.sh; sockets checked in test_loopback_sockets.py)
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
     assert 20 <= ros_domain_id < 100
-    p = ros_procs.start("env", ["sh", "-c", "echo $ROS_AUTOMATIC_DISCOVERY_RANGE $ROS_DOMAIN_ID"])
+    p = ros_procs.start("env", ["sh", "-c",
+                                "echo $ROS_AUTOMATIC_DISCOVERY_RANGE $FASTRTPS_DEFAULT_PROFILES_FILE $ROS_DOMAIN_ID"])
     assert p.wait(10) == 0
-    assert re.search(rf"LOCALHOST {ros_domain_id}$", p.output())
+    assert re.search(rf"SYSTEM_DEFAULT \S+/config/dds/fastdds_loopback.xml {ros_domain_id}$", p.output())
