@@ -4,11 +4,13 @@
 ``C [p x n]``, ``D [p x m]``. Every input and output has a unique name
 (``"3L.z:acc"``, ``"hub.fz"``) and a unit string (``"m/s^2"``, ``"N"``).
 
-Frequency responses are evaluated through an eigendecomposition of ``A``
-computed once per model (cached on the instance); when the eigenvector
-matrix is ill-conditioned (defective or nearly defective ``A``) the response
-falls back to a complex Schur form, where each frequency costs one
-triangular solve instead of a dense LU.
+``A`` is balanced (exact power-of-two diagonal scaling) and its eigenvalues
+computed once per model (cached on the instance): they are the poles, whatever
+path the frequency response takes. Where the eigenvectors of the balanced
+``A`` are well conditioned the frequency response is the modal sum, O(n) per
+frequency; otherwise it is a balanced solve with extended-precision iterative
+refinement (a cached complex Schur form of the balanced ``A``: one triangular
+solve per frequency and refinement step).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 
 from hems_vibration.errors import InputError
 
@@ -25,16 +28,33 @@ __all__ = [
     "StateSpace",
     "UnstableModelError",
     "MODAL_COND_LIMIT",
+    "MODAL_FREQRESP_COND_LIMIT",
     "as_name_tuple",
+    "freqresp_dense",
 ]
 
-#: Eigenvector condition number (after balancing) above which the modal form
-#: is not trusted and the Schur form is used. The modal form's relative
-#: round-off is at most about cond(V) * eps (usually far less): 1e10 bounds it
-#: near 1e-6 while keeping models that are stiff but diagonalisable (a vehicle
-#: with a patient's stretcher FE attached reaches ~1e7) on the fast path; a
-#: defective A (Jordan block) has cond(V) ~ 1e16 and always falls back.
+#: Eigenvector condition number (after balancing) above which the
+#: eigendecomposition is not used at all (``modal_form.kind == "dense"``; the
+#: streaming simulator then takes its dense recursion). A defective A (Jordan
+#: block) has cond(V) ~ 1e16; a vehicle with a patient's stretcher FE and the
+#: rating states reaches ~1e12.
 MODAL_COND_LIMIT = 1.0e10
+
+#: Eigenvector condition number (after balancing) above which the *frequency
+#: response* leaves the modal sum for the refined balanced solve. The modal
+#: sum's error grows like cond(V) eps times the size of the terms it adds,
+#: and subject impedances cancel those terms almost completely at low
+#: frequency (a free element's static force is zero: at 0.01 Hz the inertia
+#: force is ~1e-6 of the support stiffness times the displacement). Measured
+#: on the demo models: cond <= 91 (vehicle, seats, equipment, absorbers) gives
+#: the modal sum within 4e-14 of the refined solve; the patient's stretcher
+#: (cond 2e5) and any closed loop containing it (cond >= 3e7) are off by
+#: ~1e-7 at 25 Hz and by 1 % in the apparent mass at 0.01 Hz.
+MODAL_FREQRESP_COND_LIMIT = 1.0e4
+
+#: Iterative refinement steps of the balanced solves (residual in extended
+#: precision): two bring the stiff stretcher models from ~1e-9 to ~1e-13.
+_REFINE = 2
 
 
 class UnstableModelError(InputError):
@@ -79,14 +99,25 @@ def _check_names(names: tuple[str, ...], label: str, model: str) -> None:
 
 @dataclass(frozen=True, eq=False)
 class _ModalForm:
-    """Cached decomposition of A: either diagonal (modal) or complex Schur."""
+    """Cached eigen-analysis of A, made on the balanced matrix.
 
-    kind: str  # "modal" | "schur" | "empty"
+    ``eigvals`` are always the eigenvalues of the balanced A (the poles).
+    ``kind == "modal"``: A = V diag(eigvals) V^-1 with cond(V_balanced) =
+    ``cond`` < :data:`MODAL_COND_LIMIT` and ``left``/``right`` = V, V^-1;
+    ``"dense"``: the eigenvectors are not usable (``left``/``right`` empty);
+    ``"empty"``: no states.
+    """
+
+    kind: str  # "modal" | "dense" | "empty"
     eigvals: np.ndarray  # (n,) complex
-    left: np.ndarray  # modal: V; schur: Z   (n, n) complex
-    right: np.ndarray  # modal: V^-1; schur: Z^H   (n, n) complex
-    tri: np.ndarray | None = None  # schur: upper-triangular T
+    left: np.ndarray  # modal: V (n, n) complex; else (0, 0)
+    right: np.ndarray  # modal: V^-1 (n, n) complex; else (0, 0)
     cond: float = 1.0
+
+    @property
+    def freqresp_modal(self) -> bool:
+        """Whether :meth:`StateSpace.freqresp` uses the modal sum (see :data:`MODAL_FREQRESP_COND_LIMIT`)."""
+        return self.kind == "modal" and self.cond <= MODAL_FREQRESP_COND_LIMIT
 
 
 @dataclass(frozen=True, eq=False)
@@ -219,8 +250,7 @@ class StateSpace:
             output_units=tuple(self.output_units[i] for i in oi),
             name=self.name,
         )
-        if "modal" in self._cache:
-            sub._cache["modal"] = self._cache["modal"]
+        _share_decompositions(self, sub)
         return sub
 
     def renamed(
@@ -238,14 +268,13 @@ class StateSpace:
             output_units=self.output_units,
             name=self.name if name is None else name,
         )
-        if "modal" in self._cache:
-            new._cache["modal"] = self._cache["modal"]
+        _share_decompositions(self, new)
         return new
 
     # --------------------------------------------------------------- spectra
     @property
     def modal_form(self) -> _ModalForm:
-        """Eigendecomposition of A (or complex Schur fallback), computed once."""
+        """Eigen-analysis of the balanced A (:class:`_ModalForm`), computed once."""
         mf = self._cache.get("modal")
         if mf is None:
             mf = _decompose(self.A)
@@ -253,16 +282,20 @@ class StateSpace:
         return mf
 
     def poles(self) -> np.ndarray:
-        """Eigenvalues of A (rad/s), complex, shape (n,)."""
+        """Eigenvalues of A (rad/s), complex, shape (n,): those of the balanced A, on every path."""
         return self.modal_form.eigvals
 
     def freqresp(self, freqs_hz: float | Sequence[float] | np.ndarray, method: str = "modal") -> np.ndarray:
         """Frequency response G(j 2 pi f), complex, shape (n_freq, n_outputs, n_inputs).
 
-        ``method="modal"`` (default): one eigendecomposition, cached, then
-        O(n) per frequency — the fast path for many frequencies. ``"dense"``:
-        a balanced LU solve per frequency with iterative refinement, for stiff
-        models whose eigenvectors are ill-conditioned (see :func:`freqresp_dense`).
+        ``method="modal"`` (default): the modal sum over the cached
+        eigendecomposition, O(n) per frequency, where the balanced eigenvectors
+        are well conditioned (``modal_form.freqresp_modal``); otherwise the
+        balanced solve with extended-precision refinement on a cached Schur
+        form of the balanced A (one triangular solve per frequency and step).
+        ``"dense"``: the same refined balanced solve with a fresh LU per
+        frequency (:func:`freqresp_dense`), the reference and the cheaper choice
+        for one frequency of a model used once.
         """
         f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
         if f.ndim != 1 or not np.all(np.isfinite(f)):
@@ -278,30 +311,37 @@ class StateSpace:
         if n == 0 or p == 0 or m == 0 or f.size == 0:
             return out
         mf = self.modal_form
+        self._check_poles(s[:, None] - mf.eigvals[None, :], f)
+        if not mf.freqresp_modal:
+            solver = self._cache.get("schur")
+            if solver is None:
+                solver = _SchurSolver(self.A)
+                self._cache["schur"] = solver
+            bal = self._balanced_io(solver.scale)
+            for k, sk in enumerate(s):
+                out[k] += solver.response(sk, *bal)
+            return out
         key = "io_proj"
         proj = self._cache.get(key)
         if proj is None:
             proj = (self.C @ mf.left, mf.right @ self.B)
             self._cache[key] = proj
         Ct, Bt = proj
-        if mf.kind == "modal":
-            denom = s[:, None] - mf.eigvals[None, :]
-            self._check_poles(denom, f)
-            R = 1.0 / denom  # (nf, n)
-            # chunk so the (chunk, p, n) temporary stays ~32 MB
-            chunk = max(1, int(2_000_000 // max(1, p * n)))
-            for a in range(0, f.size, chunk):
-                b = min(f.size, a + chunk)
-                out[a:b] += (Ct[None, :, :] * R[a:b, None, :]) @ Bt
-        else:
-            T = mf.tri
-            eye = np.eye(n)
-            denom = s[:, None] - mf.eigvals[None, :]
-            self._check_poles(denom, f)
-            for k, sk in enumerate(s):
-                X = scipy.linalg.solve_triangular(sk * eye - T, Bt, check_finite=False)
-                out[k] += Ct @ X
+        R = 1.0 / (s[:, None] - mf.eigvals[None, :])  # (nf, n)
+        # chunk so the (chunk, p, n) temporary stays ~32 MB
+        chunk = max(1, int(2_000_000 // max(1, p * n)))
+        for a in range(0, f.size, chunk):
+            b = min(f.size, a + chunk)
+            out[a:b] += (Ct[None, :, :] * R[a:b, None, :]) @ Bt
         return out
+
+    def _balanced_io(self, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(S^-1 B, C S)`` for the balancing ``A_b = S^-1 A S`` (cached per model)."""
+        bal = self._cache.get("balanced_io")
+        if bal is None:
+            bal = (self.B / scale[:, None], self.C * scale[None, :])
+            self._cache["balanced_io"] = bal
+        return bal
 
     def _check_poles(self, denom: np.ndarray, f: np.ndarray) -> None:
         tiny = np.abs(denom) <= 1e-14 * (1.0 + np.abs(denom).max())
@@ -344,30 +384,136 @@ class StateSpace:
         return True
 
 
+def _share_decompositions(src: StateSpace, dst: StateSpace) -> None:
+    """Give ``dst`` (same A as ``src``) the decompositions ``src`` has already made."""
+    for key in ("modal", "schur"):
+        if key in src._cache:
+            dst._cache[key] = src._cache[key]
+
+
+def _balance(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(A_b, s)`` with ``A_b = S^-1 A S``, ``S = diag(s)`` exact powers of 2.
+
+    States of very different scale (rotations vs translations, velocities of
+    stiff modes, massless-node states) otherwise make the eigenvectors and
+    the solves look far worse conditioned than they are.
+    """
+    Ab, (sc, _perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    return Ab, sc
+
+
 def _decompose(A: np.ndarray) -> _ModalForm:
     n = A.shape[0]
+    z = np.zeros((0, 0), dtype=complex)
     if n == 0:
-        z = np.zeros((0, 0), dtype=complex)
         return _ModalForm("empty", np.zeros(0, dtype=complex), z, z)
-    # diagonal balancing (exact powers of 2): states of very different scale
-    # (rotations vs translations, velocities of stiff modes) otherwise make
-    # the eigenvectors look ill-conditioned
-    Ab, (sc, _perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    Ab, sc = _balance(A)
+    # the poles are these eigenvalues on every path: the balanced matrix is
+    # what makes them accurate (an unbalanced Schur form of the stiff coupled
+    # models loses them, up to spurious poles with Re > 0)
     lam, Vb = np.linalg.eig(Ab)
     cond = float(np.linalg.cond(Vb))
     if np.isfinite(cond) and cond < MODAL_COND_LIMIT:
         Vbinv = np.linalg.inv(Vb)
-        V = sc[:, None] * Vb
-        Vinv = Vbinv / sc[None, :]
         # guard: the diagonal form must reproduce A to round-off
         resid = np.linalg.norm(Vb @ (lam[:, None] * Vbinv) - Ab) / max(1.0, np.linalg.norm(Ab))
         if resid < 1e-8:
-            return _ModalForm("modal", lam, V, Vinv, cond=cond)
-    T, Z = scipy.linalg.schur(A.astype(complex), output="complex")
-    return _ModalForm("schur", np.diag(T).copy(), Z, Z.conj().T, tri=T, cond=cond)
+            return _ModalForm("modal", lam, sc[:, None] * Vb, Vbinv / sc[None, :], cond=cond)
+    return _ModalForm("dense", lam, z, z, cond=cond if np.isfinite(cond) else np.inf)
 
 
-def freqresp_dense(model: "StateSpace", freqs_hz: np.ndarray, refine: int = 2) -> np.ndarray:
+class _BalancedResidual:
+    """``R = B - (s I - A_b) X`` with the products in extended precision.
+
+    A_b is kept sparse (rows of (column, value) pairs in ``np.longdouble``):
+    the coupled models are ~75 % zeros, and numpy has no BLAS for long
+    doubles, so the sparse product is what keeps refinement cheap.
+    """
+
+    def __init__(self, Ab: np.ndarray) -> None:
+        rows, cols = np.nonzero(Ab)
+        self.n = Ab.shape[0]
+        self.cols = cols
+        self.vals = Ab[rows, cols].astype(np.longdouble)[:, None]
+        counts = np.bincount(rows, minlength=self.n)
+        self.starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self.empty = counts == 0
+
+    def matmul(self, X: np.ndarray) -> np.ndarray:
+        """``A_b @ X`` in extended precision (X real or complex long double)."""
+        if self.vals.size == 0:
+            return np.zeros_like(X)
+        P = self.vals * X[self.cols]
+        out = np.add.reduceat(P, self.starts, axis=0)
+        out[self.empty] = 0.0
+        return out
+
+    def __call__(self, s: complex, Bl: np.ndarray, X: np.ndarray) -> np.ndarray:
+        Xl = X.astype(np.clongdouble)
+        m = X.shape[1]
+        # one real product for the real and imaginary parts (A_b is real)
+        AX = self.matmul(np.hstack([Xl.real, Xl.imag]))
+        AX = AX[:, :m] + 1j * AX[:, m:]
+        return (Bl - (np.clongdouble(s) * Xl - AX)).astype(complex)
+
+
+def _refined_solve(solve, residual: _BalancedResidual, s: complex, Bb: np.ndarray, refine: int) -> np.ndarray:
+    """Solve ``(s I - A_b) X = B_b``: ``solve`` (a double-precision factorisation)
+    then ``refine`` steps with the residual in extended precision."""
+    X = solve(Bb)
+    if refine:
+        Bl = Bb.astype(np.clongdouble)
+        for _ in range(refine):
+            X = X + solve(residual(s, Bl, X))
+    return X
+
+
+def _output(Cb: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``C_b X`` in extended precision: outputs that cancel (forces of a free
+    element at low frequency) keep their digits."""
+    Cl = Cb.astype(np.longdouble)
+    Xl = X.astype(np.clongdouble)
+    return (Cl @ Xl.real + 1j * (Cl @ Xl.imag)).astype(complex)
+
+
+class _SchurSolver:
+    """Complex Schur form ``A_b = Z T Z^H`` of the balanced A, made once per model.
+
+    Each frequency then costs triangular solves with ``s I - T`` (O(n^2) per
+    right-hand side) instead of an LU (O(n^3)); the refinement against A_b in
+    extended precision makes the result that of :func:`freqresp_dense`.
+    """
+
+    def __init__(self, A: np.ndarray) -> None:
+        Ab, self.scale = _balance(A)
+        T, Z = scipy.linalg.schur(Ab.astype(complex), output="complex")
+        self.Z = Z
+        self.ZH = np.ascontiguousarray(Z.conj().T)
+        self.negT = np.asfortranarray(-T)  # s I - T is built on its diagonal per frequency
+        self.diagT = np.diag(T).copy()
+        self.residual = _BalancedResidual(Ab)
+
+    def response(self, s: complex, Bb: np.ndarray, Cb: np.ndarray, refine: int = _REFINE) -> np.ndarray:
+        """``C_b (s I - A_b)^-1 B_b`` (without D), complex [p x m]."""
+        M = self.negT.copy(order="F")
+        idx = np.arange(M.shape[0])
+        M[idx, idx] = s - self.diagT
+
+        def solve(R: np.ndarray) -> np.ndarray:
+            Y, info = _ztrtrs(M, self.ZH @ R)
+            if info != 0:  # exactly singular: s is an eigenvalue (caught before, kept as a guard)
+                raise InputError(f"frequency {s.imag / (2 * np.pi)} Hz coincides with a pole")
+            return self.Z @ Y
+
+        return _output(Cb, _refined_solve(solve, self.residual, s, Bb, refine))
+
+
+def _ztrtrs(M: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, int]:
+    Y, info = lapack.ztrtrs(M, np.asarray(R, dtype=complex), lower=0)
+    return Y, int(info)
+
+
+def freqresp_dense(model: "StateSpace", freqs_hz: np.ndarray, refine: int = _REFINE) -> np.ndarray:
     """Frequency response by a balanced dense solve per frequency with
     mixed-precision iterative refinement: complex [n_freq x n_out x n_in].
 
@@ -377,27 +523,23 @@ def freqresp_dense(model: "StateSpace", freqs_hz: np.ndarray, refine: int = 2) -
     ill-conditioned and ``(jw I - A)`` has a condition number ~1e8 even after
     diagonal balancing (``A_b = S^-1 A S``, exact powers of 2). A plain LU then
     loses ~1e-9; ``refine`` steps with the residual in extended precision
-    (``np.clongdouble``) bring the solve back to ~1e-13.
+    (``np.longdouble``) bring the solve back to ~1e-13. A fresh LU per
+    frequency: the reference for :meth:`StateSpace.freqresp`'s Schur path,
+    and the cheaper choice for a few frequencies of a model used once.
     """
     f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
     n = model.n_states
     out = np.broadcast_to(model.D, (f.size,) + model.D.shape).astype(complex)
     if n == 0 or model.n_outputs == 0 or model.n_inputs == 0:
         return out
-    Ab, (sc, _) = scipy.linalg.matrix_balance(model.A, permute=False, separate=True)
+    Ab, sc = _balance(model.A)
     Bb = model.B / sc[:, None]
     Cb = model.C * sc[None, :]
-    Bl = Bb.astype(np.clongdouble)
-    Cl = Cb.astype(np.clongdouble)
+    residual = _BalancedResidual(Ab)
     eye = np.eye(n)
     for k, fk in enumerate(f):
-        M = 2j * np.pi * fk * eye - Ab
-        lu = scipy.linalg.lu_factor(M, check_finite=False)
-        X = scipy.linalg.lu_solve(lu, Bb, check_finite=False)
-        if refine:
-            Ml = M.astype(np.clongdouble)
-            for _ in range(refine):
-                R = (Bl - Ml @ X.astype(np.clongdouble)).astype(complex)
-                X = X + scipy.linalg.lu_solve(lu, R, check_finite=False)
-        out[k] += (Cl @ X.astype(np.clongdouble)).astype(complex)
+        s = 2j * np.pi * fk
+        lu = scipy.linalg.lu_factor(s * eye - Ab, check_finite=False)
+        X = _refined_solve(lambda R: scipy.linalg.lu_solve(lu, R, check_finite=False), residual, s, Bb, refine)
+        out[k] += _output(Cb, X)
     return out

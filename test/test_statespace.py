@@ -37,14 +37,71 @@ def test_freqresp_matches_direct_solve():
     np.testing.assert_allclose(H, _direct(G, f), rtol=1e-10, atol=1e-12 * np.abs(H).max())
 
 
-def test_defective_matrix_uses_schur_fallback():
+def test_defective_matrix_takes_the_refined_solve():
     # Jordan block: G(s) = 1/(s+2)^2, eigenvectors not independent
     A = np.array([[-2.0, 1.0], [0.0, -2.0]])
     G = StateSpace(A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]], ("u",), ("y",), ("N",), ("m",))
-    assert G.modal_form.kind == "schur"
+    assert G.modal_form.kind == "dense" and not G.modal_form.freqresp_modal
+    np.testing.assert_allclose(G.poles(), [-2.0, -2.0], atol=1e-7)  # a double pole: sqrt(eps) splitting
     f = np.linspace(0, 3, 31)
     s = 2j * np.pi * f
     np.testing.assert_allclose(G.freqresp(f)[:, 0, 0], 1.0 / (s + 2.0) ** 2, rtol=1e-12)
+    np.testing.assert_allclose(G.freqresp(f, method="dense")[:, 0, 0], 1.0 / (s + 2.0) ** 2, rtol=1e-12)
+    G.check_stable()
+
+
+def _stiff_chain(k_stiff: float) -> StateSpace:
+    """Base-excited mass (1 kg, soft spring 1e4 N/m and damper 20 N s/m to the
+    base) with a Maxwell element to ground: a stiff spring ``k_stiff`` to a
+    massless node on a 1 N s/m damper (first-order state, pole ~ -k_stiff): a
+    stand-in for the stretcher's cushion states. Input: base displacement;
+    output: force of the soft spring on the base."""
+    k1, c1, c2, m = 1.0e4, 20.0, 1.0, 1.0
+    # states [x, v, q]: m x'' = k1 (u - x) - c1 v + k_stiff (q - x);  c2 q' = k_stiff (x - q)
+    A = np.array([[0.0, 1.0, 0.0],
+                  [-(k1 + k_stiff) / m, -c1 / m, k_stiff / m],
+                  [k_stiff / c2, 0.0, -k_stiff / c2]])
+    B = np.array([[0.0], [k1 / m], [0.0]])
+    C = np.array([[-k1, 0.0, 0.0]])
+    D = np.array([[k1]])
+    return StateSpace(A, B, C, D, ("base:disp",), ("base:force",), ("m",), ("N",), name="chain")
+
+
+def test_refined_solve_matches_direct_long_double_solve():
+    # against an independent direct solve: dense in np.clongdouble by Gauss-Jordan
+    G = _stiff_chain(1.0e9)
+    f = np.array([0.01, 1.0, 25.0, 1e3])
+    ref = []
+    for fk in f:
+        s = np.clongdouble(2j * np.pi * fk)
+        M = s * np.eye(3, dtype=np.clongdouble) - G.A.astype(np.clongdouble)
+        Mb = np.hstack([M, G.B.astype(np.clongdouble)])
+        for i in range(3):  # Gauss-Jordan with partial pivoting in extended precision
+            piv = i + int(np.argmax(np.abs(Mb[i:, i])))
+            Mb[[i, piv]] = Mb[[piv, i]]
+            Mb[i] /= Mb[i, i]
+            for r in range(3):
+                if r != i:
+                    Mb[r] -= Mb[r, i] * Mb[i]
+        ref.append(complex((G.C.astype(np.clongdouble) @ Mb[:, 3:])[0, 0] + G.D[0, 0]))
+    ref = np.array(ref)
+    for H in (G.freqresp(f)[:, 0, 0], G.freqresp(f, method="dense")[:, 0, 0]):
+        np.testing.assert_allclose(H, ref, rtol=1e-10)
+
+
+def test_poles_are_the_balanced_eigenvalues_on_every_path():
+    G = _stiff_chain(1.0e7)
+    lam = np.linalg.eigvals(G.A.astype(float))  # 3x3: LAPACK's own balancing is enough here
+    np.testing.assert_allclose(np.sort_complex(G.poles()), np.sort_complex(lam), rtol=1e-9)
+    assert G.is_stable()
+
+
+def test_selections_share_the_decompositions():
+    G = _random_stable(8, 3, 2)
+    G.modal_form
+    sub = G.select(outputs=["y1"], inputs=["u0", "u2"])
+    assert sub.modal_form is G.modal_form
+    assert G.renamed(name="other").modal_form is G.modal_form
 
 
 def test_select_and_indices_keep_given_order():
