@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         nodes["advisor"] = LayoutAdvisorNode(parameter_overrides=adv)
         nodes["rater"] = RaterNode(parameter_overrides=graph)
         subs = [SubjectNode(subject_id=s, parameter_overrides=graph) for s in subject_ids]
-        nodes["rater"].print_final = nodes["advisor"].print_final = False
+        nodes["rater"].print_final = nodes["advisor"].print_final = nodes["vehicle"].print_final = False
         return [nodes["advisor"], nodes["rater"], *subs, nodes["vehicle"]]
 
     def done(ns: Any) -> bool:
@@ -91,11 +91,25 @@ def run(args: argparse.Namespace) -> int:
           + (f" ({cfg.bag_path})" if cfg.source != "model" else f" ({cfg.duration_s:g} s of data)")
           + f", {len(subject_ids)} subjects, models {cfg.models}", flush=True)
     code = common.run_nodes(make, ros_args, until_finished=done)
-    rater, advisor = nodes.get("rater"), nodes.get("advisor")
+    rater, advisor, vehicle = nodes.get("rater"), nodes.get("advisor"), nodes.get("vehicle")
+    complete: bool | None = None
     if code == 0 and rater is not None and rater.final is not None:
         fin = rater.final
         ranking = advisor.final["ranking"] if advisor is not None and advisor.final else None
+        # complete: the source reached its end and every node ended there (nodes.flow)
+        complete = bool(vehicle is not None and vehicle.complete and fin.get("complete", True)
+                        and (advisor is None or advisor.final is None or advisor.final.get("complete", True)))
         print(format_results(fin["ratings"], fin, ranking))
+        if not complete:
+            vf = vehicle.final if vehicle is not None else None
+            print("INCOMPLETE: the stream ended before the end of the source"
+                  + (f" (an end_of_stream not from the source at block {vf['foreign_end']['sequence']}; "
+                     f"ended at block {vf['blocks'] - 1})" if vf and vf.get("foreign_end") else
+                     " (stopped before the source's end)")
+                  + ": these results cover only part of it")
+        if vehicle is not None and vehicle.unacked:
+            print(f"flow control: {len(vehicle.unacked)} block(s) never acknowledged by the rater "
+                  f"({vehicle.ack_timeouts} acknowledgement timeout(s))")
         if advisor is not None and advisor.final:
             a = advisor.final
             now = a.get("measured_running_vi")
@@ -106,7 +120,9 @@ def run(args: argparse.Namespace) -> int:
             write_json_atomic(args.json, {"final_vi": {k: fin[k] for k in ("layout_id", "cost_id", "vi",
                                                                           "subject_ids", "aw")},
                                           "ratings": fin["ratings"], "ranking": ranking,
-                                          "advisor": advisor.final if advisor else None})
+                                          "advisor": advisor.final if advisor else None,
+                                          "complete": complete,
+                                          "vehicle": vehicle.final if vehicle is not None else None})
     if advisor is not None and advisor.logger is not None:
         for b in advisor.logger.bag_paths:
             if code != 0 and b.exists():
@@ -120,4 +136,6 @@ def run(args: argparse.Namespace) -> int:
     if code == 0 and (rater is None or rater.final is None):
         print("hems-vibration graph: stopped before the end of the stream (no final ratings)")
         return 0 if cfg.source == "model" and cfg.duration_s == 0 else 1
+    if code == 0 and complete is False:
+        return 1  # results written, marked incomplete: the run did not cover the source
     return code

@@ -183,6 +183,11 @@ class GraphLogger:
         """Topics subscribed so far."""
         return sorted(self._subs)
 
+    def matched_publishers(self, topic: str) -> int:
+        """Publishers our subscription of ``topic`` is matched with (0: not subscribed yet)."""
+        sub = self._subs.get(topic)
+        return 0 if sub is None else sub.get_publisher_count()
+
     @property
     def counts(self) -> dict[str, int]:
         return self.recorder.counts

@@ -30,7 +30,7 @@ from rclpy.node import Node
 
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
-from hems_vibration.nodes import common, convert, params
+from hems_vibration.nodes import common, convert, flow, params
 
 
 class LayoutAdvisorNode(common.GraphNodeMixin, Node):
@@ -47,6 +47,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         # the advisor core's worker; results applied in submission order (see module doc)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="layout_advisor")
         self._pending: deque[tuple[Future, Callable[[Any], None]]] = deque()
+        self._closing = False
         self._wake = self.create_guard_condition(self._apply_results)
         self.pub_rank = self.create_publisher(LayoutRanking, common.RANKING, common.latched_qos())
         topic = common.FLOOR if self.cfg.source == "floor_bag" else common.HUB
@@ -70,6 +71,11 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self.measured: float | None = None
         self.predicted: float | None = None
         self.stream_ended = False
+        self.stream_complete: bool | None = None  # the end reached is the source's complete one (nodes.flow)
+        self._end = flow.StreamEndWatch(self)
+        self._ack_sent = 0.0  # wall time of the latest recorder ack (repeated until the log has data)
+        self._floor_at_layout = 0  # floor blocks the log held when the latest layout took effect
+        self._vi_wait_over = False  # an early end: stopped waiting for a VI up to our end
         self.vi_latest_ns = -1  # data stamp of the latest /hems/vi
         self.end_ns = 0
         self.final: dict[str, Any] | None = None
@@ -86,6 +92,8 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
                 return
             self._ack_layout = self.layout.layout_id
             if self.logger is not None:
+                self._floor_at_layout = self.logger.counts.get(common.FLOOR, 0)
+                self._ack_sent = 0.0
                 self._ack_timer.reset()
             self._follow_ratings()
             lay = self.layout
@@ -96,7 +104,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         """Run ``job`` in the worker; ``apply(result)`` later in the executor thread, in submission order."""
         fut = self._worker.submit(job)
         self._pending.append((fut, apply))
-        fut.add_done_callback(lambda _f: self._wake.trigger())
+        fut.add_done_callback(self._wake_from_worker)
 
     def _apply_results(self) -> None:
         while self._pending and self._pending[0][0].done():
@@ -130,19 +138,31 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         t = {common.FLOOR, common.VI, common.LAYOUT}
         if self.cfg.source != "floor_bag":
             t.add(common.HUB)
+        if self.cfg.source != "model":
+            t.add(common.CLOCK)
         for sid in self.layout.subject_ids:
             t |= {common.subject_accel_topic(sid), common.subject_rating_topic(sid)}
         return t
 
     def _ack_recorder(self) -> None:
+        """``layout <id> recorder`` once the log subscribed every stream topic, matched with its
+        publishers (the writers check their side, see nodes.flow); repeated until the log has a
+        floor block, as the ack itself may be published before the vehicle's reader is matched."""
+        import time
+
         if self._ack_layout is None or self.logger is None:
             return
-        if self.recorder_topics() <= set(self.logger.topics):
+        if self.logger.counts.get(common.FLOOR, 0) > self._floor_at_layout:
+            self._ack_layout = None
+            self._ack_timer.cancel()  # the stream flows; until the next layout
+            return
+        now = time.monotonic()
+        if now - self._ack_sent >= flow.REPEAT_S and all(
+                self.logger.matched_publishers(t) > 0 for t in self.recorder_topics()):
             from std_msgs.msg import String
 
             self.pub_ack.publish(String(data=f"layout {self._ack_layout} recorder"))
-            self._ack_layout = None
-            self._ack_timer.cancel()  # until the next layout
+            self._ack_sent = now
 
     def _on_block(self, msg: Any) -> None:
         b = self.block_or_fail(msg)
@@ -170,7 +190,19 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if b.end_of_stream:
             self.stream_ended = True
             self.end_ns = b.end_ns
-            self._maybe_finish()
+            self._end.confirm(b.sequence, b.next_sample_index, self._stream_end_confirmed)
+
+    def _stream_end_confirmed(self, complete: bool) -> None:
+        self.stream_complete = complete
+        if not complete:
+            # ended elsewhere: the rater's last VI may stop short of our end; wait for it a little only
+            self._vi_wait = self.create_timer(flow.END_CONFIRM_S, self._stop_waiting_for_vi)
+        self._maybe_finish()
+
+    def _stop_waiting_for_vi(self) -> None:
+        self._vi_wait.cancel()
+        self._vi_wait_over = True
+        self._maybe_finish()
 
     def _on_vi(self, msg: Any) -> None:
         self.measured = float(msg.vi)
@@ -179,11 +211,13 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self._maybe_finish()
 
     def _maybe_finish(self) -> None:
-        if self.final is not None or not (self.stream_ended and self.vi_latest_ns >= self.end_ns):
+        if self.final is not None or not (self.stream_ended and self.stream_complete is not None
+                                          and (self.vi_latest_ns >= self.end_ns or self._vi_wait_over)):
             return
         r = self.advisor.ranking
         self.final = {
-            "active_layout": self.layout.layout_id, "measured_vi": self.measured,
+            "active_layout": self.layout.layout_id, "complete": self.stream_complete,
+            "measured_vi": self.measured,
             "measured_running_vi": self.measured_running_vi(), "predicted_vi": self.predicted,
             "hub_phasors_n": None if self.advisor.ranked_for is None else
             [[float(abs(z)), float(__import__("numpy").angle(z))] for z in self.advisor.ranked_for],
@@ -199,7 +233,22 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if self.p["exit_on_end"]:
             self.finished = True
 
+    def _wake_from_worker(self, _fut: Future) -> None:
+        """Worker thread, a job done: wake the executor to apply it -- unless the node is closing.
+
+        A ranking still running at shutdown finishes after the node (and its guard
+        condition) is destroyed; triggering it then raised rclpy's ``InvalidHandle``,
+        printed as a traceback by concurrent.futures at every such clean shutdown.
+        """
+        if self._closing:
+            return
+        try:
+            self._wake.trigger()
+        except Exception:  # noqa: BLE001 - destroyed between the check and the call: nothing to apply
+            pass
+
     def close(self) -> None:
+        self._closing = True  # no more wake-ups from the worker (see _wake_from_worker)
         # the logger first: a ranking still running must not delay a complete log
         self._worker.shutdown(wait=False, cancel_futures=True)
         if self.logger is not None:

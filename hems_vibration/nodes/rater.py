@@ -34,7 +34,7 @@ from hems_vibration import diagnostics
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.block_gate import Rejection
-from hems_vibration.nodes import common, convert, params
+from hems_vibration.nodes import common, convert, flow, params
 from hems_vibration.signal_block import Block
 
 
@@ -59,13 +59,17 @@ class RaterNode(common.GraphNodeMixin, Node):
         self.delivered: dict[str, int] = {}
         self.bank: pl.RaterBank | None = None
         self.layout: pl.LayoutSpec | None = None
-        self._ack_layout: str | None = None
         self.watch = diagnostics.InputWatch(self.p["stale_s"])
         self.last: dict[str, pl.RatingValue] = {}
         self.final: dict[str, Any] | None = None
         self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
-        # polls for the subjects' publishers only while a layout ack is pending (see subject.py)
-        self._ack_timer = self.create_timer(0.01, self._tick, autostart=False)
+        # the layout ack: inputs matched with every subject, outputs with the logger (nodes.flow)
+        self._ready = flow.ReadyAck(
+            self, "rater", self.pub_ack,
+            lambda: [self.pub_vi, *(self.pub_rating[s] for s in self.layout.subject_ids)] if self.layout else [],
+            lambda: self.layout is not None and all(self.subs[s].get_publisher_count() > 0
+                                                    for s in self.layout.subject_ids), min_matched=0)
+        self._end = flow.StreamEndWatch(self)  # is the end we reach the source's complete one?
         self.create_timer(1.0, self._publish_diagnostics)
         # a dead subject sends no callback: look for stale ones while blocks wait
         self.create_timer(min(0.5, self.p["stale_s"] / 4), self._check_stale)
@@ -107,18 +111,7 @@ class RaterNode(common.GraphNodeMixin, Node):
             else:
                 self.watch.seen(common.subject_accel_topic(sid), time.monotonic())
         self.layout = lay
-        self._ack_layout = lay.layout_id
-        self._ack_timer.reset()
-
-    def _tick(self) -> None:
-        if self._ack_layout is not None and self.layout is not None and all(
-                self.subs[s].get_publisher_count() > 0 for s in self.layout.subject_ids):
-            from std_msgs.msg import String
-
-            self.pub_ack.publish(String(data=f"layout {self._ack_layout} rater"))
-            self._ack_layout = None
-        if self._ack_layout is None:
-            self._ack_timer.cancel()
+        self._ready.arm(lay.layout_id)
 
     # ------------------------------------------------------------- blocks
     def _on_accel(self, sid: str, msg: Any) -> None:
@@ -131,6 +124,7 @@ class RaterNode(common.GraphNodeMixin, Node):
             # the stream starts now: the others' silence counts from here, not from the layout
             for s in self.layout.subject_ids:
                 self.watch.seen(common.subject_accel_topic(s), time.monotonic())
+        self._ready.data()
         self.watch.seen(topic, time.monotonic())
         if self.bank is not None and self.bank.late(sid, b):
             self.report_dropped(Rejection(topic, b.sequence, "late", (
@@ -200,10 +194,12 @@ class RaterNode(common.GraphNodeMixin, Node):
                 self._publish_diagnostics(v.stamp_ns)  # once per second of data too, not only per wall second
             self.pub_ack.publish(String(data=f"block {seq}"))
             if self.bank.ended:
-                self._finish()
+                end = next(h for h in heads if h.sequence == seq)
+                self._end.confirm(end.sequence, end.next_sample_index, self._finish)
                 return
 
-    def _finish(self) -> None:
+    def _finish(self, complete: bool = True) -> None:
+        """Final ratings and VI; ``complete``: the stream ended at the source's end (nodes.flow)."""
         assert self.bank is not None
         ratings = self.bank.final_ratings()
         for r in ratings:
@@ -213,7 +209,7 @@ class RaterNode(common.GraphNodeMixin, Node):
         self._publish_diagnostics(fin.stamp_ns)
         self.final = {"layout_id": fin.layout_id, "cost_id": fin.cost_id, "vi": fin.vi,
                       "subject_ids": list(fin.subject_ids), "aw": list(fin.aw), "missing": list(fin.missing),
-                      "ratings": [r.as_dict() for r in ratings]}
+                      "ratings": [r.as_dict() for r in ratings], "complete": complete}
         if self.print_final:
             print("hems_vibration rater final " + json.dumps(self.final), flush=True)
         if self.p["exit_on_end"]:

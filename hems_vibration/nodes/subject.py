@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
-from hems_vibration.nodes import common, convert, params
+from hems_vibration.nodes import common, convert, flow, params
 from hems_vibration.signal_block import from_msg, to_msg
 
 
@@ -39,11 +39,9 @@ class SubjectNode(common.GraphNodeMixin, Node):
         self.filter: pl.SubjectFilter | None = None
         self.placement: pl.Placement | None = None
         self.layout_id = ""
-        self._ack_pending: str | None = None
         self.lost_samples = 0
-        # polls for the rater's subscription only while a layout ack is pending (an always-on
-        # 100 Hz timer cost each subject process ~0.02 core of executor wake-ups)
-        self._ack_timer = self.create_timer(0.01, self._tick, autostart=False)
+        # the layout ack: once our output is matched with the rater (and the logger), see nodes.flow
+        self._ready = flow.ReadyAck(self, self.subject_id, self.pub_ack, lambda: [self.pub])
 
     def announce(self) -> None:
         common.ready_line(f"subject {self.subject_id}")
@@ -62,25 +60,17 @@ class SubjectNode(common.GraphNodeMixin, Node):
                 self.get_logger().info(f"layout {lay.layout_id}: {self.subject_id} unchanged, filter state kept")
             self.placement = p
             self.layout_id = lay.layout_id
-            self._ack_pending = lay.layout_id if p is not None else None
-            if self._ack_pending is not None:
-                self._ack_timer.reset()
+            if p is not None:
+                self._ready.arm(lay.layout_id)
+            else:
+                self._ready.data()  # idle: nothing to acknowledge
         except InputError as exc:
             self.fail(exc)
-
-    def _tick(self) -> None:
-        # acknowledge the layout once the rater listens to our output (nothing published is lost)
-        if self._ack_pending is not None and self.pub.get_subscription_count() > 0:
-            from std_msgs.msg import String
-
-            self.pub_ack.publish(String(data=f"layout {self._ack_pending} {self.subject_id}"))
-            self._ack_pending = None
-        if self._ack_pending is None:
-            self._ack_timer.cancel()
 
     def _on_floor(self, msg: Any) -> None:
         if self.filter is None or self.finished:
             return
+        self._ready.data()  # the source has started
         try:
             b = from_msg(msg)
             if self.filter.gaps.next_index is not None and b.first_sample_index < self.filter.gaps.next_index:
