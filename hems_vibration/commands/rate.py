@@ -302,7 +302,10 @@ def sample_rate_from_time(rec: CsvRecord, max_jitter: float) -> float:
                          f"increase (previous {t.stall[0]:.9g} s)")
     step = (t.last - t.first) / (rec.samples - 1)
     hi, lo = t.max_dt - step, step - t.min_dt
-    dev, i = (hi, t.max_at) if hi >= lo else (lo, t.min_at)
+    if abs(hi - lo) <= 1e-9 * step:  # one late sample makes both: report the first step, as a scan would
+        dev, i = max(hi, lo), min(t.max_at, t.min_at)
+    else:
+        dev, i = (hi, t.max_at) if hi > lo else (lo, t.min_at)
     if dev > max_jitter * step:
         raise InputError(
             f"{rec.path}: column {t.column!r}: time stamps are not uniform: worst jitter {dev:.6g} s "

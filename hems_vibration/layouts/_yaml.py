@@ -53,7 +53,7 @@ class Where:
             for k in value:
                 if k not in allowed:
                     raise (self / str(k)).error(
-                        f"unknown field {k!r} (allowed: {', '.join(allowed)})"
+                        f"unknown field {k!r}{yamlio.did_you_mean(k, allowed)} (allowed: {', '.join(allowed)})"
                     )
         return value
 
