@@ -146,7 +146,9 @@ class GraphNodeMixin:
     def _block_topic(self) -> str:
         from hems_vibration_msgs.msg import SignalBlock
 
-        topics = {s.topic_name for s in self.subscriptions if s.msg_type is SignalBlock}  # type: ignore
+        # raw subscriptions are a recorder's (the advisor hosts the MCAP logger), not the node's input
+        topics = {s.topic_name for s in self.subscriptions  # type: ignore[attr-defined]
+                  if s.msg_type is SignalBlock and not getattr(s, "raw", False)}
         return topics.pop() if len(topics) == 1 else "?"
 
     def _fault_log(self) -> FaultLog:

@@ -74,6 +74,7 @@ class RaterNode(common.GraphNodeMixin, Node):
         # a dead subject sends no callback: look for stale ones while blocks wait
         self.create_timer(min(0.5, self.p["stale_s"] / 4), self._check_stale)
         self._missing_reported: set[str] = set()
+        self._arrived: dict[int, float] = {}  # block sequence -> wall time its first subject block came
 
     def announce(self) -> None:
         common.ready_line("rater")
@@ -133,6 +134,7 @@ class RaterNode(common.GraphNodeMixin, Node):
             return
         self.queues[sid].append(b)
         self.delivered[sid] = b.sequence
+        self._arrived.setdefault(b.sequence, time.monotonic())
         try:
             self._rate_ready()
         except InputError as exc:
@@ -158,7 +160,13 @@ class RaterNode(common.GraphNodeMixin, Node):
             seq = min(h.sequence for h in heads)
             waiting = [s for s in sids if self.delivered.get(s, -1) < seq]
             now = time.monotonic()
-            if any(not self.watch.stale(common.subject_accel_topic(s), now) for s in waiting):
+            # a subject is waited for until it has been silent for stale_s since its last block *and*
+            # since this block came from another subject (before the stream starts everyone is silent:
+            # no reason to skip anyone); one already declared absent is not waited for again
+            absent = self.bank.missing()
+            fresh = now - self._arrived.get(seq, now) <= self.p["stale_s"]
+            if any(s not in absent and (fresh or not self.watch.stale(common.subject_accel_topic(s), now))
+                   for s in waiting):
                 return  # someone has not delivered this block yet (and may still)
             like = next(h for h in heads if h.sequence == seq)
             for s in waiting:  # silent for stale_s: rated without, its span lost
@@ -192,6 +200,7 @@ class RaterNode(common.GraphNodeMixin, Node):
             for v in self.bank.pop_vi():
                 self.pub_vi.publish(convert.vi_to_msg(v))
                 self._publish_diagnostics(v.stamp_ns)  # once per second of data too, not only per wall second
+            self._arrived = {k: t for k, t in self._arrived.items() if k > seq}
             self.pub_ack.publish(String(data=f"block {seq}"))
             if self.bank.ended:
                 end = next(h for h in heads if h.sequence == seq)
