@@ -48,6 +48,13 @@ GRAPH_PARAMS: tuple[ParamSpec, ...] = (
 )
 assert tuple(p.name for p in GRAPH_PARAMS) == SCALAR_FIELDS, "GRAPH_PARAMS out of step with GraphConfig"
 
+# parameters of every node (graph-wide through the params file's /** section)
+COMMON_NODE_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("bad_block_policy", "drop", "a received block that is malformed, non-finite, of a foreign stream, "
+              "out of order or a duplicate: drop it (counted, on /diagnostics, a gap downstream) or fail "
+              "(the node exits 2)", choices=("drop", "fail")),
+)
+
 NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
     "vehicle": (
         ParamSpec("pacing", "fast", "fast (flow-controlled, as fast as the graph consumes) or realtime",
@@ -121,6 +128,6 @@ def _reject_changes(params: list[Any]) -> Any:
 def read_config(node: Any, role: str) -> tuple[GraphConfig, dict[str, Any]]:
     """Declare the graph and ``role`` parameters; returns (GraphConfig, node parameters)."""
     g = declare(node, GRAPH_PARAMS)
-    own = declare(node, NODE_PARAMS.get(role, ()))
+    own = declare(node, COMMON_NODE_PARAMS + NODE_PARAMS.get(role, ()))
     node.add_on_set_parameters_callback(_reject_changes)  # after declaring: declarations pass
     return config_from_mapping(g, f"node {node.get_name()} parameters"), own
