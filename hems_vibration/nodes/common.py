@@ -1,13 +1,10 @@
-"""Shared plumbing of the node shells: topics, QoS, the ack protocol and ``main()``.
+"""Shared plumbing of the node shells: topics, QoS, block admission and ``main()``.
 
-Flow control (fast replay): every node's block topics are RELIABLE + KEEP_ALL
-(nothing is dropped from a matched reader's queue), and the vehicle keeps at
-most ``max_in_flight`` blocks ahead of the rater's acknowledgements on
-``/hems/ack`` (``std_msgs/String``): ``"block <sequence>"`` when the rater has
-rated that floor block for every subject, ``"layout <layout_id> <who>"`` when a
-node has switched to an effective layout (the vehicle drains the graph and
-waits for those before it publishes blocks of a new layout, so every node
-applies a layout change at the same block).
+Every node's block topics are RELIABLE + KEEP_ALL (nothing is dropped from a
+matched reader's queue). The acknowledgements on ``/hems/ack`` -- when the
+source may start, fast pacing's flow control, a layout change applied at the
+same block by every node -- and whose end a stream's end is, are
+:mod:`hems_vibration.nodes.flow`.
 """
 
 from __future__ import annotations
