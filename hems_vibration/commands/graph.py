@@ -12,11 +12,12 @@ finite source it ends after the final ratings, VI and ranking, and prints them.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
-from hems_vibration.commands.replay import (add_config_arguments, config_from_args, default_config,
-                                            format_results, write_json_atomic)
+from hems_vibration.commands.replay import (add_config_arguments, check_run_paths, config_from_args,
+                                            default_config, format_results, write_json_atomic)
 
 HELP = "run the whole ROS 2 node graph in one process (vehicle, subjects, rater, layout advisor, MCAP log)"
 
@@ -27,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pacing", choices=("fast", "realtime"), default=None)
     parser.add_argument("--rate-factor", type=float, default=None, help="realtime pacing: data s per wall s")
     parser.add_argument("--duration", type=float, default=None, help="model source: s of data (0 = endless)")
-    parser.add_argument("--record-dir", type=Path, default=None, help="write the MCAP log of every topic here")
+    parser.add_argument("--record-dir", type=Path, default=None,
+                        help="write the MCAP log of every topic into a new folder here (created if missing)")
     parser.add_argument("--log-level", choices=("debug", "info", "warn", "error"), default="info",
                         help="ROS log level of the nodes (warn: only problems and the result)")
 
@@ -38,8 +40,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args, args.bag)
     if args.duration is not None:
         cfg = pl.config_from_mapping({**{k: getattr(cfg, k) for k in pl.SCALAR_FIELDS}, "duration_s": args.duration})
-    if args.json is not None and args.json.exists():
-        args.json.unlink()
+    check_run_paths(args, cfg, args.bag, args.record_dir)
     pl.check_source(cfg)
     models = pl.load_models(cfg.models)
     subject_ids: list[str] = []
@@ -90,7 +91,13 @@ def run(args: argparse.Namespace) -> int:
     print(f"hems-vibration graph: source {cfg.source}"
           + (f" ({cfg.bag_path})" if cfg.source != "model" else f" ({cfg.duration_s:g} s of data)")
           + f", {len(subject_ids)} subjects, models {cfg.models}", flush=True)
-    code = common.run_nodes(make, ros_args, until_finished=done)
+    try:
+        code = common.run_nodes(make, ros_args, until_finished=done)
+    except BaseException:
+        # an unexpected error (or Ctrl-C before our handlers): the closed log must not look complete
+        for bad in _mark_incomplete(nodes.get("advisor")):
+            print(f"MCAP log of the failed run kept as {bad}", file=sys.stderr)
+        raise
     rater, advisor, vehicle = nodes.get("rater"), nodes.get("advisor"), nodes.get("vehicle")
     complete: bool | None = None
     if code == 0 and rater is not None and rater.final is not None:
@@ -123,19 +130,31 @@ def run(args: argparse.Namespace) -> int:
                                           "advisor": advisor.final if advisor else None,
                                           "complete": complete,
                                           "vehicle": vehicle.final if vehicle is not None else None})
+    stopped = code == 0 and (rater is None or rater.final is None)
+    result = (0 if cfg.source == "model" and cfg.duration_s == 0 else 1) if stopped else code
+    if result == 0 and complete is False:
+        result = 1  # results written, marked incomplete: the run did not cover the source
     if advisor is not None and advisor.logger is not None:
-        for b in advisor.logger.bag_paths:
-            if code != 0 and b.exists():
-                # a failed run's log must not look like a complete one
-                bad = b.with_name(b.name + ".incomplete")
-                b.rename(bad)
-                print(f"MCAP log of the failed run kept as {bad}")
-                continue
+        for bad in _mark_incomplete(advisor) if result != 0 else ():
+            print(f"MCAP log of the failed run kept as {bad}")
+        for b in advisor.logger.bag_paths if result == 0 else ():
             print(f"MCAP log: {b}\n  open it in Foxglove: Open local file -> {next(b.glob('*.mcap'), b)}"
                   f"\n  (or: ros2 bag info {b})")
-    if code == 0 and (rater is None or rater.final is None):
+    if stopped:
         print("hems-vibration graph: stopped before the end of the stream (no final ratings)")
-        return 0 if cfg.source == "model" and cfg.duration_s == 0 else 1
-    if code == 0 and complete is False:
-        return 1  # results written, marked incomplete: the run did not cover the source
-    return code
+    return result
+
+
+def _mark_incomplete(advisor: Any) -> list[Path]:
+    """Rename the bags of a failed run's MCAP log to ``<bag>.incomplete``; returns the new names.
+
+    A failed run's log must not look like a complete one (the recorder closed it properly).
+    """
+    out: list[Path] = []
+    logger = getattr(advisor, "logger", None)
+    for b in logger.bag_paths if logger is not None else ():
+        if b.exists():
+            bad = b.with_name(b.name + ".incomplete")
+            b.rename(bad)
+            out.append(bad)
+    return out

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,8 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--topic", default=None, help="topic in the bag")
     parser.add_argument("--block-s", type=float, default=None, help="block length, s of data")
     parser.add_argument("--cost-id", default=None, help="cost matrix (equal, patient, two_crew, equipment)")
-    parser.add_argument("--json", type=Path, default=None, help="write the results as JSON (atomically)")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="write the results as JSON (atomically; its directory must exist; never onto an input)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,7 +47,11 @@ def default_config() -> Path | None:
 def config_from_args(args: argparse.Namespace, bag: Path | None) -> Any:
     from hems_vibration import pipeline as pl
 
+    from hems_vibration.nodes.params import check_params_file
+
     path = args.config if args.config is not None else default_config()
+    if path is not None:
+        check_params_file(path)  # a misspelt key would otherwise configure nothing, silently
     cfg = pl.config_from_params_file(path) if path is not None else pl.GraphConfig()
     over: dict[str, Any] = {}
     for opt, field in (("models", "models"), ("layout_id", "layout_id"), ("source", "source"),
@@ -63,11 +67,25 @@ def config_from_args(args: argparse.Namespace, bag: Path | None) -> Any:
                                   str(path) if path else "options")
 
 
+def check_run_paths(args: argparse.Namespace, cfg: Any, bag: Path | None,
+                    record_dir: Path | None = None) -> None:
+    """Refuse outputs onto inputs (the bag, the params file) before anything is read or written."""
+    from hems_vibration.commands.outputs import check_dir_output, check_file_output, check_outputs
+
+    path = args.config if args.config is not None else default_config()
+    bags = [bag] if bag is not None else ([cfg.bag_path] if cfg.source != "model" and cfg.bag_path else [])
+    check_outputs({"BAG": bags, "--config": path}, {"--json": args.json, "--record-dir": record_dir})
+    if args.json is not None:
+        check_file_output(args.json, "--json")
+    if record_dir is not None:
+        check_dir_output(record_dir, "--record-dir", create=True)
+
+
 def write_json_atomic(path: Path, data: Any) -> None:
-    """Write ``data`` to ``path`` via a temporary file, so a failed run never leaves a valid-looking file."""
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    """Write ``data`` as JSON via a temporary file, so a failed run never leaves a partial file."""
+    from hems_vibration.commands.outputs import write_text
+
+    write_text(path, json.dumps(data, indent=2) + "\n", "--json")
 
 
 def format_results(ratings: list[dict], vi: dict, ranking: list[dict] | None) -> str:
@@ -89,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from hems_vibration import pipeline as pl
 
     cfg = config_from_args(args, args.bag)
-    if args.json is not None and args.json.exists():
-        args.json.unlink()  # never leave a previous result that looks like this run's
+    check_run_paths(args, cfg, args.bag)
     res = pl.replay(args.bag, cfg, progress=not args.no_progress)
     d = res.as_dict()
     ratings = [r.as_dict() for r in res.ratings]

@@ -106,8 +106,8 @@ def config_from_mapping(d: Mapping[str, Any], where: str = "config") -> GraphCon
     return GraphConfig(**kw)
 
 
-def load_params_file(path: str | Path, nodes: Sequence[str] = ()) -> dict[str, Any]:
-    """Parameters of a ROS 2 params file: the ``/**`` section, then each node's section in ``nodes``."""
+def params_file_sections(path: str | Path) -> dict[str, Mapping[str, Any]]:
+    """Node section key (``/**``, ``vehicle``, ...) -> its ``ros__parameters`` mapping, in file order."""
     import yaml
 
     from hems_vibration.yamlio import safe_load
@@ -116,19 +116,26 @@ def load_params_file(path: str | Path, nodes: Sequence[str] = ()) -> dict[str, A
     if not p.is_file():
         raise InputError(f"config file {str(p)!r} does not exist")
     try:
-        doc = safe_load(p.read_text()) or {}
+        doc = safe_load(p.read_text(encoding="utf-8-sig")) or {}
     except yaml.YAMLError as exc:
         raise InputError(f"{p}: not valid YAML: {exc}") from None
     if not isinstance(doc, Mapping):
         raise InputError(f"{p}: expected a mapping of node sections at the top level")
-    out: dict[str, Any] = {}
-    for key in ("/**", *nodes, *(f"/{n}" for n in nodes)):
-        sec = doc.get(key)
-        if sec is None:
-            continue
+    out: dict[str, Mapping[str, Any]] = {}
+    for key, sec in doc.items():
         if not isinstance(sec, Mapping) or not isinstance(sec.get("ros__parameters"), Mapping):
             raise InputError(f"{p}: section {key!r} needs a 'ros__parameters' mapping")
-        out.update(sec["ros__parameters"])
+        out[str(key)] = sec["ros__parameters"]
+    return out
+
+
+def load_params_file(path: str | Path, nodes: Sequence[str] = ()) -> dict[str, Any]:
+    """Parameters of a ROS 2 params file: the ``/**`` section, then each node's section in ``nodes``."""
+    sections = params_file_sections(path)
+    out: dict[str, Any] = {}
+    for key in ("/**", *nodes, *(f"/{n}" for n in nodes)):
+        if key in sections:
+            out.update(sections[key])
     return out
 
 

@@ -10,7 +10,12 @@ naming the parameter, the value and the range.
 
 from __future__ import annotations
 
+import fnmatch
+import functools
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from hems_vibration.errors import InputError
@@ -96,6 +101,9 @@ def declare(node: Any, specs: tuple[ParamSpec, ...]) -> dict[str, Any]:
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
+    argv = tuple(sys.argv)  # what rclpy.init() parsed for the node executables
+    _check_params_files(argv)
+    later = later_command_line_values(argv, node.get_name(), node.get_fully_qualified_name())
     out: dict[str, Any] = {}
     for p in specs:
         d = ParameterDescriptor(name=p.name, description=p.description)
@@ -106,7 +114,10 @@ def declare(node: Any, specs: tuple[ParamSpec, ...]) -> dict[str, Any]:
         elif p.lo is not None and isinstance(p.default, int) and not isinstance(p.default, bool):
             d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=1)]
         try:
-            value = node.declare_parameter(p.name, p.default, d).value
+            if p.name in later:  # a -p after the params file (rclpy would let the file's node section win)
+                value = node.declare_parameter(p.name, later[p.name], d, ignore_override=True).value
+            else:
+                value = node.declare_parameter(p.name, p.default, d).value
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             rng = f" (range {p.lo} .. {p.hi})" if p.lo is not None else ""
             raise InputError(f"node {node.get_name()}: parameter {p.name}{rng}: {exc}") from None
@@ -131,3 +142,129 @@ def read_config(node: Any, role: str) -> tuple[GraphConfig, dict[str, Any]]:
     own = declare(node, COMMON_NODE_PARAMS + NODE_PARAMS.get(role, ()))
     node.add_on_set_parameters_callback(_reject_changes)  # after declaring: declarations pass
     return config_from_mapping(g, f"node {node.get_name()} parameters"), own
+
+
+# ---------------------------------------------------------------- params files and -p on the command line
+#: parameters rclpy declares on every node itself
+ROS_BUILTIN_PARAMS = frozenset({"use_sim_time", "start_type_description_service"})
+#: node names of the graph (subject nodes are ``subject`` or ``subject_<id>``)
+GRAPH_NODES = ("vehicle", "subject", "rater", "layout_advisor")
+
+
+def _role_of_section(key: str) -> str | None:
+    """``/**`` -> ``"*"``; ``vehicle``, ``/vehicle``, ``/**/vehicle`` -> ``"vehicle"``; ``subject_pilot1`` ->
+    ``"subject"``; anything else None."""
+    if key == "/**":
+        return "*"
+    name = key.split("/")[-1]
+    if name.startswith("subject"):
+        return "subject"
+    return name if name in NODE_PARAMS else None
+
+
+def known_parameters(role: str) -> frozenset[str]:
+    """Parameters a params-file section of ``role`` may set (``"*"``: the ``/**`` section, any node's)."""
+    roles = NODE_PARAMS if role == "*" else (role,)
+    own = {p.name for r in roles for p in NODE_PARAMS.get(r, ())}
+    return frozenset({p.name for p in GRAPH_PARAMS} | {p.name for p in COMMON_NODE_PARAMS} | own
+                     | ROS_BUILTIN_PARAMS)
+
+
+def check_params_file(path: str | Path) -> None:
+    """Every section of a graph params file names a node of the graph and sets only its parameters.
+
+    rclpy ignores a parameter no node declares, so ``block_sec: 0.5`` or a ``vehicel:``
+    section would silently configure nothing; both are :class:`InputError`\\ s naming the
+    file, the key and the closest valid name.
+    """
+    from hems_vibration.graph_core.config import params_file_sections
+    from hems_vibration.yamlio import did_you_mean
+
+    for key, params in params_file_sections(path).items():
+        role = _role_of_section(key)
+        if role is None:
+            names = [*GRAPH_NODES, *(f"/{n}" for n in GRAPH_NODES)]
+            raise InputError(f"{path}: section {key!r} is not a node of the graph{did_you_mean(key, names)} "
+                             f"(nodes: /**, {', '.join(GRAPH_NODES)}, subject_<id>)")
+        known = known_parameters(role)
+        for name in params:
+            if name not in known and not str(name).startswith("qos_overrides"):
+                where = "the /** section" if role == "*" else f"section {key!r}"
+                raise InputError(f"{path}: {where}: unknown parameter {name!r}{did_you_mean(name, known)}")
+
+
+_VALUE_OPTIONS = frozenset({"-r", "--remap", "--log-level", "--log-config-file", "-e", "--enclave",
+                            "--log-file-name"})
+
+
+def ros_args_in_order(argv: Sequence[str]) -> list[tuple[str, Any]]:
+    """``("file", path)`` and ``("param", (name, value))`` of the ``--ros-args`` sections of ``argv``, in order.
+
+    Values of ``-p name:=value`` are parsed as YAML, as rcl does.
+    """
+    from hems_vibration.yamlio import safe_load
+
+    out: list[tuple[str, Any]] = []
+    inside, i = False, 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a in ("-p", "--param") and i + 1 < len(argv):
+            name, sep, text = argv[i + 1].partition(":=")
+            if sep:
+                try:
+                    value = safe_load(text)
+                except Exception:  # noqa: BLE001 - rcl takes an unparsable value as a string
+                    value = text
+                out.append(("param", (name, text if value is None else value)))
+            i += 1
+        elif inside and a == "--params-file" and i + 1 < len(argv):
+            out.append(("file", argv[i + 1]))
+            i += 1
+        elif inside and a in _VALUE_OPTIONS:
+            i += 1
+        i += 1
+    return out
+
+
+def _section_applies(key: str, node_name: str, fqn: str) -> bool:
+    if key == "/**":
+        return True
+    pattern = key if key.startswith("/") else "/" + key
+    return pattern in (fqn, f"/{node_name}") or fnmatch.fnmatchcase(fqn, pattern.replace("**", "*"))
+
+
+def later_command_line_values(argv: Sequence[str], node_name: str, fqn: str) -> dict[str, Any]:
+    """``-p`` values that come after every ``--params-file`` setting the same parameter for this node.
+
+    ROS 2's rule is that a later ``-p`` beats an earlier params file; rclpy applies the
+    ``-p`` overrides as if they were a ``/**`` section, so a node section of the file
+    (``layout_advisor: record_dir: ""``) would win over ``-p record_dir:=out``.
+    """
+    from hems_vibration.graph_core.config import params_file_sections
+
+    last: dict[str, tuple[int, Any, bool]] = {}  # name -> (position, value, from -p)
+    for pos, (kind, item) in enumerate(ros_args_in_order(argv)):
+        if kind == "param":
+            last[item[0]] = (pos, item[1], True)
+            continue
+        try:
+            sections = params_file_sections(item)
+        except InputError:
+            continue  # rclpy reports an unreadable params file itself
+        for key, params in sections.items():
+            if _section_applies(key, node_name, fqn):
+                for name in params:
+                    last[name] = (pos, None, False)
+    return {name: v for name, (_pos, v, from_p) in last.items() if from_p}
+
+
+@functools.lru_cache(maxsize=8)
+def _check_params_files(argv: tuple[str, ...]) -> None:
+    """Check every ``--params-file`` of the command line once per process (nodes declare twice)."""
+    for kind, item in ros_args_in_order(argv):
+        if kind == "file":
+            check_params_file(item)
