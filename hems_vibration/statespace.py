@@ -55,6 +55,11 @@ MODAL_FREQRESP_COND_LIMIT = 1.0e4
 #: Iterative refinement steps of the balanced solves (residual in extended
 #: precision): two bring the stiff stretcher models from ~1e-9 to ~1e-13.
 _REFINE = 2
+#: Steps on the cached Schur form (the default path): measured on the demo's
+#: rated closed loops and the patient, a second step changes the response by
+#: < 2e-10 of its size (the limit set by the problem's own conditioning), so
+#: one step is kept on this path, which runs once per block in the graph.
+_REFINE_SCHUR = 1
 
 
 class UnstableModelError(InputError):
@@ -113,6 +118,9 @@ class _ModalForm:
     left: np.ndarray  # modal: V (n, n) complex; else (0, 0)
     right: np.ndarray  # modal: V^-1 (n, n) complex; else (0, 0)
     cond: float = 1.0
+    #: factorisations made on first use (the Schur solver), shared with every
+    #: model that shares this form (selections of one model: same A)
+    lazy: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def freqresp_modal(self) -> bool:
@@ -313,10 +321,10 @@ class StateSpace:
         mf = self.modal_form
         self._check_poles(s[:, None] - mf.eigvals[None, :], f)
         if not mf.freqresp_modal:
-            solver = self._cache.get("schur")
+            solver = mf.lazy.get("schur")
             if solver is None:
                 solver = _SchurSolver(self.A)
-                self._cache["schur"] = solver
+                mf.lazy["schur"] = solver
             bal = self._balanced_io(solver.scale)
             for k, sk in enumerate(s):
                 out[k] += solver.response(sk, *bal)
@@ -385,10 +393,10 @@ class StateSpace:
 
 
 def _share_decompositions(src: StateSpace, dst: StateSpace) -> None:
-    """Give ``dst`` (same A as ``src``) the decompositions ``src`` has already made."""
-    for key in ("modal", "schur"):
-        if key in src._cache:
-            dst._cache[key] = src._cache[key]
+    """Give ``dst`` (same A as ``src``) the decomposition ``src`` has already made,
+    with the factorisations it will make later (``_ModalForm.lazy``)."""
+    if "modal" in src._cache:
+        dst._cache["modal"] = src._cache["modal"]
 
 
 def _balance(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -493,7 +501,7 @@ class _SchurSolver:
         self.diagT = np.diag(T).copy()
         self.residual = _BalancedResidual(Ab)
 
-    def response(self, s: complex, Bb: np.ndarray, Cb: np.ndarray, refine: int = _REFINE) -> np.ndarray:
+    def response(self, s: complex, Bb: np.ndarray, Cb: np.ndarray, refine: int = _REFINE_SCHUR) -> np.ndarray:
         """``C_b (s I - A_b)^-1 B_b`` (without D), complex [p x m]."""
         M = self.negT.copy(order="F")
         idx = np.arange(M.shape[0])

@@ -102,6 +102,15 @@ def test_selections_share_the_decompositions():
     sub = G.select(outputs=["y1"], inputs=["u0", "u2"])
     assert sub.modal_form is G.modal_form
     assert G.renamed(name="other").modal_form is G.modal_form
+    # the Schur solver of a stiff model, made by one selection, serves the others
+    S = _stiff_chain(1.0e9)
+    S.modal_form
+    assert not S.modal_form.freqresp_modal
+    a, b = S.select(outputs=["base:force"]), S.renamed(name="again")
+    a.freqresp([25.0])
+    solver = S.modal_form.lazy["schur"]
+    b.freqresp([12.5])
+    assert b.modal_form.lazy["schur"] is solver
 
 
 def test_select_and_indices_keep_given_order():
