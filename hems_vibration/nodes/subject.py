@@ -3,14 +3,23 @@
 Subscribes ``/hems/floor_accel`` and the effective ``/hems/active_layout``;
 publishes ``/hems/subjects/<id>/accel`` (rating-point accelerations, same
 indices and stamps as the floor block). Gaps in ``first_sample_index`` are
-reported and passed on, never filled. When the layout moves the subject, its
-filter starts anew; when it stays, the filter state carries on; a layout
-without this subject leaves the node idle.
+reported and passed on, never filled. A received block that is malformed,
+non-finite, of a foreign stream, out of order or a duplicate is dropped before
+the filter sees it and reported (:meth:`~hems_vibration.nodes.common.GraphNodeMixin.block_or_fail`);
+downstream it is a gap. A new stream (the old one ended or fell silent: a
+restarted vehicle) starts the filter anew, reported. When the layout moves the
+subject, its filter starts anew; when it stays, the filter state carries on; a
+layout without this subject leaves the node idle.
+
+The process is named ``subject_<id>`` from its ``-p subject_id:=<id>`` argument
+(:func:`node_name_from_args`), so six subjects are six distinct nodes.
 """
 
 from __future__ import annotations
 
+import re
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 from rclpy.node import Node
@@ -18,12 +27,12 @@ from rclpy.node import Node
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.nodes import common, convert, flow, params
-from hems_vibration.signal_block import from_msg, to_msg
+from hems_vibration.signal_block import to_msg
 
 
 class SubjectNode(common.GraphNodeMixin, Node):
     def __init__(self, subject_id: str | None = None, name: str | None = None, **kw: Any) -> None:
-        super().__init__(name or f"subject_{subject_id}" if subject_id else (name or "subject"), **kw)
+        super().__init__(name or (f"subject_{subject_id}" if subject_id else "subject"), **kw)
         self.cfg, self.p = params.read_config(self, "subject")
         self.subject_id = subject_id or self.p["subject_id"]
         if not self.subject_id:
@@ -71,11 +80,12 @@ class SubjectNode(common.GraphNodeMixin, Node):
         if self.filter is None or self.finished:
             return
         self._ready.data()  # the source has started
+        a = self.admit_block(msg, common.FLOOR, self.subject_id)
+        if a is None:
+            return  # dropped (reported) or failed: the filter state is untouched
+        b = a.block
         try:
-            b = from_msg(msg)
-            if self.filter.gaps.next_index is not None and b.first_sample_index < self.filter.gaps.next_index:
-                self.get_logger().info(f"{self.subject_id}: a new stream starts (sample {b.first_sample_index}); "
-                                       "filter reset")
+            if a.new_stream:  # reported by admit_block; the old stream's state means nothing here
                 self.filter = pl.SubjectFilter(self.filter.element)
             out, gap = self.filter.step(b)
         except InputError as exc:
@@ -91,8 +101,22 @@ class SubjectNode(common.GraphNodeMixin, Node):
         self.pub.publish(to_msg(out))
 
 
+def node_name_from_args(args: Sequence[str]) -> str:
+    """``subject_<id>`` from the ``-p subject_id:=<id>`` of the ``--ros-args`` in ``args``.
+
+    rclpy names a node before it reads parameters, so the id is taken from the
+    command line itself (:func:`hems_vibration.nodes.params.ros_args_in_order`, the last
+    one wins); ``subject`` without one. An ``-r __node:=<name>`` remap still overrides
+    the name (rcl applies it). Characters a node name cannot hold become ``_``.
+    """
+    ids = [str(v) for kind, item in params.ros_args_in_order(args) if kind == "param"
+           for name, v in [item] if name == "subject_id"]
+    return f"subject_{re.sub(r'[^A-Za-z0-9_]', '_', ids[-1])}" if ids and ids[-1] else "subject"
+
+
 def main(args: list[str] | None = None) -> int:
-    return common.single_node_main(SubjectNode, args)
+    argv = list(args) if args is not None else sys.argv
+    return common.single_node_main(lambda: SubjectNode(name=node_name_from_args(argv)), args)
 
 
 if __name__ == "__main__":
