@@ -405,3 +405,19 @@ def test_readme_command_table_documents_output_rules():
     assert "--force-sample-rate" in text and "--debug" in text
     assert "created if missing" in text
     assert os.path.isfile(ROOT / "bench" / "rate_memory.py")
+
+
+def test_import_bom_and_contradicting_sample_rate(tmp_path, capsys):
+    src = csv_file(tmp_path / "rec.csv", header="time,3L.z:acc", prefix=b"\xef\xbb\xbf")
+    before = src.read_bytes()
+    line = error_line(capsys, ["import", str(src), "-o", str(tmp_path / "bag"), "--sample-rate", "500"])
+    assert "rec.csv" in line and "1000 Hz" in line and "500 Hz" in line and "--force-sample-rate" in line
+    assert listing(tmp_path) == ["rec.csv"]
+    assert main(["import", str(src), "-o", str(tmp_path / "bag"), "--units", "m/s^2"]) == 0
+    assert "channels: 3L.z:acc" in capsys.readouterr().out  # the BOM did not turn time into a channel
+    b = next(bagio.read_blocks(tmp_path / "bag"))
+    assert b.sample_rate_hz == FS and b.channels == ("3L.z:acc",)
+    assert main(["import", str(src), "-o", str(tmp_path / "forced"), "--units", "m/s^2", "--sample-rate", "500",
+                 "--force-sample-rate"]) == 0
+    assert next(bagio.read_blocks(tmp_path / "forced")).sample_rate_hz == 500.0
+    assert src.read_bytes() == before

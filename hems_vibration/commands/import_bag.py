@@ -26,7 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--kind", choices=sorted(TOPICS), help="elongation or accel (default: from the names)")
     parser.add_argument("--topic", help="topic (default /hems/strut_elongation or /hems/floor_accel)")
     parser.add_argument("--time-column", help="time column/variable in s (default: time, t, time_s, time_ns)")
-    parser.add_argument("--sample-rate", type=float, help="sample rate in Hz when the file has no time column")
+    parser.add_argument("--sample-rate", type=float, help="sample rate in Hz when the file has no time column "
+                        "(with one, the two must agree)")
+    parser.add_argument("--force-sample-rate", action="store_true",
+                        help="use --sample-rate even where the file's time gives another rate")
     parser.add_argument("--start-ns", type=int, help="time of the first sample in ns (default: from the file, else 0)")
     parser.add_argument("--group", help="HDF5 group holding the channel datasets")
     parser.add_argument("--block-s", type=float, default=0.1, help="block length in s (default 0.1)")
@@ -40,13 +43,16 @@ def run(args: argparse.Namespace) -> int:
     from hems_vibration.commands.outputs import check_outputs
     from hems_vibration.errors import InputError
 
+    if args.force_sample_rate and args.sample_rate is None:
+        raise InputError("--force-sample-rate needs --sample-rate HZ")
     check_outputs({"INPUT": args.input}, {"-o": args.output})
     parent = Path(args.output).parent
     if not parent.is_dir():
         raise InputError(f"-o {args.output}: directory {parent} does not exist (create it first)")
     res = import_recording(
         args.input, args.output, topic=args.topic, storage=args.storage, time_column=args.time_column,
-        sample_rate_hz=args.sample_rate, start_ns=args.start_ns, group=args.group, mapping=args.mapping,
+        sample_rate_hz=args.sample_rate, start_ns=args.start_ns, group=args.group,
+        force_sample_rate=args.force_sample_rate, mapping=args.mapping,
         units=args.units, default_unit=args.default_unit, rotor_speed=args.rotor_speed,
         rotor_speed_unit=args.rotor_speed_unit, kind=args.kind, block_s=args.block_s, frame_id=args.frame_id)
     chans = ", ".join(f"{c} [{u}]" for c, u in zip(res.channels, res.units))

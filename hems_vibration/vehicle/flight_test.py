@@ -189,21 +189,35 @@ def uniform_rate(t: np.ndarray, src: str, rel_tol: float = 0.01) -> float:
 
 
 def _time_base(src: str, t: np.ndarray | None, t_ns: np.ndarray | None, rate: float | None,
-               start_ns: int | None, n: int) -> tuple[float, int, np.ndarray | None]:
+               start_ns: int | None, n: int, force_rate: bool = False) -> tuple[float, int, np.ndarray | None]:
+    """(rate Hz, start ns, time vector or None); a given ``rate`` must agree with the file's time unless forced."""
+    if rate is not None and not (math.isfinite(rate) and rate > 0):
+        raise FlightDataError(f"{src}: sample rate must be finite and > 0, got {rate}")
     if t_ns is not None:
         t_ns = np.asarray(t_ns).astype(np.int64).reshape(-1)
+        t0 = int(t_ns[0]) if start_ns is None else start_ns
+        if force_rate and rate is not None:
+            return float(rate), t0, None
         fs = uniform_rate((t_ns - t_ns[0]) / 1e9, src)
-        return fs, int(t_ns[0]) if start_ns is None else start_ns, None
+        _check_rate(src, fs, rate)
+        return fs, t0, None
     if t is not None:
+        t0 = int(round(float(t[0]) * NS_PER_S)) if start_ns is None else start_ns
+        if force_rate and rate is not None:
+            return float(rate), t0, None  # the time column is not this rate's: do not keep it
         fs = uniform_rate(t, src)
-        if rate is not None and abs(rate - fs) > 1e-6 * fs:
-            raise FlightDataError(f"{src}: the time column gives {fs:.9g} Hz but the sample rate is {rate:.9g} Hz")
-        return fs, int(round(float(t[0]) * NS_PER_S)) if start_ns is None else start_ns, np.asarray(t, float)
+        _check_rate(src, fs, rate)
+        return fs, t0, np.asarray(t, float)
     if rate is None:
         raise FlightDataError(f"{src}: no time column ({'/'.join(TIME_NAMES)}) and no sample rate given")
-    if not (math.isfinite(rate) and rate > 0):
-        raise FlightDataError(f"{src}: sample rate must be finite and > 0, got {rate}")
     return float(rate), 0 if start_ns is None else start_ns, None
+
+
+def _check_rate(src: str, fs: float, rate: float | None) -> None:
+    if rate is not None and abs(rate - fs) > 1e-6 * fs:
+        raise FlightDataError(f"{src}: the time column gives {fs:.9g} Hz but the sample rate (--sample-rate or "
+                              f"the file's) is {rate:.9g} Hz; drop one, or add --force-sample-rate to use "
+                              f"{rate:.9g} Hz anyway")
 
 
 # --------------------------------------------------------------------------- readers
@@ -221,7 +235,7 @@ def _split_unit(header: str) -> tuple[str, str | None]:
 def _read_csv(p: Path, src: str, time_column: str | None) -> tuple[list[str], list[str | None], np.ndarray,
                                                                     Any]:
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8-sig")  # an Excel export's byte-order mark is not a name
     except UnicodeDecodeError:
         raise FlightDataError(f"{src}: not a text (CSV) file") from None
     lines = [(k + 1, ln) for k, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
@@ -352,8 +366,13 @@ def _read_h5(p: Path, src: str, group: str | None) -> tuple[list[str], list[str 
 
 
 def read_recording(path: str | Path, time_column: str | None = None, sample_rate_hz: float | None = None,
-                   start_ns: int | None = None, group: str | None = None) -> Recording:
-    """Read a CSV / .mat / HDF5 flight-test recording (see module docstring)."""
+                   start_ns: int | None = None, group: str | None = None,
+                   force_sample_rate: bool = False) -> Recording:
+    """Read a CSV / .mat / HDF5 flight-test recording (see module docstring).
+
+    ``sample_rate_hz`` must agree with the file's time base, if it has one, unless
+    ``force_sample_rate``.
+    """
     p = Path(path)
     src = str(p)
     if not p.is_file():
@@ -374,7 +393,7 @@ def read_recording(path: str | Path, time_column: str | None = None, sample_rate
                 t_ns = data[:, k]
                 if np.any(np.abs(t_ns) > 2**53):
                     # float64 cannot hold ns epoch stamps exactly: re-read the column as integers
-                    rows = [ln for ln in p.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+                    rows = [ln for ln in p.read_text(encoding="utf-8-sig").splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
                     delim = "\t" if "\t" in rows[0] else (";" if rows[0].count(";") > rows[0].count(",") else ",")
                     t_ns = np.array([int(next(csv.reader([r], delimiter=delim))[k]) for r in rows[1:]], dtype=np.int64)
             else:
@@ -414,7 +433,7 @@ def read_recording(path: str | Path, time_column: str | None = None, sample_rate
         i, j = (int(x) for x in np.argwhere(bad)[0])
         where = f" (line {line_of[i]})" if line_of else ""
         raise FlightDataError(f"{src}: channel {names[j]!r} has a non-finite value at sample {i}{where}")
-    fs, t0, tvec = _time_base(src, t, t_ns, rate, start_ns, n)
+    fs, t0, tvec = _time_base(src, t, t_ns, rate, start_ns, n, force_sample_rate)
     return Recording(np.ascontiguousarray(data), tuple(names), tuple(units), fs, int(t0), src, tvec)
 
 
@@ -511,12 +530,13 @@ def recording_blocks(rec: Recording, mapping: Mapping[str, str] | Sequence[str] 
 
 def import_recording(path: str | Path, out: str | Path, topic: str | None = None, storage: str = "mcap",
                      time_column: str | None = None, sample_rate_hz: float | None = None,
-                     start_ns: int | None = None, group: str | None = None, **kw: Any) -> ImportResult:
+                     start_ns: int | None = None, group: str | None = None, force_sample_rate: bool = False,
+                     **kw: Any) -> ImportResult:
     """Read a recording and write it as a SignalBlock bag; keyword arguments as :func:`recording_blocks`."""
     from hems_vibration import bagio
 
     rec = read_recording(path, time_column=time_column, sample_rate_hz=sample_rate_hz, start_ns=start_ns,
-                         group=group)
+                         group=group, force_sample_rate=force_sample_rate)
     blocks, kind, ignored = recording_blocks(rec, **kw)
     topic = topic or TOPICS[kind]
     n = bagio.write_blocks(out, topic, blocks, storage=storage)
