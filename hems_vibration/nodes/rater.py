@@ -72,9 +72,12 @@ class RaterNode(common.GraphNodeMixin, Node):
         self._end = flow.StreamEndWatch(self)  # is the end we reach the source's complete one?
         self.create_timer(1.0, self._publish_diagnostics)
         # a dead subject sends no callback: look for stale ones while blocks wait
-        self.create_timer(min(0.5, self.p["stale_s"] / 4), self._check_stale)
+        self._tick_s = min(0.5, self.p["stale_s"] / 4)
+        self.create_timer(self._tick_s, self._check_stale)
         self._missing_reported: set[str] = set()
         self._arrived: dict[int, float] = {}  # block sequence -> wall time its first subject block came
+        self._awake_wall = time.monotonic()  # the latest callback of this node
+        self._resumed_wall = self._awake_wall  # when this node last came back from a stall of its own
 
     def announce(self) -> None:
         common.ready_line("rater")
@@ -117,6 +120,7 @@ class RaterNode(common.GraphNodeMixin, Node):
     # ------------------------------------------------------------- blocks
     def _on_accel(self, sid: str, msg: Any) -> None:
         topic = common.subject_accel_topic(sid)
+        self._awake()
         # one stream per graph run: a subject's output never changes stream (a new one needs a new rater)
         b = self.block_or_fail(msg, topic, sid, new_stream_after_s=math.inf)
         if b is None:
@@ -140,7 +144,20 @@ class RaterNode(common.GraphNodeMixin, Node):
         except InputError as exc:
             self.fail(exc)
 
+    def _awake(self) -> float:
+        """Wall time now; notes a stall of this node itself (no callback for two timer periods).
+
+        Silence is only counted while the rater was running: after its own process was
+        descheduled, the subjects' blocks of that time still wait in its queues, unread.
+        """
+        now = time.monotonic()
+        if now - self._awake_wall > 2 * self._tick_s:
+            self._resumed_wall = now
+        self._awake_wall = now
+        return now
+
     def _check_stale(self) -> None:
+        self._awake()
         if self.bank is None or self.layout is None or self.finished or self.final is not None:
             return
         try:
@@ -162,9 +179,10 @@ class RaterNode(common.GraphNodeMixin, Node):
             now = time.monotonic()
             # a subject is waited for until it has been silent for stale_s since its last block *and*
             # since this block came from another subject (before the stream starts everyone is silent:
-            # no reason to skip anyone); one already declared absent is not waited for again
+            # no reason to skip anyone) -- and since the rater itself last stalled (_awake); one
+            # already declared absent is not waited for again
             absent = self.bank.missing()
-            fresh = now - self._arrived.get(seq, now) <= self.p["stale_s"]
+            fresh = now - max(self._arrived.get(seq, now), self._resumed_wall) <= self.p["stale_s"]
             if any(s not in absent and (fresh or not self.watch.stale(common.subject_accel_topic(s), now))
                    for s in waiting):
                 return  # someone has not delivered this block yet (and may still)
