@@ -444,7 +444,9 @@ class _BalancedResidual:
         self.cols = cols
         self.vals = Ab[rows, cols].astype(np.longdouble)[:, None]
         counts = np.bincount(rows, minlength=self.n)
-        self.starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        # reduceat needs every start inside the array: empty rows (trailing ones
+        # start at nnz) are clipped and their sums set to zero afterwards
+        self.starts = np.minimum(np.concatenate([[0], np.cumsum(counts)[:-1]]), max(rows.size - 1, 0))
         self.empty = counts == 0
 
     def matmul(self, X: np.ndarray) -> np.ndarray:

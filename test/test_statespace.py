@@ -50,6 +50,19 @@ def test_defective_matrix_takes_the_refined_solve():
     G.check_stable()
 
 
+def test_refined_solve_with_empty_rows_of_a():
+    # free mass (double integrator, defective): the last row of A is empty
+    G = StateSpace([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0], [0.0, 1.0]], [[0.0], [0.0]],
+                   ("u",), ("x", "v"), ("N",), ("m", "m/s"), name="free")
+    assert not G.modal_form.freqresp_modal
+    f = np.array([0.5, 2.0])
+    s = 2j * np.pi * f
+    for method in ("modal", "dense"):
+        H = G.freqresp(f, method=method)
+        np.testing.assert_allclose(H[:, 0, 0], 1.0 / s**2, rtol=1e-13)
+        np.testing.assert_allclose(H[:, 1, 0], 1.0 / s, rtol=1e-13)
+
+
 def _stiff_chain(k_stiff: float) -> StateSpace:
     """Base-excited mass (1 kg, soft spring 1e4 N/m and damper 20 N s/m to the
     base) with a Maxwell element to ground: a stiff spring ``k_stiff`` to a
