@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         if any(getattr(n, "exit_code", 0) for n in ns):
             return True
         return (nodes["vehicle"].finished and nodes["rater"].final is not None
-                and nodes["advisor"].final is not None)
+                and nodes["advisor"].final is not None and nodes["advisor"].log_settled)
 
     print(f"hems-vibration graph: source {cfg.source}"
           + (f" ({cfg.bag_path})" if cfg.source != "model" else f" ({cfg.duration_s:g} s of data)")

@@ -24,6 +24,11 @@ and waits for that, with the same condition in fast and real-time pacing.
 keeps at most ``max_in_flight`` blocks ahead of these; after ``ack_timeout_s``
 without one it goes on, counting the blocks never acknowledged).
 
+**Layout change.** In fast pacing the vehicle drains the graph (every block
+acknowledged) and waits for the ``layout`` lines of the new layout before it
+publishes a block of it, so every node applies the change at the same block;
+real-time pacing keeps its pace.
+
 **End.** Only the source ends a stream. Just before its last block (the one with
 ``end_of_stream``) the vehicle publishes on the latched :data:`STREAM_END`
 topic ``end <sequence> <next_sample_index> complete`` -- or ``... early`` when
@@ -44,6 +49,7 @@ from typing import Any
 STREAM_END = "/hems/stream_end"
 REPEAT_S = 0.5          # wall s between repeats of an unchanged ready ack
 END_CONFIRM_S = 2.0     # wall s a node waits for the source's word on an end it reached
+LOG_DRAIN_S = 5.0       # wall s the MCAP log may take, after the end, to receive the stream's last messages
 
 
 @dataclass(frozen=True)

@@ -76,6 +76,9 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self._ack_sent = 0.0  # wall time of the latest recorder ack (repeated until the log has data)
         self._floor_at_layout = 0  # floor blocks the log held when the latest layout took effect
         self._vi_wait_over = False  # an early end: stopped waiting for a VI up to our end
+        self._vi_count = 0
+        self._end_sequence = -1
+        self.log_settled = self.logger is None  # the log holds the whole stream (or we gave up waiting)
         self.vi_latest_ns = -1  # data stamp of the latest /hems/vi
         self.end_ns = 0
         self.final: dict[str, Any] | None = None
@@ -190,6 +193,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if b.end_of_stream:
             self.stream_ended = True
             self.end_ns = b.end_ns
+            self._end_sequence = b.sequence
             self._end.confirm(b.sequence, b.next_sample_index, self._stream_end_confirmed)
 
     def _stream_end_confirmed(self, complete: bool) -> None:
@@ -206,6 +210,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
     def _on_vi(self, msg: Any) -> None:
         self.measured = float(msg.vi)
+        self._vi_count += 1
         # the final VI may arrive before the worker is through the end-of-stream block: keep its stamp
         self.vi_latest_ns = max(self.vi_latest_ns, convert.stamp_ns(msg.header))
         self._maybe_finish()
@@ -230,6 +235,45 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if self.print_final:
             print("hems_vibration layout_advisor final " + json.dumps(self.final), flush=True)
         common.flush_publishers([self.pub_rank])
+        if self.logger is not None:
+            import time
+
+            # the log's subscriptions may still have the stream's last messages on their way
+            self._log_wait_t0 = time.monotonic()
+            self._log_timer = self.create_timer(0.05, self._log_drained)
+        elif self.p["exit_on_end"]:
+            self.finished = True
+
+    def _log_short(self) -> dict[str, tuple[int, int]]:
+        """Stream topics the log holds fewer messages of than were published: topic -> (held, published).
+
+        Published counts as this node saw the stream: one message per source block (the
+        end's sequence + 1) on the floor, hub and ``/clock`` topics and each subject's
+        output, one more rating per subject (the final one), every VI received, the
+        source's end.
+        """
+        assert self.logger is not None
+        n = self._end_sequence + 1  # the source numbers its blocks from 0
+        want = {t: n for t in self.recorder_topics() if t not in (common.VI, common.LAYOUT)}
+        for sid in self.layout.subject_ids:
+            want[common.subject_rating_topic(sid)] = n + 1
+        want[common.VI] = self._vi_count
+        want[flow.STREAM_END] = 1
+        counts = self.logger.counts
+        return {t: (counts.get(t, 0), k) for t, k in want.items() if counts.get(t, 0) < k}
+
+    def _log_drained(self) -> None:
+        import time
+
+        short = self._log_short()
+        waited = time.monotonic() - self._log_wait_t0
+        if short and waited < flow.LOG_DRAIN_S:
+            return
+        self._log_timer.cancel()
+        if short:  # e.g. a subject dropped blocks, or joined the cabin at a layout change
+            self.get_logger().warning(f"closing the log after {waited:.1f} s with fewer messages than published on "
+                                      + ", ".join(f"{t} ({a} of {b})" for t, (a, b) in sorted(short.items())))
+        self.log_settled = True
         if self.p["exit_on_end"]:
             self.finished = True
 

@@ -67,7 +67,7 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec("rate_factor", 1.0, "realtime pacing: data seconds per wall second", 0.01, 1000.0),
         ParamSpec("max_in_flight", 4, "fast pacing: blocks published but not yet acknowledged by the rater", 1, 64),
         ParamSpec("min_floor_subscribers", -1, "subscribers of /hems/floor_accel to wait for "
-                  "(-1 = one per subject, plus the advisor in floor_bag mode)",
+                  "(-1 = one per subject, plus the advisor in floor_bag mode and the logger with wait_for_recorder)",
                   -1, 64),
         ParamSpec("min_hub_subscribers", 1, "subscribers of /hems/hub_loads to wait for (the advisor)", 0, 64),
         ParamSpec("wait_for_recorder", False, "start only once the advisor's MCAP log records every topic and "

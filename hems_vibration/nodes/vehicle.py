@@ -122,12 +122,12 @@ class VehicleNode(common.GraphNodeMixin, Node):
         return sorted(w for w, n in self._ready.items() if n is None or n < self._needed(w))
 
     def _floor_readers(self) -> int:
-        want = self.p["min_floor_subscribers"]
+        want = self.p["min_floor_subscribers"]  # given: every reader of the floor but our own watch
         if want < 0:
-            # one per subject; in floor_bag mode the advisor estimates from the floor too
-            want = len(self.layout.placements) + (
+            # one per subject; in floor_bag mode the advisor estimates from the floor too; the logger
+            want = len(self.layout.placements) + self._recorder() + (
                 self.p["min_hub_subscribers"] if self.cfg.source == "floor_bag" else 0)
-        return want + self._recorder() + 1  # + our own end-of-stream watch
+        return want + 1  # + our own end-of-stream watch
 
     def _graph_present(self) -> bool:
         rec = self._recorder()
