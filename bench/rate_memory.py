@@ -74,14 +74,14 @@ def main() -> int:
             (d / "old_rate.py").write_text(old)
             runner = (f"import importlib.util, sys; spec = importlib.util.spec_from_file_location('old_rate', "
                       f"{str(d / 'old_rate.py')!r}); m = importlib.util.module_from_spec(spec); "
-                      f"spec.loader.exec_module(m); import argparse; p = argparse.ArgumentParser(); "
+                      f"sys.modules['old_rate'] = m; spec.loader.exec_module(m); import argparse; p = argparse.ArgumentParser(); "
                       f"m.add_arguments(p); sys.exit(m.run(p.parse_args(sys.argv[1:])))")
             runs.append((f"baseline {args.baseline}", [sys.executable, "-c", runner, str(csv),
                                                        "--json", str(d / "old.json")]))
         for name, cmd in runs:
             rss, secs, res = peak_rss_of(cmd)
             if res.returncode != 0:
-                print(f"{name}: exit {res.returncode}: {res.stderr.strip()}")
+                print(f"{name}: exit {res.returncode}: {res.stderr.strip().splitlines()[-1:]}")
                 continue
             verdict = "within" if rss <= limit else "ABOVE"
             print(f"{name}: peak RSS {rss / MB:.0f} MiB = {rss / size:.2f} x the file ({verdict} the limit "

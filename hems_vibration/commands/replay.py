@@ -113,8 +113,9 @@ def run(args: argparse.Namespace) -> int:
     ratings = [r.as_dict() for r in res.ratings]
     vi = {"layout_id": res.final_vi.layout_id, "cost_id": res.final_vi.cost_id, "vi": res.final_vi.vi,
           "subject_ids": list(res.final_vi.subject_ids), "aw": list(res.final_vi.aw)}
-    print(format_results(ratings, vi, d["ranking"]))
-    if args.json is not None:
+    table = format_results(ratings, vi, d["ranking"])
+    if args.json is not None:  # the file first: a failed write leaves no result on screen either
         write_json_atomic(args.json, {"final_vi": vi, "ratings": ratings, "ranking": d["ranking"],
                                       "vi_history": d["vi_history"]})
+    print(table)
     return 0
