@@ -33,6 +33,7 @@ vehicle:
     min_hub_subscribers: 1
     wait_for_recorder: false
     start_timeout_s: 60.0
+    ack_timeout_s: 10.0          # fast: go on without the rater's acks after this (blocks counted as unacknowledged)
     exit_on_end: true
 rater:
   ros__parameters:
