@@ -245,16 +245,20 @@ def test_replay_strut_bag_deterministic_and_errors(tmp_path: Path, models: pl.Mo
     bag = _strut_bag(tmp_path, models)
     cfg = pl.GraphConfig(models="x", source="strut_bag", bag_path=str(bag),
                          advisor_window_s=1.0)
-    r1 = pl.replay(bag, cfg, models=models)
+    r1 = pl.replay(bag, cfg, models=models, keep_floor=True)
     r2 = pl.replay(bag, cfg, models=gm.models(), progress=False)
     assert "replay [" in capsys.readouterr().err
     assert len(r1.vi) == 4 and r1.final_vi.vi == r2.final_vi.vi
     assert [r.metrics.aw for r in r1.ratings] == [r.metrics.aw for r in r2.ratings]
     np.testing.assert_allclose(r1.hub_phasors, pl.table5_loads().amplitudes_n, rtol=1e-6, atol=1e-3)
     assert r1.ranking is not None and len(r1.ranking.layouts) == 3
-    # the replayed strut data give the same floor as the model source with the same loads
-    rm = pl.replay(None, replace(cfg, source="model", duration_s=4.0), models=models, progress=False)
-    assert math.isclose(rm.final_vi.vi, r1.final_vi.vi, rel_tol=0.05)
+    # the replayed strut data give the same floor as the model source with the same loads once the
+    # causal hub-force estimate has settled (its first samples differ, and so the start transient)
+    rm = pl.replay(None, replace(cfg, source="model", duration_s=4.0), models=models, progress=False,
+                   keep_floor=True)
+    assert r1.hub_settled_s == 0.999 and r1.hub_unsettled_s == ((0.0, 0.999),) and rm.hub_settled_s == 0.0
+    f1, fm = (np.vstack([b.data for b in r.floor])[3000:] for r in (r1, rm))
+    np.testing.assert_allclose(f1, fm, rtol=0, atol=0.01 * np.abs(fm).max())
     with pytest.raises(InputError, match="no such bag"):
         pl.replay(tmp_path / "nope", cfg, models=models, progress=False)
     # truncated storage file

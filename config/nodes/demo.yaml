@@ -23,6 +23,7 @@
     hub_window_s: 1.0            # strut -> hub-force phasor window
     advisor_window_s: 2.0        # advisor's hub-force estimate window
     rerank_threshold: 0.05       # re-rank when the estimate moves by > 5 %
+    rank_period_s: 1.0           # advisor estimate instants: once per s of data (ranks at most that often)
     cost_id: equal               # equal | patient | two_crew | equipment (paper Table 6)
 vehicle:
   ros__parameters:

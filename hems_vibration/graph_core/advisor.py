@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from fractions import Fraction
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,9 +18,12 @@ from hems_vibration.graph_core.rater_bank import cost_vector
 from hems_vibration.graph_core.sources import PHASE, SPEED, RotorPhase, _Window
 from hems_vibration.layouts.cost import vibration_index
 from hems_vibration.layouts.evaluate import Excitation, attached_floor_acc, plant_compliance
-from hems_vibration.signal_block import Block
+from hems_vibration.signal_block import Block, sample_time_ns
 from hems_vibration.subjects.base import FeedbackElement, impedance, transmissibility
 from hems_vibration.vehicle.sources import HUB_FORCES
+
+if TYPE_CHECKING:
+    from hems_vibration.graph_core.config import GraphConfig
 
 
 @dataclass(frozen=True)
@@ -36,6 +42,7 @@ class RankingValue:
     cost_id: str
     baseline_layout_id: str
     layouts: tuple[LayoutScoreValue, ...]  # best first
+    stamp_ns: int = 0                      # data time of the estimate ranked for (its ranking instant)
 
 
 def predict_aw(models: Models, layout: LayoutSpec, hub_phasors: np.ndarray, frequency_hz: float) -> np.ndarray:
@@ -84,7 +91,7 @@ def layout_vi(layout: LayoutSpec, cost: Mapping[str, float], aw: Sequence[float]
 
 def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: np.ndarray,
                  frequency_hz: float, cost: Mapping[str, float], cost_id: str = "equal",
-                 baseline_vi: float | None = None) -> RankingValue:
+                 baseline_vi: float | None = None, stamp_ns: int = 0) -> RankingValue:
     """Candidates ranked by VI, best first; normalised by ``baseline_vi`` (default: the first candidate's VI).
 
     ``baseline_layout_id`` names the first candidate (of the nominal plant when the
@@ -98,34 +105,96 @@ def rank_layouts(models: Models, candidates: Sequence[LayoutSpec], hub_phasors: 
     ranked = sorted(scores, key=lambda s: s[1])
     return RankingValue(models.plant_id, cost_id, candidates[0].layout_id, tuple(
         LayoutScoreValue(lay.layout_id, lay.subject_ids, lay.locations, vi, vi / base if base else 0.0,
-                         tuple(float(a) for a in aw)) for lay, vi, aw in ranked))
+                         tuple(float(a) for a in aw)) for lay, vi, aw in ranked), stamp_ns)
+
+
+def instants(first_sample_index: int, samples: int, period_s: float, sample_rate_hz: float) -> list[int]:
+    """Sample indices ``m_k = ceil(k * period_s * fs)`` (k >= 1) with ``first < m_k <= first + samples``.
+
+    Instant ``m_k`` is reached when sample ``m_k - 1`` has arrived; exact rational arithmetic,
+    so the instants depend only on sample indices (as the rater's seconds do).
+    """
+    step = Fraction(period_s) * Fraction(sample_rate_hz)
+    k = max(1, math.floor(Fraction(first_sample_index) / step))
+    out = []
+    while True:
+        m = math.ceil(k * step)
+        if m > first_sample_index + samples:
+            return out
+        if m > first_sample_index:
+            out.append(m)
+        k += 1
+
+
+@dataclass(frozen=True)
+class PhasorEstimate:
+    """The Nb/rev phasors of a window of ``samples`` ending just before sample ``sample_index``."""
+
+    sample_index: int
+    stamp_ns: int          # data time of ``sample_index`` (the instant)
+    channels: tuple[str, ...]
+    phasors: np.ndarray    # complex [channels]
+    frequency_hz: float
 
 
 class PhasorEstimator:
-    """Nb/rev phasors of a block stream over a sliding window of data (``window_s``).
+    """Nb/rev phasors of a block stream over a sliding window of data (``window_s``), evaluated
+    at fixed data instants every ``period_s`` (sample indices ``ceil(k period_s fs)``).
 
-    The rotor phase comes from the block (``rotor.phase`` / ``rotor.speed``) or is
-    the nominal one; those channels are not estimated themselves.
+    At an instant the estimate is :func:`hems_vibration.vehicle.sources.harmonic_phasors`
+    over the last ``window_s`` of samples before it (the same sliding-window least
+    squares that :class:`~hems_vibration.graph_core.sources.PhasorTracker` computes at
+    every sample; the advisor needs it only at its instants). The rotor phase comes from
+    the block (``rotor.phase`` / ``rotor.speed``) or is the nominal one; then the constant
+    Nb/rev frequency that explains most of the window's power is searched at the instant
+    (``_Window.refine_frequency``, a nonlinear search: evaluated only at instants).
+    Instants, windows and so estimates depend only on sample indices, never on blocks.
+
+    Samples before ``start_s`` of data are ignored (an upstream estimate still settling).
+    An instant whose window is not full (stream start, after a gap) gives no estimate;
+    :attr:`settled_ns` is the data time of the first instant that did.
     """
 
-    def __init__(self, frequency_hz: float, window_s: float, blades: int = 5) -> None:
+    def __init__(self, frequency_hz: float, window_s: float, blades: int = 5, period_s: float = 1.0,
+                 start_s: float = 0.0) -> None:
         self.window = _Window(window_s)
         self.phase = RotorPhase(frequency_hz, blades)
+        self.period_s = float(period_s)
+        self.start_s = float(start_s)
         self.channels: tuple[str, ...] = ()
         self.nominal = True
+        self.settled_ns: int | None = None
 
-    def add(self, block: Block) -> None:
+    def add(self, block: Block) -> list[PhasorEstimate]:
+        """Add a block; the estimates of the instants it completes (full windows only), oldest first."""
         chans = tuple(c for c in block.channels if c not in (PHASE, SPEED))
-        self.window.add(block.select(chans), self.phase(block), block)
+        x, ph = block.select(chans), self.phase(block)
         self.channels = chans
         self.nominal = PHASE not in block.channels and SPEED not in block.channels
+        fs, first = block.sample_rate_hz, block.first_sample_index
+        skip = max(0, min(block.samples, math.ceil(Fraction(self.start_s) * Fraction(fs)) - first))
+        x, ph, first = x[skip:], ph[skip:], first + skip
+        out = []
+        pos = 0
+        for m in instants(first, x.shape[0], self.period_s, fs):
+            cut = m - first
+            self.window.add(x[pos:cut], ph[pos:cut], first + pos, fs)
+            pos = cut
+            if self.full:
+                P, f = self.estimate()
+                stamp = sample_time_ns(block.stream_start_ns, m, fs)
+                out.append(PhasorEstimate(m, stamp, chans, P, f))
+                if self.settled_ns is None:
+                    self.settled_ns = stamp
+        self.window.add(x[pos:], ph[pos:], first + pos, fs)
+        return out
 
     @property
     def full(self) -> bool:
-        return self.window.x is not None and self.window.duration_s >= self.window.window_s * (1 - 1e-9)
+        return self.window.full
 
     def estimate(self) -> tuple[np.ndarray, float]:
-        """(phasors [channels], Nb/rev frequency in Hz) of the current window."""
+        """(phasors [channels], Nb/rev frequency in Hz) of the window ending at the latest sample."""
         w = self.window
         if self.nominal:
             # on a copy: the window keeps the nominal phases it is built from
@@ -145,41 +214,125 @@ def hub_phasors_from_floor(models: Models, layout: LayoutSpec, floor_phasors: np
     return F
 
 
+def phasor_move(new: np.ndarray, old: np.ndarray) -> float:
+    """Relative change ``min_theta |new e^{j theta} - old| / |old|`` of hub-force phasors, up to a common phase.
+
+    A common phase of every force changes no a_w (every response turns with it), and it
+    is arbitrary without a recorded rotor phase: the refined constant frequency of each
+    window sets its own time origin, so the phasors of consecutive windows turn by up to
+    a cycle while the loads stay the same.
+    """
+    a2, b2 = float(np.vdot(new, new).real), float(np.vdot(old, old).real)
+    d2 = max(0.0, a2 + b2 - 2 * abs(np.vdot(new, old)))
+    return math.sqrt(d2) / max(math.sqrt(b2), 1e-300)
+
+
+@dataclass(frozen=True)
+class RankRequest:
+    """A ranking the advisor decided on at one instant: hub-force phasors (N) at ``frequency_hz``."""
+
+    stamp_ns: int
+    hub_phasors: np.ndarray
+    frequency_hz: float
+    layout: LayoutSpec
+
+
+@dataclass
+class AdvisorStats:
+    instants: int = 0        # estimates made (settled instants)
+    decided: int = 0         # instants whose estimate moved by more than the threshold
+    ranked: int = 0          # rankings computed
+    dropped: int = 0         # decided rankings skipped as stale (a newer one was due: see the node)
+    last_dropped_ns: int | None = None
+
+
 class Advisor:
-    """Layout advisor core: hub-force estimate -> ranking; re-rank on a move > threshold."""
+    """Layout advisor core: hub-force estimate at fixed data instants -> ranking.
+
+    Every ``period_s`` of data (instants of :class:`PhasorEstimator`, once its window of
+    ``window_s`` is full) the hub-force phasors are estimated (from hub-force blocks
+    directly; from floor blocks by least squares through the coupled model of the
+    layout flown); when they moved by more than ``threshold`` (relative, up to a common
+    phase: :func:`phasor_move`) since the last decided instant (or at the first), a
+    ranking is decided for that instant. So the
+    advisor ranks at most once per ``period_s`` of data, and when it ranks depends only
+    on the data. :meth:`update` is the cheap part (estimate and decision, always run in
+    order); :meth:`rank` the expensive one (~1 s of dense solves), which a real-time
+    caller may skip for a decided request when a newer one is already due
+    (:meth:`drop`): the decisions, and so the last ranking of a stream, do not change.
+    """
 
     def __init__(self, models: Models, candidates: Sequence[LayoutSpec], frequency_hz: float,
-                 window_s: float, threshold: float, cost: Mapping[str, float], cost_id: str) -> None:
+                 window_s: float, threshold: float, cost: Mapping[str, float], cost_id: str,
+                 period_s: float = 1.0, start_s: float = 0.0) -> None:
         self.models = models
         self.candidates = tuple(candidates)
-        self.frequency_hz = frequency_hz   # of the latest estimate (the window's Nb/rev)
+        self.frequency_hz = frequency_hz   # of the estimate ranked for
         self.threshold = threshold
         self.cost, self.cost_id = dict(cost), cost_id
-        self.estimator = PhasorEstimator(frequency_hz, window_s)
-        self.ranked_for: np.ndarray | None = None
+        self.estimator = PhasorEstimator(frequency_hz, window_s, period_s=period_s, start_s=start_s)
+        self.decided_for: np.ndarray | None = None   # hub phasors of the last decided instant
+        self.ranked_for: np.ndarray | None = None    # hub phasors of the latest ranking
         self.ranking: RankingValue | None = None
+        self.latest: RankRequest | None = None        # the latest estimate (decided or not)
+        self.stats = AdvisorStats()
 
-    def add(self, block: Block, layout: LayoutSpec) -> RankingValue | None:
-        """Add a hub-load block (``hub.f*``) or a floor block (``<dof>:acc``); a new ranking or None."""
-        self.estimator.add(block)
-        if not self.estimator.full:
-            return None
-        P, f = self.estimator.estimate()
-        if all(c in self.estimator.channels for c in HUB_FORCES):
-            F = P[[self.estimator.channels.index(c) for c in HUB_FORCES]]
-        else:
-            F = hub_phasors_from_floor(self.models, layout, P, self.estimator.channels, f)
-        if self.ranked_for is not None:
-            move = np.linalg.norm(F - self.ranked_for) / max(np.linalg.norm(self.ranked_for), 1e-300)
-            if move <= self.threshold:
-                return None
-        self.ranked_for, self.frequency_hz = F, f
+    @classmethod
+    def from_config(cls, cfg: GraphConfig, models: Models, layout: LayoutSpec) -> Advisor:
+        """The graph's advisor: candidates of ``models`` (else ``layout``), windows and periods of ``cfg``.
+
+        With the strut source the hub forces are themselves estimates that settle after
+        ``hub_window_s``: those first samples are left out of the advisor's window.
+        """
+        return cls(models, models.candidates or (layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
+                   cfg.rerank_threshold, cfg.cost, cfg.cost_id, period_s=cfg.rank_period_s,
+                   start_s=cfg.hub_window_s if cfg.source == "strut_bag" else 0.0)
+
+    @property
+    def settled_ns(self) -> int | None:
+        """Data time of the first settled estimate (None: not settled yet)."""
+        return self.estimator.settled_ns
+
+    def update(self, block: Block, layout: LayoutSpec) -> list[RankRequest]:
+        """Add a hub-load block (``hub.f*``) or a floor block (``<dof>:acc``); the rankings decided, oldest first."""
+        out = []
+        for est in self.estimator.add(block):
+            P, f = est.phasors, est.frequency_hz
+            if all(c in est.channels for c in HUB_FORCES):
+                F = P[[est.channels.index(c) for c in HUB_FORCES]]
+            else:
+                F = hub_phasors_from_floor(self.models, layout, P, est.channels, f)
+            self.stats.instants += 1
+            req = RankRequest(est.stamp_ns, F, f, layout)
+            self.latest = req
+            if self.decided_for is not None and phasor_move(F, self.decided_for) <= self.threshold:
+                continue
+            self.decided_for = F
+            self.stats.decided += 1
+            out.append(req)
+        return out
+
+    def rank(self, req: RankRequest) -> RankingValue:
+        """The ranking for a decided request (becomes :attr:`ranking`)."""
+        F, f = req.hub_phasors, req.frequency_hz
         base = None
         if self.models.plant_elements:  # normalise by the nominal plant's baseline layout (paper)
             nom = self.models.nominal()
             base = layout_vi(self.candidates[0], self.cost, predict_aw(nom, self.candidates[0], F, f))
-        self.ranking = rank_layouts(self.models, self.candidates, F, f, self.cost, self.cost_id, baseline_vi=base)
+        self.ranking = rank_layouts(self.models, self.candidates, F, f, self.cost, self.cost_id,
+                                    baseline_vi=base, stamp_ns=req.stamp_ns)
+        self.ranked_for, self.frequency_hz = F, f
+        self.stats.ranked += 1
         return self.ranking
+
+    def drop(self, req: RankRequest) -> None:
+        """Skip a decided request (stale: a newer one is due); counted in :attr:`stats`."""
+        self.stats.dropped += 1
+        self.stats.last_dropped_ns = req.stamp_ns
+
+    def add(self, block: Block, layout: LayoutSpec) -> list[RankingValue]:
+        """:meth:`update` then :meth:`rank` every decided request (what the offline twin does)."""
+        return [self.rank(r) for r in self.update(block, layout)]
 
     def predicted_vi(self, layout: LayoutSpec) -> float | None:
         if self.ranked_for is None:

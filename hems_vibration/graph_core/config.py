@@ -28,9 +28,11 @@ class GraphConfig:
     ``/hems/strut_elongation`` or ``/hems/floor_accel``); sample_rate_hz/duration_s
     for ``model`` (duration 0 = endless, live only); block_s: block length;
     nb_rev_hz: blade-passage frequency; tow_kg, rpm_variation, noise_fraction, seed:
-    the model source's loads; hub_window_s: phasor window of the strut conversion;
+    the model source's loads; hub_window_s: phasor window of the strut conversion (a
+    sliding window evaluated at every sample, settled after one window);
     advisor_window_s and rerank_threshold (relative change of the hub phasors) for the
-    advisor; cost_id one of :data:`COSTS`.
+    advisor, rank_period_s: its estimate instants (every rank_period_s of data, so it
+    ranks at most once per period); cost_id one of :data:`COSTS`.
     """
 
     models: str = "demo"
@@ -49,6 +51,7 @@ class GraphConfig:
     hub_window_s: float = 1.0
     advisor_window_s: float = 2.0
     rerank_threshold: float = 0.05
+    rank_period_s: float = 1.0
     cost_id: str = "equal"
     layout: LayoutSpec | None = None
 
@@ -57,7 +60,8 @@ class GraphConfig:
             raise InputError(f"source must be one of {', '.join(SOURCES)}, got {self.source!r}")
         if self.source != "model" and not self.bag_path:
             raise InputError(f"source {self.source!r} needs bag_path")
-        for name in ("sample_rate_hz", "block_s", "nb_rev_hz", "hub_window_s", "advisor_window_s"):
+        for name in ("sample_rate_hz", "block_s", "nb_rev_hz", "hub_window_s", "advisor_window_s",
+                     "rank_period_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InputError(f"{name} must be finite and > 0, got {v!r}")

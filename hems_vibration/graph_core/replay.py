@@ -39,7 +39,7 @@ def check_source(cfg: GraphConfig) -> None:
 
 
 def hub_blocks(cfg: GraphConfig, models: Models, layout: LayoutSpec) -> tuple[Iterator[Block], Any]:
-    """Source blocks for ``cfg`` and the converter state (StrutToHub or None).
+    """Source blocks for ``cfg`` and the converter state (``{"conv": StrutToHub}`` once created, or None).
 
     ``model`` and ``strut_bag`` give hub-force blocks; ``floor_bag`` floor blocks.
     """
@@ -53,10 +53,16 @@ def hub_blocks(cfg: GraphConfig, models: Models, layout: LayoutSpec) -> tuple[It
     raw = rechunk(bagio.read_blocks(cfg.bag_path, topic), cfg.block_s)
     if cfg.source == "floor_bag":
         return (floor_channels(b) for b in raw), None
-    state: dict[str, Any] = {}
+    return strut_hub_blocks(raw, cfg, models, layout, f"{cfg.bag_path}: topic {topic!r}")
+
+
+def strut_hub_blocks(raw: Iterable[Block], cfg: GraphConfig, models: Models, layout: LayoutSpec,
+                     where: str = "strut blocks") -> tuple[Iterator[Block], dict[str, StrutToHub]]:
+    """Strut-elongation blocks -> equivalent hub-force blocks (:class:`StrutToHub`, created at the first
+    block from its channels and units); returns the blocks and ``{"conv": converter}`` once created."""
+    state: dict[str, StrutToHub] = {}
 
     def convert() -> Iterator[Block]:
-        where = f"{cfg.bag_path}: topic {topic!r}"
         for b in raw:
             if "conv" not in state:
                 # the equivalent hub forces are those of the cabin flown: the initial layout
@@ -111,7 +117,16 @@ def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:
 
 @dataclass(frozen=True)
 class ReplayResult:
-    """Final ratings, VI history and ranking of an offline run."""
+    """Final ratings, VI history and ranking of an offline run.
+
+    Settling (data times in s): ``hub_settled_s`` is the time of the first sample whose
+    strut -> hub-force estimate used a full ``hub_window_s`` window (``strut_bag``; None
+    when the data ended before; 0.0 for the model source, whose loads are exact; None for
+    ``floor_bag``); hub forces, floor accelerations and ratings of the data before it rest
+    on a partial window. ``hub_unsettled_s`` lists every such ``[start, end)`` span (the
+    estimate restarts after a gap). ``advisor_settled_s`` is the data time of the
+    advisor's first full window (it ranks only from then on; None: never settled).
+    """
 
     layout: LayoutSpec
     ratings: tuple[RatingValue, ...]
@@ -120,9 +135,16 @@ class ReplayResult:
     ranking: RankingValue | None
     hub_phasors: np.ndarray | None
     floor: tuple[Block, ...] = ()    # floor blocks, when keep_floor
+    rankings: tuple[RankingValue, ...] = ()   # every ranking, in data order (stamp = its instant)
+    hub_settled_s: float | None = None
+    hub_unsettled_s: tuple[tuple[float, float], ...] = ()
+    advisor_settled_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {"layout_id": self.layout.layout_id,
+                "hub_settled_s": self.hub_settled_s,
+                "hub_unsettled_s": [list(s) for s in self.hub_unsettled_s],
+                "advisor_settled_s": self.advisor_settled_s,
                 "ratings": [r.as_dict() for r in self.ratings],
                 "vi": self.final_vi.vi, "vi_subject_ids": list(self.final_vi.subject_ids),
                 "vi_aw": list(self.final_vi.aw), "vi_history": [v.vi for v in self.vi],
@@ -141,8 +163,7 @@ class Pipeline:
         self.vehicle: VehicleStream | None = None
         self.filters: dict[str, SubjectFilter] = {}
         self.bank = RaterBank(models, self.layout, cfg.cost, cfg.cost_id)
-        self.advisor = Advisor(models, models.candidates or (self.layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
-                               cfg.rerank_threshold, cfg.cost, cfg.cost_id)
+        self.advisor = Advisor.from_config(cfg, models, self.layout)
         self._set_filters()
 
     def _set_filters(self) -> None:
@@ -168,25 +189,41 @@ class Pipeline:
         return self.vehicle.step(src)
 
     def run(self, blocks: Iterable[Block], layout_changes: Mapping[int, LayoutSpec] | None = None,
-            keep_floor: bool = False, progress: Callable[[Block], None] | None = None) -> ReplayResult:
-        """Run source blocks through; ``layout_changes``: block sequence -> layout applied before it."""
+            keep_floor: bool = False, progress: Callable[[Block], None] | None = None,
+            converter: StrutToHub | dict[str, StrutToHub] | None = None) -> ReplayResult:
+        """Run source blocks through; ``layout_changes``: block sequence -> layout applied before it.
+
+        ``converter``: the :class:`StrutToHub` that made hub-force blocks from struts (or the state
+        of :func:`strut_hub_blocks`), whose settling the result reports.
+        """
         vis: list[VIValue] = []
         floors: list[Block] = []
+        rankings: list[RankingValue] = []
         for src in blocks:
             if layout_changes and src.sequence in layout_changes:
                 self.set_layout(layout_changes[src.sequence])
             floor = self.floor_block(src)
             if keep_floor:
                 floors.append(floor)
-            self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
+            rankings += self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
             for sid, f in self.filters.items():
                 acc, _gap = f.step(floor)
                 self.bank.feed(sid, acc)
             vis.extend(self.bank.pop_vi())
             if progress is not None:
                 progress(src)
+        conv = converter.get("conv") if isinstance(converter, dict) else converter
+        hub_settled: float | None = 0.0 if self.cfg.source == "model" else None
+        spans: tuple[tuple[float, float], ...] = ()
+        if conv is not None and conv.sample_rate_hz:
+            f = conv.sample_rate_hz
+            spans = tuple((a / f, b / f) for a, b in conv.unsettled)
+            settled = conv.unsettled[0][1] if conv.unsettled else 0
+            hub_settled = settled / f if settled < conv.tracker_next else None
+        adv = self.advisor.settled_ns
         return ReplayResult(self.layout, tuple(self.bank.final_ratings()), tuple(vis), self.bank.final_vi(),
-                            self.advisor.ranking, self.advisor.ranked_for, tuple(floors))
+                            self.advisor.ranking, self.advisor.ranked_for, tuple(floors), tuple(rankings),
+                            hub_settled, spans, None if adv is None else adv / 1e9)
 
 
 class Progress:
@@ -235,13 +272,14 @@ def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None 
     check_source(cfg)
     models = models if models is not None else load_models(cfg.models)
     pipe = Pipeline(cfg, models)
-    blocks, _state = hub_blocks(cfg, models, pipe.layout)
+    blocks, state = hub_blocks(cfg, models, pipe.layout)
     bar = None
     if progress:
         total = cfg.duration_s if cfg.source == "model" else bag_duration_s(cfg.bag_path, cfg.topic)
         bar = Progress(total)
     try:
-        return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar)
+        return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar,
+                        converter=state)
     finally:
         if bar is not None:
             bar.close()

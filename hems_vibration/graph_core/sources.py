@@ -16,7 +16,7 @@ from hems_vibration.graph_core.models import Models
 from hems_vibration.signal_block import Block
 from hems_vibration.statespace import StateSpace
 from hems_vibration.vehicle.flight_test import ROTOR_SPEED, unit_factor
-from hems_vibration.vehicle.sources import HUB_FORCES, equivalent_hub_loads, harmonic_phasors, table5_hub_loads
+from hems_vibration.vehicle.sources import HUB_FORCES, harmonic_phasors, table5_hub_loads
 
 PHASE = "rotor.phase"   # Nb/rev phase, rad
 SPEED = ROTOR_SPEED     # rotor speed, rad/s (recorded with strut data)
@@ -117,7 +117,11 @@ class RotorPhase:
 
 
 class _Window:
-    """The last ``window_s`` of samples and phases (restarted by a gap)."""
+    """The last ``window_s`` of samples and phases, ending at the last sample added (restarted by a gap).
+
+    Its content depends only on the samples added, never on how they were cut into calls of
+    :meth:`add`, so an estimate computed from it at a given sample index is block-invariant.
+    """
 
     def __init__(self, window_s: float) -> None:
         self.window_s = window_s
@@ -126,18 +130,25 @@ class _Window:
         self.next: int | None = None
         self.fs = 0.0
 
-    def add(self, x: np.ndarray, ph: np.ndarray, block: Block) -> None:
-        keep = max(2, int(round(self.window_s * block.sample_rate_hz)))
-        if self.x is None or self.next != block.first_sample_index or self.x.shape[1] != x.shape[1]:
+    def samples(self, sample_rate_hz: float) -> int:
+        """Window length in samples at ``sample_rate_hz``."""
+        return window_samples(self.window_s, sample_rate_hz)
+
+    def add(self, x: np.ndarray, ph: np.ndarray, first_sample_index: int, sample_rate_hz: float) -> None:
+        """Append samples ``[first_sample_index, + len(x))``; a gap, a new rate or channel count restarts."""
+        keep = self.samples(sample_rate_hz)
+        if (self.x is None or self.next != first_sample_index or self.x.shape[1] != x.shape[1]
+                or self.fs != sample_rate_hz):
             self.x, self.ph = np.zeros((0, x.shape[1])), np.zeros(0)
-        self.x = np.vstack([self.x, x])[-keep:]
-        self.ph = np.concatenate([self.ph, ph])[-keep:]
-        self.next = block.next_sample_index
-        self.fs = block.sample_rate_hz
+        if x.shape[0]:
+            self.x = np.vstack([self.x, x])[-keep:]
+            self.ph = np.concatenate([self.ph, ph])[-keep:]
+        self.next = first_sample_index + x.shape[0]
+        self.fs = sample_rate_hz
 
     @property
-    def duration_s(self) -> float:
-        return 0.0 if self.x is None else self.x.shape[0] / self.fs
+    def full(self) -> bool:
+        return self.x is not None and self.x.shape[0] >= self.samples(self.fs)
 
     def frequency_hz(self) -> float:
         """Mean Nb/rev frequency over the window (phase slope)."""
@@ -150,65 +161,278 @@ class _Window:
     def refine_frequency(self, span: float = 0.03, points: int = 61) -> None:
         """Without a recorded rotor speed: replace the nominal phase by the best-fitting constant
         Nb/rev frequency within +-``span`` (most signal power explained), so a rotor running
-        1-2 % off nominal does not smear the window's phasors."""
+        1-2 % off nominal does not smear the window's phasors.
+
+        The power of each trial frequency is that of the least-squares phasors
+        (:func:`phasors_from_sums`, the trial grid in one matrix product), then a
+        golden-section polish within one grid step."""
         assert self.x is not None
         f0 = self.frequency_hz()
         n = (self.ph - self.ph[0]) / (2 * np.pi * f0) * self.fs  # sample offsets in the window
         x = self.x - self.x.mean(axis=0)
 
-        def power(f: float) -> float:
-            return float(np.sum(np.abs(harmonic_phasors(x, 2 * np.pi * f * n / self.fs)[0]) ** 2))
+        def power(f: np.ndarray) -> np.ndarray:
+            ph = 2 * np.pi * np.atleast_1d(f)[:, None] * n[None, :] / self.fs     # (trials, samples)
+            c, s = np.cos(ph), np.sin(ph)
+            P = phasors_from_sums(np.full(ph.shape[0], float(n.size)), c.sum(1), s.sum(1), (c * c).sum(1),
+                                  (c * s).sum(1), np.broadcast_to(x.sum(0), (ph.shape[0], x.shape[1])),
+                                  c @ x, s @ x)
+            return np.sum(np.abs(P) ** 2, axis=1)
 
         grid = f0 * (1 + np.linspace(-span, span, points))
-        best = grid[int(np.argmax([power(f) for f in grid]))]
+        best = grid[int(np.argmax(power(grid)))]
         step = grid[1] - grid[0]
         for _ in range(20):  # golden-section polish within one grid step
             lo, hi = best - step, best + step
             a, b = hi - 0.618 * (hi - lo), lo + 0.618 * (hi - lo)
-            best, step = (a, step * 0.618) if power(a) > power(b) else (b, step * 0.618)
+            pa, pb = power(np.array([a, b]))
+            best, step = (a, step * 0.618) if pa > pb else (b, step * 0.618)
         t0 = self.ph[0] / (2 * np.pi * f0)  # nominal phase = 2 pi f0 t: keep absolute time
         self.ph = 2 * np.pi * best * (t0 + n / self.fs)
 
 
-class StrutToHub:
-    """Strut elongations -> equivalent hub forces, block by block.
+def phasors_from_sums(n: np.ndarray, Sc: np.ndarray, Ss: np.ndarray, Scc: np.ndarray, Scs: np.ndarray,
+                      Sx: np.ndarray, Sxc: np.ndarray, Sxs: np.ndarray) -> np.ndarray:
+    """Least-squares phasors ``P`` of ``x ~ c + Re(P e^{j phi})`` from the sums over a window.
 
-    Over the last ``window_s`` of data (block included) the Nb/rev phasor of every
-    strut channel is estimated by least squares against the rotor phase, the
-    hub-force phasors follow by least squares through the coupled model's strut
-    response at the window's Nb/rev frequency
-    (:func:`hems_vibration.vehicle.sources.equivalent_hub_loads`, forces only: four
-    axial struts do not determine the moments well), and the block's hub forces
-    are synthesised from them along the rotor phase. Output channels
-    ``hub.fx/fy/fz`` and ``rotor.phase``.
+    Batched over a leading axis ``b``: ``n`` samples, ``Sc = sum cos phi``, ``Ss = sum sin phi``,
+    ``Scc = sum cos^2``, ``Scs = sum cos sin`` (all ``(b,)``), ``Sx = sum x``, ``Sxc = sum x cos``,
+    ``Sxs = sum x sin`` (``(b, channels)``): the 3 x 3 normal equations of
+    :func:`hems_vibration.vehicle.sources.harmonic_phasors`, well conditioned over a window of at
+    least one period. Returns complex ``(b, channels)``.
     """
+    G = np.empty((n.shape[0], 3, 3))
+    G[:, 0, 0], G[:, 0, 1], G[:, 0, 2] = n, Sc, Ss
+    G[:, 1, 0], G[:, 1, 1], G[:, 1, 2] = Sc, Scc, Scs
+    G[:, 2, 0], G[:, 2, 1], G[:, 2, 2] = Ss, Scs, n - Scc
+    coef = np.linalg.solve(G, np.stack([Sx, Sxc, Sxs], axis=1))       # (b, 3, channels)
+    return coef[:, 1, :] - 1j * coef[:, 2, :]
+
+
+def window_samples(window_s: float, sample_rate_hz: float) -> int:
+    """Samples in an estimation window of ``window_s`` (at least 2: a phase slope needs two)."""
+    return max(2, int(round(window_s * sample_rate_hz)))
+
+
+@dataclass(frozen=True)
+class PhasorTrack:
+    """Per-sample output of :class:`PhasorTracker` for one block.
+
+    phasors: complex ``[samples x channels]``; frequency_hz: ``(samples,)`` Nb/rev from
+    the phase slope over the window; count: ``(samples,)`` samples in each estimate's
+    window (the window length once settled, fewer at a (re)start).
+    """
+
+    phasors: np.ndarray
+    frequency_hz: np.ndarray
+    count: np.ndarray
+
+
+class PhasorTracker:
+    """Causal Nb/rev phasor estimate at *every* sample: sliding-window least squares.
+
+    At sample ``n`` the estimate is exactly :func:`hems_vibration.vehicle.sources.harmonic_phasors`
+    over the window of the last ``N = round(window_s * fs)`` samples ending at ``n``
+    (``x ~ c + Re(P e^{j phi})`` at the rotor phase ``phi``), a rectangular FIR window of
+    ``window_s``: a constant input settles exactly after ``window_s`` of data. It is
+    computed from moving sums of ``1, cos phi, sin phi, cos^2 phi, cos phi sin phi, x,
+    x cos phi, x sin phi`` (3 x 3 normal equations per sample), the last ``N - 1`` rows of
+    which are carried across blocks, so the output depends only on the samples, not on
+    the blocks (to rounding, ~1e-15 relative).
+
+    Why least squares rather than a plain demodulation ``2 <x e^{-j phi}>``: the constant
+    term takes out a static offset (a strut carries the aircraft's weight) and the fit is
+    exact for any speed, where the plain mean leaks the offset and the 2x image (up to
+    ~0.6 % of the phasor for a 1 s window at a rotor 1.5 % off nominal, a non-whole
+    number of cycles in the window).
+
+    Start and gaps: the window restarts at the first sample and after a gap (or a change
+    of sample rate or channel count) and grows until it holds ``N`` samples; meanwhile
+    the estimate is the least squares over the samples seen so far (unbiased for a
+    stationary input), and over less than one nominal Nb/rev period, where the fit is
+    ill-conditioned, the demodulated mean ``2 <(x - <x>) e^{-j phi}>``. ``count`` says
+    how many samples each estimate used; :attr:`unsettled` lists the sample spans whose
+    window was not full.
+    """
+
+    def __init__(self, window_s: float, nb_rev_hz: float) -> None:
+        self.window_s = float(window_s)
+        self.nb_rev_hz = float(nb_rev_hz)
+        self._tail: np.ndarray | None = None   # last <= N-1 rows of the moving-sum columns
+        self._ph = np.zeros(0)                 # their phases
+        self._next: int | None = None
+        self._fs = 0.0
+        self._start = 0                        # first sample index of the current window run
+        #: ``[first, end)`` sample-index spans whose estimates used fewer than N samples
+        self.unsettled: list[tuple[int, int]] = []
+
+    @property
+    def next_index(self) -> int:
+        """Sample index after the last sample estimated (0 before any)."""
+        return self._next or 0
+
+    def settled_index(self) -> int | None:
+        """First sample index of the current run whose estimate uses a full window (None: no data yet)."""
+        if self._next is None:
+            return None
+        return self._start + window_samples(self.window_s, self._fs) - 1
+
+    def update(self, x: np.ndarray, ph: np.ndarray, first_sample_index: int, sample_rate_hz: float) -> PhasorTrack:
+        """Estimates at each sample of ``x`` [samples x channels] (rotor phase ``ph``, rad)."""
+        x = np.asarray(x, dtype=float)
+        B, nc = x.shape
+        N = window_samples(self.window_s, sample_rate_hz)
+        k_cols = 4 + 3 * nc
+        if (self._tail is None or self._next != first_sample_index or self._fs != sample_rate_hz
+                or self._tail.shape[1] != k_cols):
+            self._tail, self._ph = np.zeros((0, k_cols)), np.zeros(0)
+            self._start, self._fs = first_sample_index, float(sample_rate_hz)
+        c, s = np.cos(ph), np.sin(ph)
+        cols = np.column_stack([c, s, c * c, c * s, x, x * c[:, None], x * s[:, None]])
+        buf = np.vstack([self._tail, cols])
+        pb = np.concatenate([self._ph, ph])
+        m = self._tail.shape[0]
+        cs = np.vstack([np.zeros((1, k_cols)), np.cumsum(buf, axis=0)])
+        k = m + np.arange(B)                  # rows of this block's samples in buf
+        lo = np.maximum(0, k + 1 - N)         # first row of each window (the tail holds only this run)
+        n = (k + 1 - lo).astype(float)
+        S = cs[k + 1] - cs[lo]
+        Sc, Ss, Scc, Scs = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
+        Sx, Sxc, Sxs = S[:, 4:4 + nc], S[:, 4 + nc:4 + 2 * nc], S[:, 4 + 2 * nc:]
+        P = np.empty((B, nc), dtype=complex)
+        ls = n >= sample_rate_hz / self.nb_rev_hz  # at least one nominal period: fit well posed
+        if np.any(ls):
+            P[ls] = phasors_from_sums(n[ls], Sc[ls], Ss[ls], Scc[ls], Scs[ls], Sx[ls], Sxc[ls], Sxs[ls])
+        if not np.all(ls):
+            d = ~ls
+            mean = Sx[d] / n[d, None]
+            P[d] = 2 * ((Sxc[d] - mean * Sc[d, None]) - 1j * (Sxs[d] - mean * Ss[d, None])) / n[d, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(n > 1, (pb[k] - pb[lo]) / (n - 1) * sample_rate_hz / (2 * np.pi), self.nb_rev_hz)
+        first_full = self._start + N - 1
+        if first_sample_index < first_full:
+            end = min(first_full, first_sample_index + B)
+            if self.unsettled and self.unsettled[-1][1] == first_sample_index:
+                self.unsettled[-1] = (self.unsettled[-1][0], end)
+            else:
+                self.unsettled.append((first_sample_index, end))
+        self._tail, self._ph = buf[-(N - 1):], pb[-(N - 1):]
+        self._next = first_sample_index + B
+        return PhasorTrack(P, f, n.astype(int))
+
+
+#: relative spacing of the frequency grid on which :class:`StrutToHub` evaluates the strut
+#: response ``H(f)`` (nodes ``nb_rev_hz * (1 + k * step)``, computed once each, when first
+#: needed); between nodes ``H`` is interpolated by a 4-point cubic, which is within ~1e-5 of
+#: the exact response for modes damped >= 1 % (error ~ (step / zeta)^4; tested against
+#: the exact response). 1e-3 is 0.025 Hz at 25 Hz: a flight within +-2 % of the nominal
+#: rotor speed needs ~40 nodes (one frequency response each), not one per sample.
+H_GRID_STEP = 1e-3
+#: a rotor frequency this far off ``nb_rev_hz`` (relative) is an input error, not a grid to fill
+MAX_SPEED_OFFSET = 0.2
+
+
+class StrutToHub:
+    """Strut elongations -> equivalent hub forces, sample by sample.
+
+    At every sample the Nb/rev phasor of each strut channel is the sliding-window least
+    squares of :class:`PhasorTracker` (window ``window_s``, carried across blocks) at the
+    rotor phase; the hub-force phasors follow by least squares through the coupled
+    model's strut response ``H(f)`` at that sample's Nb/rev frequency (forces only: four
+    axial struts do not determine the moments well), and the hub forces are synthesised
+    at the sample's rotor phase. Output channels ``hub.fx/fy/fz`` and ``rotor.phase``.
+
+    ``H(f)`` comes from a grid in frequency fixed by ``nb_rev_hz`` (:data:`H_GRID_STEP`,
+    cubic interpolation between nodes): each node is computed once, so a dense frequency
+    response costs once per node, not once per sample, and the value at a sample depends
+    only on its frequency, not on block ends. It is inverted per sample by a
+    column-scaled SVD whose condition number is checked as in
+    :func:`hems_vibration.vehicle.sources.equivalent_hub_loads` (limit 30).
+
+    Settling: estimates of the first ``window_s`` of data (and after a gap) come from a
+    partial window; :attr:`settled_index` / :attr:`unsettled` name them.
+    """
+
+    COND_LIMIT = 30.0
 
     def __init__(self, model: StateSpace, strut_channels: Sequence[str], scale: Sequence[float],
                  nb_rev_hz: float, window_s: float, blades: int = 5) -> None:
         self.model = model
         self.channels = tuple(strut_channels)
         self.scale = np.asarray(scale, dtype=float)
+        self.nb_rev_hz = float(nb_rev_hz)
         self.phase = RotorPhase(nb_rev_hz, blades)
-        self.window = _Window(window_s)
-        self.phasors = np.zeros(3, dtype=complex)
-        self.frequency_hz = nb_rev_hz
-        self._H: dict[float, np.ndarray] = {}
-        self._check(nb_rev_hz)
+        self.tracker = PhasorTracker(window_s, nb_rev_hz)
+        self.phasors = np.zeros(3, dtype=complex)   # of the latest sample
+        self.frequency_hz = nb_rev_hz               # of the latest sample
+        self.sample_rate_hz = 0.0
+        self._sub = model.select(outputs=list(self.channels), inputs=list(HUB_FORCES))
+        self._nodes: dict[int, np.ndarray] = {}
+        self.hub_phasors(np.zeros((1, len(self.channels)), dtype=complex), np.array([self.nb_rev_hz]))  # checks
 
-    def _check(self, f: float) -> None:
-        equivalent_hub_loads(self.model, np.ones((1, len(self.channels))), [f], self.channels, moments=(),
-                             warn=False)
+    @property
+    def settled_index(self) -> int | None:
+        return self.tracker.settled_index()
+
+    @property
+    def unsettled(self) -> list[tuple[int, int]]:
+        return self.tracker.unsettled
+
+    @property
+    def tracker_next(self) -> int:
+        """Sample index after the last sample converted (0 before any)."""
+        return self.tracker.next_index
+
+    def response(self, frequency_hz: np.ndarray) -> np.ndarray:
+        """Strut response per hub force ``H(f)`` [samples x struts x 3] from the grid (see class doc)."""
+        f = np.asarray(frequency_hz, dtype=float)
+        r = f / self.nb_rev_hz - 1.0
+        if not np.all(np.abs(r) <= MAX_SPEED_OFFSET):
+            bad = f[int(np.argmax(~(np.abs(r) <= MAX_SPEED_OFFSET)))]
+            raise InputError(f"rotor Nb/rev frequency {bad:.6g} Hz is more than {100 * MAX_SPEED_OFFSET:g} % off "
+                             f"nb_rev_hz = {self.nb_rev_hz:g} Hz (wrong nb_rev_hz or rotor speed channel?)")
+        u = r / H_GRID_STEP
+        k = np.floor(u).astype(int)
+        t = u - k
+        lo, hi = int(k.min()) - 1, int(k.max()) + 2
+        missing = [j for j in range(lo, hi + 1) if j not in self._nodes]
+        if missing:
+            j = np.array(missing)
+            for jj, Hj in zip(missing, self._sub.freqresp(self.nb_rev_hz * (1.0 + j * H_GRID_STEP))):
+                self._nodes[jj] = Hj
+        nodes = np.stack([self._nodes[j] for j in range(lo, hi + 1)])   # (nodes, struts, 3)
+        i = k - 1 - lo                                                   # index of node k-1
+        w = np.stack([-t * (t - 1) * (t - 2) / 6, (t + 1) * (t - 1) * (t - 2) / 2,
+                      -(t + 1) * t * (t - 2) / 2, (t + 1) * t * (t - 1) / 6], axis=1)   # Lagrange, nodes k-1..k+2
+        return np.einsum("bq,bqsi->bsi", w, nodes[i[:, None] + np.arange(4)[None, :]])
+
+    def hub_phasors(self, strut_phasors: np.ndarray, frequency_hz: np.ndarray, where: str = "") -> np.ndarray:
+        """Least-squares hub-force phasors [samples x 3] for strut phasors [samples x struts] at per-sample frequencies."""
+        H = self.response(frequency_hz)                               # (B, struts, 3)
+        cn = np.linalg.norm(H, axis=1)                                # column norms (B, 3)
+        if not np.all(cn > 0):
+            raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not respond to every hub force")
+        U, sv, Vh = np.linalg.svd(H / cn[:, None, :], full_matrices=False)
+        with np.errstate(divide="ignore"):
+            cond = np.where(sv[:, -1] > 0, sv[:, 0] / sv[:, -1], np.inf)
+        if not np.all(cond <= self.COND_LIMIT):
+            i = int(np.argmax(~(cond <= self.COND_LIMIT)))
+            raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not determine the three "
+                             f"hub forces at {frequency_hz[i]:.6g} Hz (scaled condition number {cond[i]:.3g} > "
+                             f"{self.COND_LIMIT:g}); more or other struts are needed")
+        y = np.einsum("bki,bk->bi", U.conj(), strut_phasors) / sv     # U^H P / s
+        return np.einsum("bij,bi->bj", Vh.conj(), y) / cn             # V (.) / column norms
 
     def __call__(self, block: Block) -> Block:
         x = block.select(self.channels) * self.scale[None, :]
         ph = self.phase(block)
-        self.window.add(x, ph, block)
-        f = self.window.frequency_hz()
-        est = equivalent_hub_loads(self.model, self.window.phasors()[None, :], [f], self.channels,
-                                   moments=(), warn=False)
-        F = est.loads.phasors[0]
-        self.phasors, self.frequency_hz = F, f
-        hub = np.real(F[None, :] * np.exp(1j * ph)[:, None])
+        if block.samples == 0:
+            return replace(block, data=np.zeros((0, 4)), channels=HUB_FORCES + (PHASE,), units=("N",) * 3 + ("rad",))
+        tr = self.tracker.update(x, ph, block.first_sample_index, block.sample_rate_hz)
+        F = self.hub_phasors(tr.phasors, tr.frequency_hz, f"block {block.sequence}: ")
+        self.phasors, self.frequency_hz = F[-1], float(tr.frequency_hz[-1])
+        self.sample_rate_hz = block.sample_rate_hz
+        hub = np.real(F * np.exp(1j * ph)[:, None])
         return replace(block, data=np.column_stack([hub, ph]), channels=HUB_FORCES + (PHASE,),
                        units=("N",) * 3 + ("rad",))
 

@@ -4,7 +4,8 @@ Estimates the Nb/rev hub-force phasors over ``advisor_window_s`` of data from
 ``/hems/hub_loads`` (``floor_bag`` mode: from ``/hems/floor_accel`` by least
 squares through the coupled model of the active layout), ranks the candidate
 layouts (:func:`hems_vibration.pipeline.rank_layouts`), re-ranks when the estimate
-moves by more than ``rerank_threshold``, publishes ``/hems/layout_ranking``
+(made every ``rank_period_s`` of data) moves by more than ``rerank_threshold`` — dropping
+stale rankings, counted, when it falls behind the stream —, publishes ``/hems/layout_ranking``
 (transient local) and logs the measured VI of the active layout (``/hems/vi``)
 against its prediction. With ``record_dir`` set it hosts the
 :class:`~hems_vibration.nodes.graph_logger.GraphLogger`.
@@ -39,14 +40,16 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self.cfg, self.p = params.read_config(self, "layout_advisor")
         self.models = pl.load_models(self.cfg.models)
         self.layout = self.cfg.initial_layout(self.models)
-        self.advisor = pl.Advisor(self.models, self.models.candidates or (self.layout,), self.cfg.nb_rev_hz,
-                                  self.cfg.advisor_window_s, self.cfg.rerank_threshold, self.cfg.cost,
-                                  self.cfg.cost_id)
+        self.advisor = pl.Advisor.from_config(self.cfg, self.models, self.layout)
         from hems_vibration_msgs.msg import CabinLayout, LayoutRanking, SignalBlock, VibrationIndex
 
         # the advisor core's worker; results applied in submission order (see module doc)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="layout_advisor")
         self._pending: deque[tuple[Future, Callable[[Any], None]]] = deque()
+        # bounded work: blocks handed to the worker / started by it (one writer each), and the
+        # decided rankings the worker holds back while newer blocks wait (worker-only state)
+        self._blocks_in, self._blocks_started = 0, 0
+        self._held: list[Any] = []
         self._closing = False
         self._wake = self.create_guard_condition(self._apply_results)
         self.pub_rank = self.create_publisher(LayoutRanking, common.RANKING, common.latched_qos())
@@ -172,21 +175,41 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if b is None:
             return
         lay = self.layout
+        self._blocks_in += 1
+        self._submit(lambda: self._advise(b, lay), lambda res: self._ranked(b, *res))
 
-        def job() -> tuple[Any, float | None]:
-            ranking = self.advisor.add(b, lay)
-            return ranking, (self.advisor.predicted_vi(lay) if ranking is not None else None)
+    def _advise(self, b: Any, lay: Any) -> tuple[list[Any], float | None, int]:
+        """Worker: the estimate and decisions for block ``b`` (always, in order), then the rankings.
 
-        self._submit(job, lambda res: self._ranked(b, *res))
+        Bounded work: when newer blocks already wait for the worker, it has fallen behind
+        the stream, so a decided ranking is stale once a newer one is decided; only the
+        newest is held and ranked when the worker catches up (the others are dropped and
+        counted). The decisions do not depend on that, so the last ranking of a stream is
+        the offline twin's.
+        """
+        self._blocks_started += 1
+        self._held += self.advisor.update(b, lay)
+        dropped = 0
+        while len(self._held) > 1 and self._blocks_in > self._blocks_started:
+            self.advisor.drop(self._held.pop(0))
+            dropped += 1
+        if self._blocks_in > self._blocks_started:
+            return [], None, dropped
+        rankings = [self.advisor.rank(r) for r in self._held]
+        self._held = []
+        return rankings, (self.advisor.predicted_vi(lay) if rankings else None), dropped
 
-    def _ranked(self, b: Any, ranking: Any, predicted: float | None) -> None:
-        """Executor thread: the advisor's result for block ``b`` (in block order)."""
-        if ranking is not None:
-            self.pub_rank.publish(convert.ranking_to_msg(ranking, b.end_ns))
+    def _ranked(self, b: Any, rankings: list[Any], predicted: float | None, dropped: int) -> None:
+        """Executor thread: the advisor's results for block ``b`` (in block order)."""
+        if dropped:
+            self.get_logger().warning(f"advisor behind the stream at {b.end_ns / 1e9:.3f} s: {dropped} stale "
+                                      f"ranking(s) dropped ({self.advisor.stats.dropped} in all)")
+        for ranking in rankings:
+            self.pub_rank.publish(convert.ranking_to_msg(ranking, ranking.stamp_ns))
             self.predicted = predicted
             best = ranking.layouts[0]
             now = self.measured_running_vi()
-            self.get_logger().info(f"ranking at {b.end_ns / 1e9:.3f} s: best {best.layout_id} "
+            self.get_logger().info(f"ranking at {ranking.stamp_ns / 1e9:.3f} s: best {best.layout_id} "
                                    f"(VI {best.vi:.4g}, normalised {best.vi_normalized:.3f}); active "
                                    f"{self.layout.layout_id} predicted VI {self.predicted:.4g}, measured now "
                                    + (f"{now:.4g}" if now is not None else "n/a"))
@@ -224,6 +247,8 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             "active_layout": self.layout.layout_id, "complete": self.stream_complete,
             "measured_vi": self.measured,
             "measured_running_vi": self.measured_running_vi(), "predicted_vi": self.predicted,
+            "advisor_settled_s": None if self.advisor.settled_ns is None else self.advisor.settled_ns / 1e9,
+            "rankings_made": self.advisor.stats.ranked, "rankings_dropped": self.advisor.stats.dropped,
             "hub_phasors_n": None if self.advisor.ranked_for is None else
             [[float(abs(z)), float(__import__("numpy").angle(z))] for z in self.advisor.ranked_for],
             "ranking": None if r is None else [

@@ -49,6 +49,8 @@ GRAPH_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("hub_window_s", 1.0, "phasor window of the strut -> hub force conversion, s", 0.01, 600.0),
     ParamSpec("advisor_window_s", 2.0, "phasor window of the layout advisor, s", 0.05, 600.0),
     ParamSpec("rerank_threshold", 0.05, "re-rank when the hub phasors move by more than this (relative)", 0.0, 10.0),
+    ParamSpec("rank_period_s", 1.0, "the advisor estimates (and at most ranks) once per this much data, s",
+              0.01, 600.0),
     ParamSpec("cost_id", "equal", "cost matrix of the vibration index", choices=tuple(COSTS)),
 )
 assert tuple(p.name for p in GRAPH_PARAMS) == SCALAR_FIELDS, "GRAPH_PARAMS out of step with GraphConfig"
