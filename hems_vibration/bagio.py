@@ -20,10 +20,17 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from hems_vibration.errors import InputError
 from hems_vibration.signal_block import Block, MalformedBlockError, from_msg, to_bag_msg
+
+#: largest |sample| a recording may hold, in any unit of the project (m, m/s^2, N, rad/s): far
+#: beyond any sensor, far below where the squares and 4th powers of the ratings overflow
+#: float64 (|x| ~ 1e75). Beyond it the data are corrupt or in the wrong unit, and a rating or
+#: simulation of them would be inf/NaN; the recorded-file readers refuse it by name.
+MAX_ABS_SAMPLE = 1.0e30
 
 MSG_PACKAGE = "hems_vibration_msgs"
 SIGNAL_BLOCK = f"{MSG_PACKAGE}/msg/SignalBlock"
@@ -161,11 +168,11 @@ def topics(path: str | Path) -> dict[str, str]:
 def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
     """SignalBlocks of ``topic`` (default: the bag's only SignalBlock topic), in bag order.
 
-    Raises :class:`InputError` naming the bag and topic for a missing bag, a
-    missing topic, a topic of another type, a truncated/unreadable bag, a topic
-    without messages (after the iteration: nothing to rate is not an all-clear), or a
-    block whose sample rate, channels or units differ from the first block's (naming
-    the block's index in the topic and its sequence).
+    Raises :class:`InputError` naming the bag and topic for a missing bag, a missing
+    topic, a topic of another type, a truncated/unreadable bag, a sample beyond
+    :data:`MAX_ABS_SAMPLE`, a topic without messages (after the iteration: nothing to
+    rate is not an all-clear), or a block whose sample rate, channels or units differ
+    from the first block's (naming the block's index in the topic and its sequence).
     """
     from rosbags.highlevel import AnyReader
 
@@ -203,6 +210,7 @@ def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
                     first = block
                 else:
                     _check_same_stream(path, conn.topic, count, first, block)
+                _check_magnitude(path, conn.topic, count, block)
                 count += 1
                 yield block
         except InputError:
@@ -215,6 +223,14 @@ def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
             raise InputError(f"{path}: topic {names} has no messages: nothing to rate")
     finally:
         reader.close()
+
+
+def _check_magnitude(path: Path, topic: str, index: int, b: Block) -> None:
+    if b.data.size and np.max(np.abs(b.data)) > MAX_ABS_SAMPLE:
+        i, j = np.unravel_index(int(np.argmax(np.abs(b.data))), b.data.shape)
+        raise InputError(f"{path}: topic {topic!r}: block {index} (sequence {b.sequence}), channel "
+                         f"{b.channels[j]!r}, sample {i}: value {b.data[i, j]:.6g} {b.units[j]} is beyond "
+                         f"{MAX_ABS_SAMPLE:g} (corrupt data or a wrong unit)")
 
 
 def _check_same_stream(path: Path, topic: str, index: int, first: Block, b: Block) -> None:

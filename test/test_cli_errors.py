@@ -421,3 +421,22 @@ def test_import_bom_and_contradicting_sample_rate(tmp_path, capsys):
                  "--force-sample-rate"]) == 0
     assert next(bagio.read_blocks(tmp_path / "forced")).sample_rate_hz == 500.0
     assert src.read_bytes() == before
+
+
+def test_absurd_samples_in_a_bag_or_recording_are_named(tmp_path, capsys):
+    """Samples of 1e200 (corrupt or a wrong unit) would overflow the simulation and ratings into NaN."""
+    x = 1e-5 * np.ones((1000, 4))
+    x[600, 2] = 1e200
+    blocks = split_record(x, [f"strut{i}:elongation" for i in range(1, 5)], ["m"] * 4, FS, 250)
+    bag = strut_bag(tmp_path / "huge", blocks)
+    out = tmp_path / "r.json"
+    line = error_line(capsys, ["replay", str(bag), "--config", str(PARAMS), "--json", str(out), "--no-progress"])
+    assert str(bag) in line and "block 2 (sequence 2)" in line and "'strut3:elongation'" in line and "1e+200" in line
+    assert not out.exists()
+    src = csv_file(tmp_path / "rec.csv", header="time,3L.z:acc")
+    lines = src.read_text().splitlines()
+    lines[10] = lines[10].split(",")[0] + ",-1e200"
+    src.write_text("\n".join(lines) + "\n")
+    line = error_line(capsys, ["import", str(src), "-o", str(tmp_path / "b2"), "--units", "m/s^2"])
+    assert "rec.csv" in line and "line 11" in line and "-1e+200" in line
+    assert not (tmp_path / "b2").exists()

@@ -59,9 +59,6 @@ MAX_SAMPLE_RATE_HZ = 1.0e6
 #: --sample-rate may differ this much (relative) from a time column's mean rate: rounding
 #: of the time stamps, not a different rate (500 vs 1000 Hz is refused)
 RATE_TOLERANCE = 1e-3
-#: largest |acceleration| accepted (m/s^2): far beyond any accelerometer, far below where
-#: sum(a^4) of a long record overflows float64 (|a| ~ 1e75)
-MAX_ABS_M_S2 = 1.0e30
 
 
 @dataclasses.dataclass(frozen=True)
@@ -451,12 +448,15 @@ def rate_chunked(data: np.ndarray, sample_rate_hz: float, channels: Sequence[str
 
 
 def _check_magnitude(rec: CsvRecord) -> None:
-    """Values beyond :data:`MAX_ABS_M_S2` are a units or export problem, and would overflow the 4th powers."""
+    """Values beyond ``MAX_ABS_SAMPLE`` (the recorded-file bound of :mod:`hems_vibration.bagio`) are a
+    units or export problem, and would overflow the VDV's 4th powers."""
+    from hems_vibration.bagio import MAX_ABS_SAMPLE
+
     for j, name in enumerate(rec.channels):
         i = int(np.argmax(np.abs(rec.data[j])))
-        if abs(rec.data[j, i]) > MAX_ABS_M_S2:
+        if abs(rec.data[j, i]) > MAX_ABS_SAMPLE:
             raise InputError(f"{rec.path}: line {rec.line(i)}, column {name!r}: value {rec.data[j, i]:.6g} m/s2 is "
-                             f"beyond {MAX_ABS_M_S2:g} m/s2 (the VDV's 4th powers would overflow); check the data "
+                             f"beyond {MAX_ABS_SAMPLE:g} m/s2 (the VDV's 4th powers would overflow); check the data "
                              f"and --units")
 
 

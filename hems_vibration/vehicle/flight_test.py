@@ -433,6 +433,13 @@ def read_recording(path: str | Path, time_column: str | None = None, sample_rate
         i, j = (int(x) for x in np.argwhere(bad)[0])
         where = f" (line {line_of[i]})" if line_of else ""
         raise FlightDataError(f"{src}: channel {names[j]!r} has a non-finite value at sample {i}{where}")
+    from hems_vibration.bagio import MAX_ABS_SAMPLE
+
+    if data.size and np.max(np.abs(data)) > MAX_ABS_SAMPLE:
+        i, j = np.unravel_index(int(np.argmax(np.abs(data))), data.shape)
+        where = f" (line {line_of[i]})" if line_of else ""
+        raise FlightDataError(f"{src}: channel {names[j]!r}, sample {i}{where}: value {data[i, j]:.6g} is beyond "
+                              f"{MAX_ABS_SAMPLE:g} (corrupt data or a wrong unit)")
     fs, t0, tvec = _time_base(src, t, t_ns, rate, start_ns, n, force_sample_rate)
     return Recording(np.ascontiguousarray(data), tuple(names), tuple(units), fs, int(t0), src, tvec)
 
