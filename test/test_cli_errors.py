@@ -278,6 +278,22 @@ def test_later_p_beats_the_params_file_node_section(tmp_path, monkeypatch):
         finally:
             rclpy.shutdown(context=ctx)
         assert got["record_dir"] == want
+    # a node executable's --params-file with a misspelt key fails at declaration, naming it
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(PARAMS.read_text().replace("    split_bytes:", "    split_byte:"))
+    argv = ["x", "--ros-args", "--params-file", str(bad)]
+    monkeypatch.setattr(sys, "argv", argv)
+    ctx = Context()
+    rclpy.init(args=argv, context=ctx)
+    try:
+        node = rclpy.create_node("layout_advisor", context=ctx)
+        try:
+            with pytest.raises(InputError, match="split_byte.*did you mean 'split_bytes'"):
+                declare(node, NODE_PARAMS["layout_advisor"])
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
 
 
 # ------------------------------------------------------------------ 5. named errors everywhere
