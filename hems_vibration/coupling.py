@@ -1,6 +1,6 @@
 """Feedback coupling of a vehicle model with subjects, absorbers and user elements.
 
-Convention (DESIGN.md section 2, paper Eq. 6): the vehicle sees the total
+Convention (paper Eq. 6, docs/dynamics.md): the vehicle sees the total
 force ``f = f_v - f_s`` at each attachment DOF, where ``f_s = Ks(s) y_s`` is
 the force the floor applies to the element and ``y_s`` holds the floor
 displacement and velocity at the element's DOFs. Elements sharing a DOF add

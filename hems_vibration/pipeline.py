@@ -1,6 +1,6 @@
 """ROS-free core of the live node graph, shared by the nodes and the offline twin.
 
-The graph (DESIGN.md section 8) is a chain of stateful stream stages; each
+The graph (docs/trust.md, README) is a chain of stateful stream stages; each
 stage lives here as a plain object fed :class:`~hems_vibration.signal_block.Block`
 s, so the nodes are thin shells and ``replay`` computes the very same numbers
 without DDS:

@@ -1,4 +1,4 @@
-"""Rule-based layout enumeration on the demo cabin (DESIGN.md section 7)."""
+"""Rule-based layout enumeration on the demo cabin (docs/layouts.md)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from hems_vibration.layouts.enumerate import (
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "config" / "cabin" / "demo_cabin.yaml"
 
-# The paper's eight candidates as DESIGN.md section 7 reads the rules, derived by
+# The paper's eight candidates as docs/layouts.md reads the rules, derived by
 # hand: stretcher in any row 2..5 with the head on either side; the equipment on
 # the head's side, fore/aft of the head (the only way that stays in the cabin);
 # the crew on the two remaining points adjacent to it and to each other.

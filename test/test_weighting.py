@@ -13,7 +13,7 @@ from scipy import signal
 from hems_vibration import weighting as W
 from hems_vibration.errors import InputError
 
-# a copy of the project's reference table (shared/reference/), kept with the tests
+# a copy of the project's reference table (ISO 8041-1 Annex B), kept with the tests
 ANNEX_B = Path(__file__).resolve().parent / "data" / "iso8041-1-annexB-weighting-factors.csv"
 ISO_WEIGHTINGS = ("Wb", "Wc", "Wd", "We", "Wf", "Wj", "Wk", "Wm")
 

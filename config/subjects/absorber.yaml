@@ -1,5 +1,5 @@
 # Tuned beater-mass absorber across each gearbox strut (paper Section 3.6,
-# Fig. 8; DESIGN.md section 4). k1 = k2 follow from the tuning law
+# Fig. 8; docs/dynamics.md). k1 = k2 follow from the tuning law
 #   m_a w_t^2 = k1 + k2 + k1 k2 / K
 # for the strut's axial stiffness K, which comes from the vehicle model.
 # The paper gives no numbers: m_a, the damping ratio and the tuning at

@@ -1,9 +1,9 @@
 # Recumbent patient on a stretcher (paper Section 3.3, Fig. 5-6, Table 3), in
-# the project's 6-DOF formulation (DESIGN.md section 4, docs/dynamics.md):
+# the project's 6-DOF formulation (docs/dynamics.md):
 # head, upper body, lower body (heave + pitch each) on a massless cushion on a
 # Hermite-element Euler–Bernoulli litter on two spring-damper supports.
 #
-# Errata / decisions (DESIGN.md section 4):
+# Errata / decisions (docs/dynamics.md):
 # - Cushion: Table 3 prints 159 kN/m and 37.7 N s/m, while the text says "same
 #   properties as the seat"; Table 2's 37.7 kN/m and 159 N s/m are used.
 # - Supports: Table 3 gives 750 N s/m (Table 2's seat has 50 N s/m); the

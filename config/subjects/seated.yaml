@@ -2,7 +2,7 @@
 # suspension and a massless cushion (paper Section 3.2, Fig. 4, Table 2).
 # Every parameter has a value and a unit; kN/m, kN s/m, g, mm are converted.
 #
-# Errata / decisions (DESIGN.md section 4):
+# Errata / decisions (docs/dynamics.md):
 # - Seat suspension damping c_s = 50 N s/m is Table 2 as printed (the stretcher
 #   and equipment supports of Tables 3-4 use 750 N s/m for the "same" seat
 #   data; we keep each table's own value and make both configurable).

@@ -17,7 +17,7 @@ flight_condition:                 # the condition the ROM stands for (metadata o
 mass_budget:
   tow_kg: 6500.0                  # paper Sec. 3.1: "generic, medium weight (6.5 ton)"
   gravity_m_s2: 9.80665           # standard gravity: hub loads are given in % of TOW (weight)
-  # HEMS payload NOT in the airframe model: it is coupled as subjects (DESIGN.md sec. 4).
+  # HEMS payload NOT in the airframe model: it is coupled as subjects (docs/dynamics.md).
   # airframe mass = tow_kg - sum(payload) so that the loaded helicopter weighs 6.5 t.
   payload:
     - {item: pilot1 body, kg: 60.67}      # Wan-Schimmels m1+m2+m3+m4 = 36+5.5+15+4.17 (paper Table 2)
@@ -100,7 +100,7 @@ sections:
 
 geometry:
   # Longitudinal stations. Rows: 1 (pilots) at 2.125, cabin rows 2..5 at
-  # 1.125 .. -1.125 with a 0.75 m pitch (paper Fig. 9 grid; DESIGN.md sec. 3);
+  # 1.125 .. -1.125 with a 0.75 m pitch (paper Fig. 9 grid; docs/demo_helicopter.md);
   # main frames at +-0.75 carry the MGB struts; the rotor shaft is at x = 0.
   stations_x_m:
     S0: 3.40     # nose tip (avionics bay)

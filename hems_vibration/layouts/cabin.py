@@ -15,7 +15,7 @@ A cabin file (YAML, see ``config/cabin/demo_cabin.yaml``) holds, under the key
 
 Two points are *adjacent* when they are neighbours in the same row (side
 indices differ by one) or on the same side in consecutive rows; diagonal
-neighbours only when ``adjacency: {diagonal: true}`` (DESIGN.md section 7).
+neighbours only when ``adjacency: {diagonal: true}`` (docs/layouts.md).
 """
 
 from __future__ import annotations

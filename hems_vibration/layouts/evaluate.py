@@ -13,7 +13,7 @@ one small complex solve per layout and harmonic, batched over all layouts
 with ``numpy.linalg.solve``. Each subject's rating-point accelerations are its
 transmissibility times its floor accelerations; ISO weighting and posture
 factor are folded into the tabulated transmissibility, and
-``a_w = sqrt(sum_n |W k T a|^2 / 2)`` over the harmonics (DESIGN.md section 6).
+``a_w = sqrt(sum_n |W k T a|^2 / 2)`` over the harmonics (docs/layouts.md).
 
 Everything the fast path needs is plain numpy in :class:`PlantCompliance` and
 :class:`SubjectTable` (cheap to pickle for process pools and Dask).

@@ -4,7 +4,7 @@ A feedback element hangs on the vehicle at attachment DOFs ``dofs``. Its
 ``ks`` model maps floor displacement and velocity at those DOFs (inputs
 ``f"{dof}:disp"`` for all DOFs, then ``f"{dof}:vel"``) to the force the floor
 applies *to the element* (outputs ``f"{dof}:force"``); the vehicle then sees
-``f = f_v - f_s`` (DESIGN.md section 2).
+``f = f_v - f_s`` (docs/dynamics.md, coupling).
 
 ``rating`` is the rating-point transmissibility ``T(s)``: floor acceleration
 (inputs ``f"{dof}:acc"``) -> rating-point acceleration. For base excitation the

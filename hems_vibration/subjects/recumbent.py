@@ -3,7 +3,7 @@
 Three rigid segments (head, upper body, lower body), each with heave ``z``
 and pitch ``ry`` about its centre of gravity (6 DOF), lying head-first along
 the stretcher from ``head_offset`` at its head end. The formulation (the
-paper leaves the connections open; DESIGN.md section 4):
+paper leaves the connections open; docs/dynamics.md):
 
 * neck ``k_hu, c_hu``: head point at ``l_h`` from the head CG and upper-body
   point at ``l_uh`` from its CG (same station), on their relative heave;

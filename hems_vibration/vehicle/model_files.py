@@ -18,7 +18,7 @@ Formats
   ``damping_ratios``, ``mode_shapes`` [dofs x modes], ``dofs``) or ``.yaml``
   (same keys; ``mode_shapes`` a mapping dof -> list per mode). Rigid-body modes
   (below ``rigid_threshold_hz``) get the station-keeping spring and damping of
-  the demo (section 3 of DESIGN.md) so the model is asymptotically stable.
+  the demo (docs/demo_helicopter.md) so the model is asymptotically stable.
 
 Every loader validates dimensions, names, finiteness and stability, and raises
 :class:`ModelFileError` (an :class:`~hems_vibration.errors.InputError`) naming

@@ -4,7 +4,7 @@ Hub loads are phasors at multiples of the blade-passage frequency
 (``order`` 1 = Nb/rev, 2 = 2Nb/rev): ``F_c(t) = Re(P_c exp(j phi(t)))`` with
 ``phi`` the harmonic's phase (``order * Nb * rotor angle``), amplitudes as
 peak values in N (N m for moments), phases relative to the vertical
-component in the REP 103 body frame at the hub (DESIGN.md section 2).
+component in the REP 103 body frame at the hub (docs/dynamics.md).
 
 Defaults follow the paper's Table 5 (maximum estimated Nb/rev hub forces in %
 of the take-off *weight*): longitudinal 3.6, lateral 1.4, vertical 16.4,
