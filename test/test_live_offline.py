@@ -136,8 +136,8 @@ def start_nodes(ros_procs, params: Path, tag: str, rec: Path | None, *vehicle_ar
     procs["rater"] = ros_procs.start(f"rater{tag}", [str(BIN / "rater_node"), *ros_args])
     procs["advisor"] = ros_procs.start(f"advisor{tag}", [str(BIN / "layout_advisor_node"), *ros_args]
                                        + (["-p", f"record_dir:={rec}"] if rec is not None else []))
-    procs["vehicle"] = ros_procs.start(f"vehicle{tag}", [str(BIN / "vehicle_node"), *ros_args, *vehicle_args]
-                                       + (["-p", "wait_for_recorder:=true"] if rec is not None else []))
+    # no wait_for_recorder: the advisor says it records, and the vehicle waits for the log too
+    procs["vehicle"] = ros_procs.start(f"vehicle{tag}", [str(BIN / "vehicle_node"), *ros_args, *vehicle_args])
     for p in procs.values():
         p.wait_for(READY, 90)
     return procs

@@ -13,6 +13,10 @@ writers (:class:`ReadyAck`) and says so on ``/hems/ack`` (``std_msgs/String``):
   with at least ``n`` readers. The line is repeated (a new ``n`` at once, the same
   every :data:`REPEAT_S`) until the node's first input block arrives, because
   the ack writer itself may not be matched with the vehicle's reader yet.
+* ``layout <layout_id> advisor 0``: the layout advisor has the layout and its
+  input is matched; when it hosts the MCAP logger it says ``record <layout_id>``
+  first, so the vehicle knows the graph is recorded (one process per node
+  included) without being told;
 * ``layout <layout_id> recorder``: the MCAP logger has subscribed every topic of
   the stream and each subscription is matched with its publishers.
 
@@ -56,7 +60,7 @@ LOG_DRAIN_S = 5.0       # wall s the MCAP log may take, after the end, to receiv
 class Ack:
     """One parsed ``/hems/ack`` line: kind ``block`` (sequence) or ``layout`` (layout_id, who, matched)."""
 
-    kind: str
+    kind: str                   # block | layout | record
     sequence: int = -1
     layout_id: str = ""
     who: str = ""
@@ -69,6 +73,8 @@ def parse_ack(text: str) -> Ack | None:
     try:
         if len(parts) == 2 and parts[0] == "block":
             return Ack("block", sequence=int(parts[1]))
+        if len(parts) == 2 and parts[0] == "record":
+            return Ack("record", layout_id=parts[1])
         if len(parts) in (3, 4) and parts[0] == "layout":
             return Ack("layout", layout_id=parts[1], who=parts[2],
                        matched=int(parts[3]) if len(parts) == 4 else None)
@@ -86,13 +92,15 @@ class ReadyAck:
     ``inputs_ready()``: the node's own reader-side condition (e.g. the rater's
     subscriptions matched with every subject's writer). :meth:`arm` on each
     effective layout, :meth:`data` on each input block (stops the repeats).
+    ``before(layout_id)``: lines sent just before each ack line (the advisor's ``record``).
     """
 
     def __init__(self, node: Any, who: str, pub_ack: Any, writers: Callable[[], Sequence[Any]],
                  inputs_ready: Callable[[], bool] = lambda: True, min_matched: int = 1,
-                 poll_s: float = 0.02) -> None:
+                 before: Callable[[str], Sequence[str]] = lambda _lid: (), poll_s: float = 0.02) -> None:
         self.node = node
         self.min_matched = min_matched
+        self.before = before
         self.who = who
         self.pub_ack = pub_ack
         self.writers = writers
@@ -128,6 +136,8 @@ class ReadyAck:
             return
         from std_msgs.msg import String
 
+        for line in self.before(self.layout_id):
+            self.pub_ack.publish(String(data=line))
         self.pub_ack.publish(String(data=f"layout {self.layout_id} {self.who} {n}"))
         self._sent = (n, now)
 

@@ -54,7 +54,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self._wake = self.create_guard_condition(self._apply_results)
         self.pub_rank = self.create_publisher(LayoutRanking, common.RANKING, common.latched_qos())
         topic = common.FLOOR if self.cfg.source == "floor_bag" else common.HUB
-        self.create_subscription(SignalBlock, topic, self._on_block, common.block_qos())
+        self._block_sub = self.create_subscription(SignalBlock, topic, self._on_block, common.block_qos())
         self.create_subscription(VibrationIndex, common.VI, self._on_vi, common.block_qos())
         self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
         self.logger = None
@@ -67,6 +67,11 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
         self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
         self._ack_layout: str | None = None
+        # "layout <id> advisor 0" once our input is matched (the vehicle waits for it), preceded by
+        # "record <id>" when we host the log, so the vehicle waits for the log too (nodes.flow)
+        self._ready = flow.ReadyAck(self, "advisor", self.pub_ack, lambda: [],
+                                    lambda: self._block_sub.get_publisher_count() > 0, min_matched=0,
+                                    before=lambda lid: [f"record {lid}"] if self.logger is not None else [])
         if self.logger is not None:
             self._ack_timer = self.create_timer(0.1, self._ack_recorder)
         self._rating_subs: dict[str, Any] = {}
@@ -97,6 +102,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
                 self.get_logger().error(str(exc))
                 return
             self._ack_layout = self.layout.layout_id
+            self._ready.arm(self.layout.layout_id)
             if self.logger is not None:
                 self._floor_at_layout = self.logger.counts.get(common.FLOOR, 0)
                 self._ack_sent = 0.0
@@ -233,6 +239,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
     def _on_vi(self, msg: Any) -> None:
         self.measured = float(msg.vi)
+        self._ready.data()  # the stream flows (our own input may be busy in the worker)
         self._vi_count += 1
         # the final VI may arrive before the worker is through the end-of-stream block: keep its stamp
         self.vi_latest_ns = max(self.vi_latest_ns, convert.stamp_ns(msg.header))

@@ -73,7 +73,7 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
                   -1, 64),
         ParamSpec("min_hub_subscribers", 1, "subscribers of /hems/hub_loads to wait for (the advisor)", 0, 64),
         ParamSpec("wait_for_recorder", False, "start only once the advisor's MCAP log records every topic and "
-                  "every writer is matched with it (both pacings; `hems-vibration graph --record-dir` sets it)"),
+                  "every writer is matched with it (both pacings; without it, when the advisor says it records)"),
         ParamSpec("start_timeout_s", 60.0, "give up when the graph is not there after this wall time, s", 1.0, 3600.0),
         ParamSpec("ack_timeout_s", 10.0, "fast pacing: after this wall time without progress (a dead rater), go on "
                   "without its acknowledgements, counting the blocks never acknowledged, s", 0.1, 3600.0),

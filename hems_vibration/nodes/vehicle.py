@@ -86,6 +86,7 @@ class VehicleNode(common.GraphNodeMixin, Node):
         self._foreign_end: tuple[int, int] | None = None
         self._request: pl.LayoutSpec | None = None
         self._ready: dict[str, int | None] = {}
+        self._recording = False  # the advisor said it hosts the MCAP log ("record <layout_id>")
         self._t0_wall = time.monotonic()
         self._progress_wall = self._t0_wall
         self._warn_wall = self._t0_wall
@@ -103,16 +104,18 @@ class VehicleNode(common.GraphNodeMixin, Node):
 
     # ------------------------------------------------------------- start condition
     def _recorder(self) -> int:
-        return 1 if self.p["wait_for_recorder"] else 0
+        """1 when an MCAP logger must hear everything: told so, or the advisor said it records."""
+        return 1 if self.p["wait_for_recorder"] or self._recording else 0
 
     def _expected_ready(self) -> dict[str, int | None]:
-        """who -> matched readers its writers still lack (None: no ack yet); see nodes.flow."""
+        """who -> matched readers its writers have (None: no ack yet); see nodes.flow."""
         return {"rater": None, **{s: None for s in self.layout.subject_ids},
+                **({"advisor": None} if self.p["min_hub_subscribers"] > 0 else {}),
                 **({"recorder": None} if self._recorder() else {})}
 
     def _needed(self, who: str) -> int:
         rec = self._recorder()
-        if who == "recorder":
+        if who in ("recorder", "advisor"):
             return 0
         if who == "rater":
             return rec           # ratings and VI: the log must hold every one
@@ -158,6 +161,11 @@ class VehicleNode(common.GraphNodeMixin, Node):
             if a.sequence > self.acked:
                 self.acked = a.sequence
                 self._progress_wall = time.monotonic()
+        elif a.kind == "record":
+            if a.layout_id == self.layout.layout_id and not self._recording and not self.started:
+                self._recording = True  # every writer must now be matched with the log too
+                self._ready.setdefault("recorder", None)
+                self.get_logger().info("the graph is recorded: waiting for the MCAP log too")
         elif a.layout_id == self.layout.layout_id and a.who in self._ready:
             # no count (the recorder, or a node of before the count): its writers are matched with someone
             self._ready[a.who] = a.matched if a.matched is not None else 1
