@@ -239,7 +239,7 @@ def test_advisor_estimate_is_exact_for_a_stationary_harmonic(models: pl.Models) 
     np.testing.assert_allclose(adv.latest.hub_phasors, F, rtol=1e-9)
     np.testing.assert_allclose(phasors[0], F, rtol=1e-9)
     # only moves above the threshold are decided: here the first (rounding-level moves after)
-    assert len(stamps) <= adv.stats.instants
+    assert len(stamps) == adv.stats.decided == 1
 
 
 def test_advisor_drop_keeps_decisions_and_last_ranking(models: pl.Models) -> None:
