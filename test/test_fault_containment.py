@@ -445,12 +445,18 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
         for r in live:
             m = off[s][r["stamp"]].metrics
             for k, v in (("aw", m.aw), ("vdv", m.vdv), ("mtvv", m.mtvv), ("exposure_s", m.exposure_s),
-                         ("running_rms", m.running_rms), ("crest_factor", m.crest_factor)):
+                         ("running_rms", m.running_rms), ("crest_factor", m.crest_factor),
+                         ("lost_s", m.lost_s), ("settled", m.settled)):
                 assert math.isclose(r[k], v, rel_tol=1e-9, abs_tol=1e-15), (s, r["stamp"], k, r[k], v)
         assert rec["status"][f"hems/subjects/{s}"]["values"]["lost_s"] == "0"
     # the VI named crew1 as missing while it was, and holds every subject after
     missing = [v["missing"] for v in rec["vi_status"]]
     assert "crew1" in missing and missing[-1] == ""
+    # ... and so did the VibrationIndex messages themselves: rated around crew1, then complete
+    in_msg = [tuple(v["missing_subject_ids"]) for v in rec["vi"]]
+    assert ("crew1",) in in_msg and in_msg[-1] == () and set(in_msg) <= {(), ("crew1",)}
+    # crew1's outage is lost time in its own rating messages
+    assert rec["ratings"]["crew1"][-1]["lost_s"] > 1.0
     # the rogue's blocks: reported by each subject, never in a filter (the numbers above are exact)
     for s in ("pilot1", "patient"):
         got = rejections(rec, f"hems/faults/subject_{s}")

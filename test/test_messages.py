@@ -21,14 +21,14 @@ def _example(name):
                             first_sample_index=3, sequence=1, end_of_stream=True))
     if name == "CabinLayout":
         return m.CabinLayout(layout_id="L7", subject_ids=["pilot1", "patient"], roles=["pilot", "patient"],
-                             locations=["1L", "5L-5R"])
+                             locations=["1L", "5L-5R"], effective=True)
     if name == "SubjectRating":
         return m.SubjectRating(subject_id="crew1", role="crew", location="3L", weighting="Wk", k_factor=1.0,
                                exposure_s=12.5, aw=0.42, running_rms=0.41, mtvv=0.5, vdv=1.1, crest_factor=1.5,
-                               a8=0.42, comfort="a little uncomfortable")
+                               a8=0.42, comfort="a little uncomfortable", lost_s=0.25, settled=True)
     if name == "VibrationIndex":
         return m.VibrationIndex(layout_id="L1", cost_id="equal", vi=1.25, subject_ids=["a", "b"],
-                                aw=[0.5, 1.0], cost=[1.0, 1.0])
+                                aw=[0.5, 1.0], cost=[1.0, 1.0], missing_subject_ids=["b"])
     score = m.LayoutScore(layout_id="L2", subject_ids=["a"], locations=["2L"], vi=0.3, vi_normalized=0.9, aw=[0.5])
     if name == "LayoutScore":
         return score

@@ -86,7 +86,7 @@ def _vi_raw(i: int) -> bytes:
     msg = T[VI](header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=i, nanosec=0),
                                                  frame_id=""),
                 layout_id="L1", cost_id="equal", vi=float(i), subject_ids=["a"], aw=np.array([0.5]),
-                cost=np.array([1.0]))
+                cost=np.array([1.0]), missing_subject_ids=[])
     return bytes(st.serialize_cdr(msg, VI))
 
 

@@ -64,15 +64,17 @@ class Metrics:
     a8: float = 0.0
     lost_s: float = 0.0
     comfort: str = ""
+    settled: bool = True  # False during the rater's lead-in (values provisional)
 
     @classmethod
     def of(cls, r: ChannelRating | None) -> Metrics:
         """From a rater's current rating (None: nothing rated yet)."""
         if r is None:
-            return cls(0, 0, 0, 0, 0, 0, comfort="; ".join(iso2631.comfort_labels(0.0)))
+            return cls(0, 0, 0, 0, 0, 0, comfort="; ".join(iso2631.comfort_labels(0.0)), settled=False)
         crest = r.crest_factor if math.isfinite(r.crest_factor) else 0.0
         return cls(exposure_s=r.exposure_s, aw=r.aw, running_rms=r.running_rms_exp, mtvv=r.mtvv_exp,
-                   vdv=r.vdv, crest_factor=crest, a8=r.aw, lost_s=r.gap_s, comfort="; ".join(r.comfort))
+                   vdv=r.vdv, crest_factor=crest, a8=r.aw, lost_s=r.gap_s, comfort="; ".join(r.comfort),
+                   settled=r.settled)
 
 
 def make_rater(weighting: str, k: float, sample_rate_hz: float) -> StreamingRater:
@@ -105,7 +107,8 @@ class RatingValue:
         return {"subject_id": self.subject_id, "role": self.role, "location": self.location,
                 "weighting": self.weighting, "k_factor": self.k_factor, "exposure_s": m.exposure_s,
                 "aw": m.aw, "running_rms": m.running_rms, "mtvv": m.mtvv, "vdv": m.vdv,
-                "crest_factor": m.crest_factor, "a8": self.a8, "comfort": self.comfort, "lost_s": m.lost_s}
+                "crest_factor": m.crest_factor, "a8": self.a8, "comfort": self.comfort, "lost_s": m.lost_s,
+                "settled": m.settled}
 
 
 @dataclass(frozen=True)

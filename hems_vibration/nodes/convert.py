@@ -2,9 +2,9 @@
 
 ``LayoutSpec`` <-> ``CabinLayout``; ``RatingValue`` -> ``SubjectRating``;
 ``VIValue`` -> ``VibrationIndex``; ``RankingValue`` -> ``LayoutRanking``.
-A CabinLayout whose ``header.frame_id`` is :data:`EFFECTIVE` was published by the
-vehicle node and says from which data time (stamp) the layout is in effect;
-any other CabinLayout on ``/hems/active_layout`` is a request to change layout.
+A CabinLayout with ``effective`` true was published by the vehicle node and says
+from which data time (stamp) the layout is in effect; any other CabinLayout on
+``/hems/active_layout`` is a request to change layout.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from typing import Any
 
 from hems_vibration.pipeline import LayoutSpec, RankingValue, RatingValue, VIValue
 
-EFFECTIVE = "hems_vibration/effective"
 NS = 1_000_000_000
 
 
@@ -30,7 +29,7 @@ def layout_to_msg(layout: LayoutSpec, t_ns: int = 0, effective: bool = False) ->
 
     msg = CabinLayout()
     _stamp(msg.header, t_ns)
-    msg.header.frame_id = EFFECTIVE if effective else ""
+    msg.effective = bool(effective)
     msg.layout_id = layout.layout_id
     msg.subject_ids = list(layout.subject_ids)
     msg.roles = list(layout.roles)
@@ -44,7 +43,7 @@ def layout_from_msg(msg: Any) -> LayoutSpec:
 
 
 def is_effective(msg: Any) -> bool:
-    return msg.header.frame_id == EFFECTIVE
+    return bool(msg.effective)
 
 
 def rating_to_msg(r: RatingValue) -> Any:
@@ -57,6 +56,7 @@ def rating_to_msg(r: RatingValue) -> Any:
     msg.weighting, msg.k_factor = r.weighting, float(r.k_factor)
     msg.exposure_s, msg.aw, msg.running_rms, msg.mtvv = m.exposure_s, m.aw, m.running_rms, m.mtvv
     msg.vdv, msg.crest_factor, msg.a8, msg.comfort = m.vdv, m.crest_factor, r.a8, r.comfort
+    msg.lost_s, msg.settled = float(m.lost_s), bool(m.settled)
     return msg
 
 
@@ -69,6 +69,7 @@ def vi_to_msg(v: VIValue) -> Any:
     msg.subject_ids = list(v.subject_ids)
     msg.aw = [float(a) for a in v.aw]
     msg.cost = [float(c) for c in v.cost]
+    msg.missing_subject_ids = list(v.missing)
     return msg
 
 

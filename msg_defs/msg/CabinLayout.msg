@@ -15,3 +15,7 @@ string[] roles
 # locations: attachment points of that subject joined with "-", e.g. "1L", "3L-3R";
 # for a patient the head end comes first.
 string[] locations
+
+# true: published by the vehicle node, the layout in effect from the stamp on;
+# false: a request to change to this layout
+bool effective

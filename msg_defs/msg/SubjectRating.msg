@@ -29,3 +29,10 @@ float64 crest_factor
 float64 a8
 # ISO 2631-1 Annex C comfort labels whose band holds aw, joined with "; "
 string comfort
+
+# data time lost from sample 0 of the stream up to the end of this exposure (gaps,
+# dropped or leading blocks), s; not part of exposure_s
+float64 lost_s
+# false during the rater's start-up (the first second of data, whose mean starts the
+# weighting filters): the values are provisional and will still be revised
+bool settled

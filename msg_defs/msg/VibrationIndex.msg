@@ -16,3 +16,8 @@ string[] subject_ids
 float64[] aw
 # diagonal cost of each subject in W (dimensionless)
 float64[] cost
+
+# subjects whose data did not reach the rater for this second (a silent or dead
+# subject node): the VI is rated around them, with the a_w each had before; empty
+# when the VI is complete
+string[] missing_subject_ids

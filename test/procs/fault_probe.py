@@ -36,13 +36,15 @@ def main() -> int:
         missing = {"now": ""}
 
         def on_vi(m):
-            st["vi"].append({"stamp": stamp(m.header), "vi": m.vi, "aw": list(m.aw)})
+            st["vi"].append({"stamp": stamp(m.header), "vi": m.vi, "aw": list(m.aw),
+                             "missing_subject_ids": list(m.missing_subject_ids)})
             print(f"probe vi stamp={stamp(m.header)} missing={missing['now']}", flush=True)
 
         def on_rating(s, m):
             st["ratings"][s].append({"stamp": stamp(m.header), "aw": m.aw, "exposure_s": m.exposure_s,
                                      "vdv": m.vdv, "mtvv": m.mtvv, "running_rms": m.running_rms,
-                                     "crest_factor": m.crest_factor})
+                                     "crest_factor": m.crest_factor, "lost_s": m.lost_s,
+                                     "settled": m.settled})
 
         def on_diag(m):
             for s in m.status:
