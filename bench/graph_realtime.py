@@ -20,7 +20,8 @@ graph consumes (1 s blocks, flow control), timed from start-up to the final VI;
 against ``hems-vibration replay`` (no DDS) on the same bag, in the same run.
 
 A probe node in this process (not counted in the CPU figure) subscribes to the
-topics. Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+topics. Every process runs in the environment of ``tools/ros_env.sh`` (every DDS socket on
+127.0.0.1) and a
 ROS domain of its own. Last line: ``cpu_fraction=… latency_p99_ms=…
 dropped_blocks=… replay_realtime_factor=…`` (+ further keys).
 """
@@ -345,12 +346,17 @@ def main() -> int:
     args = ap.parse_args()
 
     domain, _lock = claim_domain()
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # every socket on loopback: the project's one environment (tools/ros_env.sh), logs in the work dir
+    res = subprocess.run(["bash", str(REPO / "tools" / "ros_env.sh"), "--print"], capture_output=True, text=True,
+                         env=dict(os.environ, ROS_LOG_DIR=str(Path(tempfile.gettempdir()) / "hems_bench_ros_log")))
+    if res.returncode != 0:
+        sys.exit(f"graph_realtime: {res.stderr.strip()}")
+    os.environ.update(dict(line.split("=", 1) for line in res.stdout.splitlines()))
     os.environ["ROS_DOMAIN_ID"] = str(domain)
-    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     os.environ["PYTHONUNBUFFERED"] = "1"
     env = dict(os.environ)
-    print(f"graph_realtime: ROS_DOMAIN_ID={domain} LOCALHOST, {os.cpu_count()} CPUs, load average "
+    print(f"graph_realtime: ROS_DOMAIN_ID={domain}, DDS on loopback ({os.environ['FASTRTPS_DEFAULT_PROFILES_FILE']}), "
+          f"{os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f} (a shared machine makes every number here noisy)", flush=True)
 
     nan = float("nan")

@@ -110,6 +110,8 @@ def test_graph_on_shipped_bag_equals_replay_twice(ros_procs, tmp_path: Path) -> 
     assert res.returncode == 0, res.stderr
     assert "replay [" in res.stderr and "VI (equal) of layout S1" in res.stdout
     ref = json.loads((tmp_path / "replay.json").read_text())
+    # the strut -> hub estimate settles after one hub window (1 s of data) and says so
+    assert math.isclose(ref["hub_settled_s"], 1.0, rel_tol=0.01) and ref["hub_unsettled_s"][0][0] == 0.0
     for run in (1, 2):
         final, rec, _ = run_graph(ros_procs, params, tmp_path / f"probe{run}.json", str(run))
         assert_same(final, ref)

@@ -116,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
     table = format_results(ratings, vi, d["ranking"])
     if args.json is not None:  # the file first: a failed write leaves no result on screen either
         write_json_atomic(args.json, {"final_vi": vi, "ratings": ratings, "ranking": d["ranking"],
-                                      "vi_history": d["vi_history"]})
+                                      "vi_history": d["vi_history"],
+                                      # estimates before these data times are marked, not mixed in silently
+                                      **{k: d[k] for k in ("hub_settled_s", "hub_unsettled_s", "advisor_settled_s")}})
     print(table)
     return 0
