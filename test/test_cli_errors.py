@@ -351,7 +351,11 @@ def test_graph_failing_unexpectedly_leaves_its_log_marked_incomplete(tmp_path, m
 
     class Node:
         def __init__(self, *a, **kw):
-            self.logger = type("L", (), {"bag_paths": [bag]})()
+            # the real renaming (GraphLogger.mark_incomplete) over a logger that closed ``bag``
+            from hems_vibration.nodes.graph_logger import GraphLogger
+
+            self.logger = type("L", (), {"bag_paths": [bag], "close": lambda _self: [bag],
+                                         "mark_incomplete": GraphLogger.mark_incomplete})()
 
     for mod, name in ((ve, "VehicleNode"), (la, "LayoutAdvisorNode"), (ra, "RaterNode"), (su, "SubjectNode")):
         monkeypatch.setattr(mod, name, Node)

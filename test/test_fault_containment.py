@@ -468,3 +468,35 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
         assert procs[s].popen.poll() is None
     # the rater drops only what crew1's new process sent for a span it had already declared lost
     assert {(r, sub) for _k, r, _t, sub in rejections(rec, "hems/faults/rater")} <= {("late", "crew1")}
+
+
+@pytest.mark.parametrize("outcome", ["raises", "exit 2", "exit 0"])
+def test_standalone_advisor_marks_its_log_incomplete_when_the_run_fails(monkeypatch, outcome: str) -> None:
+    # the layout_advisor executable hosts the MCAP log: a run that fails (unexpected error or a
+    # non-zero exit) must leave it marked .incomplete; a clean end or SIGINT (exit 0) keeps it
+    from hems_vibration.nodes import common, layout_advisor
+
+    marked: list[str] = []
+
+    class FakeLogger:
+        def mark_incomplete(self) -> list[Path]:
+            marked.append(outcome)
+            return [Path("log.incomplete")]
+
+    class FakeNode:
+        logger = FakeLogger()
+
+    def fake_run_nodes(make, args=None, **kw):
+        make()
+        if outcome == "raises":
+            raise RuntimeError("boom")
+        return 2 if outcome == "exit 2" else 0
+
+    monkeypatch.setattr(layout_advisor, "LayoutAdvisorNode", FakeNode)
+    monkeypatch.setattr(common, "run_nodes", fake_run_nodes)
+    if outcome == "raises":
+        with pytest.raises(RuntimeError):
+            layout_advisor.main([])
+    else:
+        assert layout_advisor.main([]) == (2 if outcome == "exit 2" else 0)
+    assert marked == ([] if outcome == "exit 0" else [outcome])

@@ -146,15 +146,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _mark_incomplete(advisor: Any) -> list[Path]:
-    """Rename the bags of a failed run's MCAP log to ``<bag>.incomplete``; returns the new names.
-
-    A failed run's log must not look like a complete one (the recorder closed it properly).
-    """
-    out: list[Path] = []
+    """The failed run's MCAP log renamed ``<bag>.incomplete`` (none without a log)."""
     logger = getattr(advisor, "logger", None)
-    for b in logger.bag_paths if logger is not None else ():
-        if b.exists():
-            bad = b.with_name(b.name + ".incomplete")
-            b.rename(bad)
-            out.append(bad)
-    return out
+    return logger.mark_incomplete() if logger is not None else []

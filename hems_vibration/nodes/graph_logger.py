@@ -202,6 +202,20 @@ class GraphLogger:
             self._closed = True
             return self.recorder.close()
 
+    def mark_incomplete(self) -> list[Path]:
+        """Rename the closed bags of a failed run to ``<bag>.incomplete``; returns the new names.
+
+        The recorder closes a failed run's log properly (readable to its last message), so
+        without this it would look like the log of a complete one.
+        """
+        out: list[Path] = []
+        for b in self.close():
+            if b.exists():
+                bad = b.with_name(b.name + ".incomplete")
+                b.rename(bad)
+                out.append(bad)
+        return out
+
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Standalone logger node (tests, ad-hoc recording); see the module doc."""

@@ -334,7 +334,27 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return common.single_node_main(LayoutAdvisorNode, args)
+    made: list[LayoutAdvisorNode] = []
+
+    def make() -> list[LayoutAdvisorNode]:
+        made.append(LayoutAdvisorNode())
+        return made
+
+    def mark_failed() -> None:
+        # a failed run's log is closed readable, but must not look complete
+        for n in made:
+            for bad in n.logger.mark_incomplete() if n.logger is not None else ():
+                print(f"hems_vibration layout_advisor log of the failed run kept as {bad}", file=sys.stderr,
+                      flush=True)
+
+    try:
+        code = common.run_nodes(make, args)
+    except BaseException:
+        mark_failed()
+        raise
+    if code != 0:
+        mark_failed()
+    return code
 
 
 if __name__ == "__main__":
