@@ -213,6 +213,28 @@ def test_rater_killed_and_restarted_fast_pacing_vehicle_times_out_and_resyncs(ro
         assert r["lost_s"] >= len(lost_blocks) * 0.05 - 1e-9  # at least what the vehicle never heard back of
 
 
+def test_rater_killed_and_restarted_realtime_pacing_rating_resumes(ros_procs, tmp_path: Path, bag: Path) -> None:
+    # real time at a quarter speed: the 10 s of data last 40 s of wall time, longer than the restart
+    params = write_params(tmp_path, bag, 0.05, pacing="realtime", rate_factor=0.25)
+    procs = start_nodes(ros_procs, params, "r", None)
+    procs["vehicle"].wait_for("streaming: source", 60)
+    assert procs["rater"].stop(10, sig=signal.SIGKILL) != 0
+    rater = ros_procs.start("rater_r2", [str(BIN / "rater_node"), "--ros-args", "--params-file", str(params)],
+                            ready=READY, timeout=90)
+    # the pace of the source never depended on the rater: it reaches the end, complete
+    veh = final_json(procs["vehicle"], "vehicle", 180)
+    assert procs["vehicle"].wait(30) == 0 and veh["complete"] is True and veh["blocks"] == 200
+    fin = final_json(rater, "rater", 60)
+    assert rater.wait(30) == 0 and fin["complete"] is True
+    # the restarted rater rated from where it joined; what it missed is lost time, counted from sample 0
+    for r in fin["ratings"]:
+        assert 0 < r["lost_s"] < SECONDS and r["exposure_s"] > 0.5, r
+        assert math.isclose(r["exposure_s"] + r["lost_s"], SECONDS, rel_tol=1e-9), r
+    # the subject processes kept running through the outage
+    for s in SUBJECTS:
+        assert procs[s].popen.poll() in (None, 0)
+
+
 def test_spurious_end_of_stream_ends_the_graph_marked_incomplete(ros_procs, tmp_path: Path, bag: Path) -> None:
     params = write_params(tmp_path, bag, 0.05)
     # subscribers of /hems/floor_accel in the composed graph: 3 subjects + the vehicle's watch + our own
