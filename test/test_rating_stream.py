@@ -15,7 +15,7 @@ from hems_vibration.rating_stream import LEAD_IN_S, ChannelRating, StreamingRate
 from hems_vibration.weighting import digital_sos, min_sample_rate
 
 NUMERIC = ("exposure_s", "aw", "running_rms", "running_rms_exp", "mtvv", "mtvv_exp", "vdv", "peak",
-           "crest_factor", "msdv", "a8", "gap_s")
+           "crest_factor", "msdv", "a8", "gap_s", "startup_s")
 CHANNELS = ("1L.z", "3L.z", "3L.x", "eq.z")
 WEIGHTINGS = ("Wk", "Wk", "Wd", "band")
 K = (1.0, 1.0, 1.4, 1.0)
@@ -68,7 +68,7 @@ def assert_same(a: tuple[ChannelRating, ...], b: tuple[ChannelRating, ...], rtol
                 assert va is vb, (ra.channel, name)
             else:
                 assert va == pytest.approx(vb, rel=rtol, abs=0.0), (ra.channel, name, va, vb)
-        assert (ra.comfort, ra.flags, ra.gaps) == (rb.comfort, rb.flags, rb.gaps)
+        assert (ra.comfort, ra.flags, ra.gaps, ra.settled) == (rb.comfort, rb.flags, rb.gaps, rb.settled)
 
 
 def test_block_boundaries_do_not_matter():

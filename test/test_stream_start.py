@@ -15,16 +15,15 @@ from scipy import signal
 
 from hems_vibration import iso2631 as iso
 from hems_vibration.errors import InputError
-from hems_vibration.rating_stream import LEAD_IN_S, ChannelRating, StreamingRater, rate_record
+from hems_vibration.rating_stream import LEAD_IN_S, StreamingRater, rate_record
 from hems_vibration.weighting import digital_sos
+from test_rating_stream import assert_same  # one definition of "the same rating"
 
 FS = 1000.0
 G = 9.80665
 OFFSETS = (0.0, 0.03 * G, G)  # per axis: none, the 0.03 g of a tilted sensor, the 1 g of a vertical one
 SIGMA = 0.1  # m/s^2 white sensor/airframe noise
 METRICS = ("aw", "mtvv", "crest_factor", "vdv", "msdv")
-NUMERIC = ("exposure_s", "aw", "running_rms", "running_rms_exp", "mtvv", "mtvv_exp", "vdv", "peak",
-           "crest_factor", "msdv", "a8", "gap_s", "startup_s")
 
 
 def stationary(seconds: float, lead_s: float = 60.0, seed: int = 0) -> tuple[np.ndarray, int]:
@@ -38,17 +37,6 @@ def stationary(seconds: float, lead_s: float = 60.0, seed: int = 0) -> tuple[np.
     x = SIGMA * rng.standard_normal((p + int(seconds * FS), 3)) + np.array(OFFSETS)
     x[p] = np.array(OFFSETS) + 3 * SIGMA
     return x, p
-
-
-def assert_same(a: tuple[ChannelRating, ...], b: tuple[ChannelRating, ...], rtol: float = 1e-12) -> None:
-    for ra, rb in zip(a, b, strict=True):
-        for name in NUMERIC:
-            va, vb = getattr(ra, name), getattr(rb, name)
-            if va is None or vb is None:
-                assert va is vb, (ra.channel, name)
-            else:
-                assert va == pytest.approx(vb, rel=rtol, abs=0.0), (ra.channel, name, va, vb)
-        assert (ra.comfort, ra.flags, ra.gaps, ra.settled) == (rb.comfort, rb.flags, rb.gaps, rb.settled)
 
 
 @pytest.mark.parametrize("weighting", ["Wk", "Wd"])
