@@ -27,7 +27,7 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 PYTEST_ARGS ?=
 
-.PHONY: setup test demo bench clean distclean
+.PHONY: setup test-setup test demo bench clean distclean
 .DEFAULT_GOAL := test
 
 setup: $(STAMPS)/package
@@ -60,7 +60,15 @@ $(STAMPS)/package: $(STAMPS)/msgs setup.py setup.cfg package.xml
 	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	@touch $@
 
-test: setup
+# What only the tests need beyond setup: a headless browser for the report
+# page test (Debian's chromium; set-up never fails on it, the test then skips
+# and says why). Re-checked when tools/browser.sh changes.
+test-setup: setup $(STAMPS)/browser
+
+$(STAMPS)/browser: tools/browser.sh
+	@tools/browser.sh $@
+
+test: test-setup
 	$(VPY) -m pytest test $(PYTEST_ARGS)
 
 # The main job: (1) rank the candidate cabin layouts of the demo helicopter
