@@ -21,22 +21,87 @@ from hems_vibration.diagnostics import FaultLog, Status, to_diagnostic_array
 from hems_vibration.errors import InputError
 from hems_vibration.signal_block import Block
 
-FLOOR = "/hems/floor_accel"
-HUB = "/hems/hub_loads"
-LAYOUT = "/hems/active_layout"
-RANKING = "/hems/layout_ranking"
-VI = "/hems/vi"
-ACK = "/hems/ack"
-CLOCK = "/clock"
+# Topic names are relative: resolved against the node's namespace, so a bare run gives
+# ``/hems/vi`` and ``--ros-args -r __ns:=/heli1`` gives ``/heli1/hems/vi`` -- two aircraft share a
+# domain, each graph in its own namespace. ``/diagnostics`` stays absolute (the ROS convention: one
+# global topic for a diagnostic aggregator), its status names carry each node's fully qualified
+# name. The clock is relative too: ``/clock`` in the root namespace (what every ROS tool expects),
+# ``<ns>/clock`` under a namespace, so two replays never mix their data times; every node of ours
+# maps its time source's ``/clock`` to it (:data:`CLOCK_REMAP`).
+FLOOR = "hems/floor_accel"
+HUB = "hems/hub_loads"
+LAYOUT = "hems/active_layout"
+RANKING = "hems/layout_ranking"
+VI = "hems/vi"
+ACK = "hems/ack"
+CLOCK = "clock"
 DIAGNOSTICS = "/diagnostics"
+#: node-local remap rule: rclpy's time source subscribes the absolute ``/clock``; this rule makes it
+#: the node's namespace's clock (the identity in the root namespace)
+CLOCK_REMAP = ("--ros-args", "-r", "/clock:=clock")
 
 
 def subject_accel_topic(subject_id: str) -> str:
-    return f"/hems/subjects/{subject_id}/accel"
+    return f"hems/subjects/{subject_id}/accel"
 
 
 def subject_rating_topic(subject_id: str) -> str:
-    return f"/hems/subjects/{subject_id}/rating"
+    return f"hems/subjects/{subject_id}/rating"
+
+
+def node_kwargs(kw: dict[str, Any]) -> dict[str, Any]:
+    """``rclpy.node.Node`` keyword arguments of a graph node: ``kw`` plus :data:`CLOCK_REMAP`.
+
+    The rule is node-local (``cli_args``), so it applies in one process per node and in the
+    composed graph alike, after any global remapping (``__ns``) of the command line.
+    """
+    cli = list(kw.pop("cli_args", None) or [])
+    return {**kw, "cli_args": [*cli, *CLOCK_REMAP]}
+
+
+def wall_timer(node: Any, period_s: float, callback: Callable[[], Any], **kw: Any) -> Any:
+    """A timer on the steady (wall) clock, whatever ``use_sim_time`` says.
+
+    The graph's timers poll, repeat acknowledgements, pace real time and notice silence: wall
+    time concepts. On the node's ROS clock with ``use_sim_time`` they would stand still until
+    the first ``/clock`` -- which the source publishes only once these timers started it.
+    """
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME), **kw)
+
+
+# Plottable series (hems_vibration.plot_series): one geometry_msgs/Vector3Stamped per point,
+# header.stamp = data time of the point's sample, x/y/z = the floor/subject axes (NaN: axis not
+# measured/rated), so a Foxglove Plot panel or PlotJuggler plots ``.vector.z`` directly.
+# Relative names (resolved in the node's namespace: /hems/... without one).
+PLOT_SERIES = ("accel", "running_rms", "aw")
+
+
+def subject_plot_topic(subject_id: str, series: str) -> str:
+    """``hems/subjects/<id>/plot/<series>`` (rater), Vector3Stamped, m/s^2.
+
+    ``accel``: the rating-point acceleration (unweighted), anti-aliased and decimated to
+    ``plot_rate_hz``; ``running_rms``: running rms of the weighted (x k) acceleration,
+    exponential, tau = 1 s, at ``plot_metrics_rate_hz``; ``aw``: a_w of the exposure so far,
+    at ``plot_metrics_rate_hz``.
+    """
+    if series not in PLOT_SERIES:
+        raise ValueError(f"plot series {series!r} is not one of {', '.join(PLOT_SERIES)}")
+    return f"hems/subjects/{subject_id}/plot/{series}"
+
+
+def floor_plot_topic(point: str) -> str:
+    """``hems/floor_plot/point_<point>`` (vehicle), Vector3Stamped, m/s^2.
+
+    The floor acceleration at attachment point ``<point>`` (channels ``<point>.<axis>:acc``),
+    anti-aliased and decimated to ``plot_rate_hz``. ``point_``: a name token must not start
+    with a digit (points are named ``1L``, ``2R`` ...); other characters a topic cannot hold
+    become ``_``.
+    """
+    import re
+
+    return "hems/floor_plot/point_" + re.sub(r"[^A-Za-z0-9_]", "_", point)
 
 
 def block_qos() -> Any:
@@ -81,7 +146,7 @@ class GraphNodeMixin:
     :class:`~hems_vibration.block_gate.BlockGate` per input topic (and subject)
     admits valid blocks of one stream in order; a rejected block is dropped,
     counted and reported (log, a ``hems_vibration <node> dropped ...`` line, the
-    ``hems/faults/<node>`` status on ``/diagnostics``, republished every second
+    ``<node fqn>: faults`` status on ``/diagnostics``, republished every second
     once there is something to report) -- or, with ``bad_block_policy: fail``,
     ends the node (exit 2) as before.
     """
@@ -122,7 +187,8 @@ class GraphNodeMixin:
 
         if self.finished:
             return None
-        topic = topic or self._block_topic()
+        # reported by its resolved name (``/heli1/hems/floor_accel``): which aircraft's data it was
+        topic = self.resolve_topic_name(topic) if topic else self._block_topic()  # type: ignore[attr-defined]
         if self._gates is None:
             self._gates = {}
         gate = self._gates.get((topic, subject))
@@ -158,7 +224,7 @@ class GraphNodeMixin:
         return self._faults
 
     def fault_statuses(self) -> list[Status]:
-        """``hems/faults/<node>`` once a block was dropped (for a node's own diagnostics publication)."""
+        """``faults`` once a block was dropped (for a node's own diagnostics publication)."""
         log = self._faults
         return [log.status()] if log is not None and log.dropped else []
 
@@ -179,12 +245,13 @@ class GraphNodeMixin:
         self._publish_faults()
         if self._fault_timer is None and not self.publishes_own_diagnostics:
             # republished: a reader that matched after the rejection still learns of it
-            self._fault_timer = self.create_timer(1.0, self._publish_faults)  # type: ignore[attr-defined]
+            self._fault_timer = wall_timer(self, 1.0, self._publish_faults)
 
     def _publish_faults(self) -> None:
         st = self.fault_statuses()
         if st:
-            self.pub_diag.publish(to_diagnostic_array(st, self._data_ns))  # type: ignore[attr-defined]
+            self.pub_diag.publish(to_diagnostic_array(st, self._data_ns,  # type: ignore[attr-defined]
+                                                      self.get_fully_qualified_name()))  # type: ignore
 
 
 @contextmanager
