@@ -1,5 +1,12 @@
 """ISO 2631-1:1997 (+Amd 1:2010) metrics, posture factors, exposure and comfort assessment.
 
+A(8) has one definition here and everywhere in the package: the daily exposure
+``A(8) = sqrt(sum_i (k a_w,i)^2 T_i / 8 h)`` over the exposures ``T_i`` *of a day*
+(EU 2002/44/EC Annex B). A measurement stands for the vibration of a task; the
+day (``--exposure``, :func:`daily_exposure_eu`; the graph's configured daily
+exposure) says how long it lasts. A record's own length is the day only where
+that is said (``ChannelRating.a8`` of the streaming rater, a library value).
+
 Metric functions take a *frequency-weighted* acceleration (m/s^2) as a 1-D
 array ``[samples]`` or ``[samples x channels]`` (time along axis 0) sampled at
 ``sample_rate_hz``; weight raw data first with :mod:`hems_vibration.weighting`
@@ -17,6 +24,7 @@ whose DC gain is exactly 1. MTVV is the maximum of the linear running rms
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -28,11 +36,14 @@ from hems_vibration.errors import InputError
 from hems_vibration.weighting import Weighting, frequency_response
 
 __all__ = [
-    "AxisFactor", "COMFORT_BANDS", "CREST_FACTOR_LIMIT", "EIGHT_HOURS_S", "EUAssessment", "EU_ACTION_A8",
-    "EU_ACTION_VDV", "EU_LIMIT_A8", "EU_LIMIT_VDV", "G_STANDARD", "MTVV_RATIO_LIMIT", "POSTURES", "TAU_S", "UNITS",
-    "VDV_RATIO_LIMIT", "ValidityFlags", "a8", "comfort_labels", "crest_factor", "daily_exposure", "eu_assessment",
-    "eu_daily_a8", "exponential_coefficient", "harmonic_aw", "msdv", "mtvv", "posture_factors", "rms",
-    "running_rms", "to_si", "validity_flags", "vdv", "vdv_daily", "vdv_total", "vector_sum", "window_samples",
+    "ASSESSED_POSTURES", "AXES", "Assessment", "AxisFactor", "AxisPlan", "AxisSetting", "AxisValues",
+    "COMFORT_BANDS", "CREST_FACTOR_LIMIT", "DEFAULT_POSTURE", "DailyExposure", "EIGHT_HOURS_S", "EUAssessment",
+    "EU_ACTION_A8", "EU_ACTION_VDV", "EU_AXIS_FACTORS", "EU_LIMIT_A8", "EU_LIMIT_VDV", "G_STANDARD",
+    "MTVV_RATIO_LIMIT", "POSTURES", "TAU_S", "Task", "UNITS", "VDV_RATIO_LIMIT", "ValidityFlags", "a8", "assess",
+    "comfort_labels", "crest_factor", "daily_exposure", "daily_exposure_eu", "eu_assessment", "eu_axis_values",
+    "eu_daily_a8", "exponential_coefficient", "harmonic_aw", "infer_axis", "msdv", "mtvv", "parse_duration",
+    "parse_task", "plan_axes", "posture_factors", "rms", "running_rms", "time_to_reach_a8", "time_to_reach_vdv",
+    "to_si", "validity_flags", "validity_ratios", "vdv", "vdv_daily", "vdv_total", "vector_sum", "window_samples",
 ]
 
 G_STANDARD = 9.80665  # m/s^2 per g (ISO 80000-3)
@@ -260,12 +271,17 @@ class ValidityFlags:
         return not (self.crest_factor_above_9 or self.mtvv_ratio_above_1_5 or self.vdv_ratio_above_1_75)
 
 
+def validity_ratios(aw: float, mtvv_value: float, vdv_value: float, exposure_s: float) -> tuple[float, float]:
+    """``(MTVV / aw, VDV / (aw T^(1/4)))``, the ISO 2631-1 6.3.3 ratios (nan where aw or T is 0)."""
+    mr = mtvv_value / aw if aw > 0 else math.nan
+    vr = vdv_value / (aw * exposure_s**0.25) if aw > 0 and exposure_s > 0 else math.nan
+    return float(mr), float(vr)
+
+
 def validity_flags(aw: float, crest: float, mtvv_value: float, vdv_value: float,
                    exposure_s: float) -> ValidityFlags:
     """Flags from the crest factor, ``MTVV/aw`` and ``VDV/(aw T^(1/4))`` (nan ratios give False)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mr = mtvv_value / aw if aw > 0 else math.nan
-        vr = vdv_value / (aw * exposure_s**0.25) if aw > 0 and exposure_s > 0 else math.nan
+    mr, vr = validity_ratios(aw, mtvv_value, vdv_value, exposure_s)
     return ValidityFlags(bool(crest > CREST_FACTOR_LIMIT), bool(mr > MTVV_RATIO_LIMIT),
                          bool(vr > VDV_RATIO_LIMIT))
 
@@ -292,3 +308,307 @@ def harmonic_aw(freqs_hz: np.ndarray, amplitudes: np.ndarray, weighting: str | W
     w = frequency_response(weighting, f)
     wa = (w if amp.ndim == 1 else w[:, None]) * amp * np.asarray(k, dtype=float)
     return np.sqrt(np.sum(np.abs(wa) ** 2, axis=0) / 2.0)[()]
+
+
+# --- postures of a measurement: axis roles, weighting and k per channel ------------------------
+
+#: ``--posture`` names -> (measuring position in :data:`POSTURES`, what is assessed).
+#: Health (ISO 2631-1 7.2.3) is assessed on the dominant axis of ``k a_w``, comfort
+#: (8.2.2) on the vector sum ``a_v``; ISO 2631-1 gives health guidance for seated people only.
+ASSESSED_POSTURES: Mapping[str, tuple[str, str]] = MappingProxyType({
+    "seated-health": ("seated_health", "health"),
+    "seated-comfort": ("seated_seat", "comfort"),
+    "standing": ("standing_floor", "comfort"),
+    "recumbent": ("recumbent", "comfort"),
+})
+#: the posture assumed when none is given: a seated occupant's health, the usual purpose of
+#: a seat measurement in a cabin (and the factors of the EU directive)
+DEFAULT_POSTURE = "seated-health"
+AXES = ("x", "y", "z")
+#: axis -> (weighting, k) of the EU directive's A(8) and VDV (2002/44/EC Annex B: 1.4 awx,
+#: 1.4 awy, awz for a seated or standing worker), the seated-health factors
+EU_AXIS_FACTORS: Mapping[str, AxisFactor] = MappingProxyType({a: POSTURES["seated_health"][a] for a in AXES})
+
+_TOKEN = re.compile(r"[a-z0-9]+")
+_AXIS_TOKEN = re.compile(r"^(?:a|acc|accel|acceleration)?([xyz])$")
+
+
+def infer_axis(channel: str) -> str | None:
+    """The axis ``x``/``y``/``z`` a channel name stands for, or None.
+
+    A name is split at non-alphanumerics; a token ``x``, ``ax``, ``acc_x``'s ``x``,
+    ``accelz`` ... names the axis (``seat_z``, ``accel_x``, ``3L.x``, ``az``). No token
+    or tokens naming two axes: None (map it with ``--axis COL=x``).
+    """
+    found = {m.group(1) for t in _TOKEN.findall(channel.lower()) if (m := _AXIS_TOKEN.match(t))}
+    return found.pop() if len(found) == 1 else None
+
+
+@dataclass(frozen=True)
+class AxisSetting:
+    """How one channel is rated: its axis (None: none known), weighting, k, and where they came from.
+
+    ``source``: ``"posture"`` (the posture's factor of the axis), ``"option"`` (a
+    ``--weighting``/``--k`` given for the channel or all channels) or ``"no axis"``
+    (Wk, k = 1 for a channel of no known axis when the posture was assumed).
+    """
+
+    channel: str
+    axis: str | None
+    weighting: str
+    k: float
+    source: str
+
+
+@dataclass(frozen=True)
+class AxisPlan:
+    """The posture and per-channel settings of a rating, and the notices the user must see."""
+
+    posture: str
+    assumed: bool
+    assessment: str  # "health" | "comfort"
+    settings: tuple[AxisSetting, ...]
+    notices: tuple[str, ...]
+
+    def setting(self, channel: str) -> AxisSetting:
+        return next(s for s in self.settings if s.channel == channel)
+
+
+def _factor_text(position: str) -> str:
+    f = POSTURES[position]
+    return ", ".join(f"{a} {f[a].weighting} k={f[a].k:g}" for a in AXES)
+
+
+def plan_axes(channels: Sequence[str], posture: str | None = None, axes: Mapping[str, str] | None = None,
+              weightings: Mapping[str | None, str] | None = None,
+              ks: Mapping[str | None, float] | None = None) -> AxisPlan:
+    """Weighting and k per channel from the posture and each channel's axis role.
+
+    ``posture``: a key of :data:`ASSESSED_POSTURES` (None: :data:`DEFAULT_POSTURE`,
+    said in a notice); ``axes``: channel -> axis overriding :func:`infer_axis`;
+    ``weightings`` / ``ks``: per channel (key = channel) or for all (key None),
+    overriding the posture's factor. A channel without axis and without an explicit
+    weighting and k is an error under a given posture, Wk and k = 1 with a notice
+    under the assumed one. Never silent: every assumption is a notice.
+    """
+    axes, weightings, ks = dict(axes or {}), dict(weightings or {}), dict(ks or {})
+    notices: list[str] = []
+    assumed = posture is None
+    name = DEFAULT_POSTURE if assumed else posture
+    if name not in ASSESSED_POSTURES:
+        raise InputError(f"--posture {name!r}: unknown; known: {', '.join(ASSESSED_POSTURES)}")
+    position, assessment = ASSESSED_POSTURES[name]
+    factors = POSTURES[position]
+    for col, ax in axes.items():
+        if col not in channels:
+            raise InputError(f"--axis {col}={ax}: column {col!r} is not rated; rated: {', '.join(channels)}")
+        if ax not in AXES:
+            raise InputError(f"--axis {col}={ax}: the axis must be one of {', '.join(AXES)}")
+    for what, given in (("weighting", weightings), ("k", ks)):
+        for col in given:
+            if col is not None and col not in channels:
+                raise InputError(f"--{what} {col}={given[col]}: column {col!r} is not rated; "
+                                 f"rated: {', '.join(channels)}")
+    settings = []
+    for c in channels:
+        axis = axes.get(c, infer_axis(c))
+        w_opt = weightings.get(c, weightings.get(None))
+        k_opt = ks.get(c, ks.get(None))
+        if axis is not None:
+            w = w_opt if w_opt is not None else factors[axis].weighting
+            k = float(k_opt) if k_opt is not None else factors[axis].k
+            source = "posture" if w_opt is None and k_opt is None else "option"
+        elif w_opt is not None and k_opt is not None:
+            w, k, source = w_opt, float(k_opt), "option"
+        elif not assumed:
+            raise InputError(f"column {c!r}: no axis in its name for --posture {name}; give --axis {c}=x|y|z "
+                             f"(or --weighting {c}=W and --k {c}=K)")
+        else:
+            w = w_opt if w_opt is not None else "Wk"
+            k = float(k_opt) if k_opt is not None else 1.0
+            source = "no axis"
+            notices.append(f"column {c!r}: no axis in its name: rated with {w}, k={k:g} "
+                           f"(give --axis {c}=x|y|z to rate it as its axis)")
+        settings.append(AxisSetting(c, axis, w, k, source))
+    if assumed:
+        mapped = ", ".join(f"{s.channel}->{s.axis}" for s in settings if s.axis is not None) or "none"
+        notices.insert(0, f"no --posture given: assumed {name} ({_factor_text(position)}); axes from the column "
+                          f"names: {mapped}. Give --posture seated-health|seated-comfort|standing|recumbent.")
+    return AxisPlan(name, assumed, assessment, tuple(settings), tuple(notices))
+
+
+# --- assessment of one measurement: vector sum, dominant axis, MSDV -----------------------------
+
+@dataclass(frozen=True)
+class AxisValues:
+    """What the assessment needs of one rated channel (weighted, times k; SI units)."""
+
+    channel: str
+    axis: str | None
+    weighting: str
+    k: float
+    aw: float
+    vdv: float
+    msdv: float | None = None  # Wf, k = 1 (m/s^1.5)
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """ISO 2631-1 assessment of a measurement with one channel per axis x, y, z.
+
+    ``vector_sum``: ``a_v = sqrt(sum (k a_w)^2)`` over x, y, z (None unless all three are
+    rated once); ``dominant_axis`` / ``dominant_aw``: the highest ``k a_w``; ``value``: what
+    is assessed, ``a_v`` for comfort, the dominant ``k a_w`` for health; ``comfort``:
+    Annex C labels of ``value``; ``msdv_z``: motion sickness dose of the z axis (Wf) only.
+    """
+
+    posture: str
+    kind: str
+    axes: Mapping[str, str]  # axis -> channel
+    vector_sum: float | None
+    dominant_axis: str | None
+    dominant_aw: float | None
+    value: float | None
+    comfort: tuple[str, ...]
+    msdv_z: float | None
+    notes: tuple[str, ...]
+
+
+def _one_per_axis(values: Sequence[AxisValues]) -> tuple[dict[str, AxisValues], list[str]]:
+    """Axis -> its channel where exactly one channel has the axis; notes for axes with several."""
+    by: dict[str, list[AxisValues]] = {}
+    for v in values:
+        if v.axis is not None:
+            by.setdefault(v.axis, []).append(v)
+    notes = [f"axis {a}: {len(vs)} channels ({', '.join(v.channel for v in vs)}): left out of the values over "
+             f"axes; rate one channel per axis (--columns)" for a, vs in by.items() if len(vs) > 1]
+    return {a: vs[0] for a, vs in by.items() if len(vs) == 1}, notes
+
+
+def assess(plan: AxisPlan, values: Sequence[AxisValues]) -> Assessment:
+    """Vector sum, dominant axis and MSDV (z) of the rated channels under ``plan``'s posture."""
+    one, notes = _one_per_axis(values)
+    missing = [a for a in AXES if a not in one]
+    av = float(vector_sum(one["x"].aw, one["y"].aw, one["z"].aw)) if not missing else None
+    if missing:
+        notes.append(f"no single channel for axis {', '.join(missing)}: no vector sum a_v")
+    dom = max(one.values(), key=lambda v: v.aw) if one else None
+    value = av if plan.assessment == "comfort" else (dom.aw if dom is not None else None)
+    return Assessment(plan.posture, plan.assessment, MappingProxyType({a: v.channel for a, v in one.items()}),
+                      av, dom.axis if dom else None, dom.aw if dom else None, value,
+                      comfort_labels(value) if value is not None else (),
+                      one["z"].msdv if "z" in one else None, tuple(notes))
+
+
+# --- daily exposure against EU 2002/44/EC ------------------------------------------------------
+
+_DURATION = re.compile(r"^(?:(\d+(?:\.\d*)?)h)?(?:(\d+(?:\.\d*)?)m(?:in)?)?(?:(\d+(?:\.\d*)?)s)?$")
+
+
+def parse_duration(text: str, what: str = "--exposure") -> float:
+    """Seconds of ``"2h30m"``, ``"4h"``, ``"45m"``, ``"90s"``, ``"1.5h"``, ``"1h15m30s"`` (units required)."""
+    t = str(text).strip().lower().replace(" ", "")
+    m = _DURATION.match(t)
+    if not t or m is None or not any(m.groups()):
+        raise InputError(f"{what} {text!r}: not a duration; write e.g. 2h30m, 4h, 45m or 90s")
+    h, mi, s = (float(g) if g else 0.0 for g in m.groups())
+    seconds = 3600.0 * h + 60.0 * mi + s
+    if not (math.isfinite(seconds) and 0.0 < seconds <= 24 * 3600.0):
+        raise InputError(f"{what} {text!r}: a daily exposure must be more than 0 and at most 24 h")
+    return seconds
+
+
+@dataclass(frozen=True)
+class Task:
+    """One exposure of the day: ``duration_s`` of the measured vibration, named ``label``."""
+
+    label: str
+    duration_s: float
+
+
+def parse_task(spec: str, index: int) -> Task:
+    """``[LABEL=]DURATION`` of one ``--exposure`` (label default ``task N``, 1-based)."""
+    label, sep, dur = str(spec).rpartition("=")
+    return Task(label.strip() if sep and label.strip() else f"task {index + 1}", parse_duration(dur))
+
+
+def time_to_reach_a8(aw: float, value: float) -> float:
+    """Daily time (s) at which ``A(8) = aw sqrt(T / 8 h)`` reaches ``value``: ``8 h (value / aw)^2`` (inf at aw 0)."""
+    return EIGHT_HOURS_S * (value / aw) ** 2 if aw > 0 else math.inf
+
+
+def time_to_reach_vdv(vdv_value: float, measured_s: float, value: float) -> float:
+    """Daily time (s) at which ``VDV (T / T_meas)^(1/4)`` reaches ``value``: ``T_meas (value / VDV)^4``."""
+    return measured_s * (value / vdv_value) ** 4 if vdv_value > 0 else math.inf
+
+
+@dataclass(frozen=True)
+class DailyExposure:
+    """Daily exposure of a day of ``tasks`` at the measured vibration, EU 2002/44/EC.
+
+    ``a8_by_axis``: ``A_j(8) = sqrt(sum_i (k_j a_wj)^2 T_i / 8 h)`` with the directive's
+    k (1.4, 1.4, 1); ``a8``: the highest, on ``a8_axis``. ``vdv_by_axis``: ``(sum_i
+    VDV_j,i^4)^(1/4)`` with ``VDV_j,i = k_j VDV_j (T_i / T_meas)^(1/4)``; ``vdv``: the highest.
+    ``time_to_*_s``: the daily time at this vibration (dominant axis) at which A(8) / VDV
+    reach the action / limit value. ``eu``: the verdicts (strictly above, as "exceeds").
+    """
+
+    tasks: tuple[Task, ...]
+    total_s: float
+    measured_s: float
+    a8_by_axis: Mapping[str, float]
+    a8: float
+    a8_axis: str
+    vdv_by_axis: Mapping[str, float]
+    vdv: float
+    vdv_axis: str
+    eu: EUAssessment
+    time_to_action_a8_s: float
+    time_to_limit_a8_s: float
+    time_to_action_vdv_s: float
+    time_to_limit_vdv_s: float
+
+
+def daily_exposure_eu(aw_by_axis: Mapping[str, float], vdv_by_axis: Mapping[str, float], measured_s: float,
+                      tasks: Sequence[Task]) -> DailyExposure:
+    """A(8), daily VDV and the EU verdicts of ``tasks`` at the measured vibration.
+
+    ``aw_by_axis`` / ``vdv_by_axis``: axis -> a_w (m/s^2) and VDV (m/s^1.75) of the
+    measurement *with the directive's factors* (:data:`EU_AXIS_FACTORS`, Wd/Wd/Wk,
+    k 1.4/1.4/1) over ``measured_s`` seconds.
+    """
+    if not tasks:
+        raise ValueError("need at least one task")
+    if not measured_s > 0:
+        raise ValueError(f"measured_s must be > 0, got {measured_s!r}")
+    t = [task.duration_s for task in tasks]
+    a8s = {a: daily_exposure([aw] * len(t), t) for a, aw in aw_by_axis.items()}
+    vdvs = {a: vdv_total([vdv_daily(v, measured_s, ti) for ti in t]) for a, v in vdv_by_axis.items()}
+    a8_axis = max(a8s, key=a8s.__getitem__)
+    vdv_axis = max(vdvs, key=vdvs.__getitem__)
+    aw_dom, vdv_dom = aw_by_axis[a8_axis], vdv_by_axis[vdv_axis]
+    return DailyExposure(
+        tuple(tasks), float(sum(t)), float(measured_s), MappingProxyType(a8s), a8s[a8_axis], a8_axis,
+        MappingProxyType(vdvs), vdvs[vdv_axis], vdv_axis, eu_assessment(a8s[a8_axis], vdvs[vdv_axis]),
+        time_to_reach_a8(aw_dom, EU_ACTION_A8), time_to_reach_a8(aw_dom, EU_LIMIT_A8),
+        time_to_reach_vdv(vdv_dom, measured_s, EU_ACTION_VDV), time_to_reach_vdv(vdv_dom, measured_s, EU_LIMIT_VDV))
+
+
+def eu_axis_values(values: Sequence[AxisValues]) -> tuple[dict[str, float], dict[str, float], tuple[str, ...]]:
+    """Axis -> (a_w, VDV) with the directive's weighting and k, from channels rated otherwise.
+
+    A channel weighted as the directive wants (Wd for x, y; Wk for z) but with another
+    k is rescaled (``a_w / k * k_EU``: k only scales); a channel of another weighting, or an
+    axis with several channels, gives no EU value (named in the notes).
+    """
+    one, notes = _one_per_axis(values)
+    aw, vd = {}, {}
+    for a, v in sorted(one.items()):
+        want = EU_AXIS_FACTORS[a]
+        if v.weighting != want.weighting:
+            notes.append(f"axis {a} ({v.channel}) weighted {v.weighting}, the EU directive needs {want.weighting}: "
+                         f"left out of A(8) and VDV")
+            continue
+        aw[a] = v.aw / v.k * want.k
+        vd[a] = v.vdv / v.k * want.k
+    return aw, vd, tuple(notes)

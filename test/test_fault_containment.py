@@ -317,8 +317,9 @@ def assert_same(final: dict, ref: dict, rtol: float = 1e-9) -> None:
     assert math.isclose(final["vi"], ref["vi"], rel_tol=rtol)
     for a, b in zip(final["ratings"], ref["ratings"], strict=True):
         assert a["subject_id"] == b["subject_id"]
+        assert (a["a8"] is None) == (b["a8"] is None)  # None: not a person, no A(8)
         for k in ("aw", "vdv", "mtvv", "exposure_s", "a8", "lost_s", "crest_factor"):
-            assert math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-15), (a["subject_id"], k, a[k], b[k])
+            assert b[k] is None or math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-15), (a["subject_id"], k, a[k], b[k])
 
 
 def rejections(rec: dict, status: str) -> set[tuple[int, str, str, str]]:

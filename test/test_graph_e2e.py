@@ -94,8 +94,9 @@ def assert_same(final: dict, ref: dict, rtol: float = 1e-6) -> None:
     assert math.isclose(final["vi"], ref["final_vi"]["vi"], rel_tol=rtol)
     for a, b in zip(final["ratings"], ref["ratings"], strict=True):
         assert a["subject_id"] == b["subject_id"]
+        assert (a["a8"] is None) == (b["a8"] is None)  # None: not a person, no A(8)
         for k in ("aw", "vdv", "mtvv", "exposure_s", "a8"):
-            assert math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-15), (a["subject_id"], k, a[k], b[k])
+            assert b[k] is None or math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-15), (a["subject_id"], k, a[k], b[k])
 
 
 SHIPPED = HERE.parent / "bags" / "synthetic_flight_struts.mcap"

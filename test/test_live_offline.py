@@ -87,8 +87,9 @@ def assert_equal_to_replay(ratings: list[dict], vi: float, ranking: list[dict] |
     assert close(vi, ref.final_vi.vi), (vi, ref.final_vi.vi)
     for live, off in zip(ratings, (r.as_dict() for r in ref.ratings), strict=True):
         assert live["subject_id"] == off["subject_id"]
+        assert (live["a8"] is None) == (off["a8"] is None)  # None: not a person, no A(8)
         for k in ("aw", "vdv", "mtvv", "a8", "exposure_s", "crest_factor"):
-            assert close(live[k], off[k]), (live["subject_id"], k, live[k], off[k])
+            assert off[k] is None or close(live[k], off[k]), (live["subject_id"], k, live[k], off[k])
         assert live["lost_s"] == off["lost_s"] == 0.0
     assert ranking is not None and ref.ranking is not None
     assert [s["layout_id"] for s in ranking] == [s.layout_id for s in ref.ranking.layouts]

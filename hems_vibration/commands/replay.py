@@ -20,7 +20,7 @@ HELP = "rate a recorded bag offline exactly as the live node graph does (ratings
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     """Options shared with ``hems-vibration graph``."""
     parser.add_argument("--config", type=Path, default=None,
-                        help="ROS params file of the graph (default: config/nodes/demo.yaml when present)")
+                        help="ROS params file of the graph (default: the shipped config/nodes/demo.yaml)")
     parser.add_argument("--models", default=None, help="models spec: demo, demo_modified, module:function, file.py:function")
     parser.add_argument("--layout-id", default=None, help="initial layout among the candidates")
     parser.add_argument("--source", choices=("model", "strut_bag", "floor_bag"), default=None)
@@ -37,11 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def default_config() -> Path | None:
-    for p in (Path("config/nodes/demo.yaml"), Path(sys.prefix) / "share/hems_vibration/config/nodes/demo.yaml"):
-        if p.is_file():
-            return p
-    return None
+def default_config() -> Path:
+    """The shipped params file (never one in the current directory); InputError when it cannot be found."""
+    from hems_vibration.graph_core.config import default_params_file
+
+    return default_params_file()
 
 
 def config_from_args(args: argparse.Namespace, bag: Path | None) -> Any:
@@ -93,7 +93,7 @@ def format_results(ratings: list[dict], vi: dict, ranking: list[dict] | None) ->
              f"{'VDV':>8} {'MTVV':>8} {'exp s':>7} {'lost s':>7}  comfort"]
     for r in ratings:
         lines.append(f"{r['subject_id']:<10} {r['role']:<9} {r['location']:<8} {r['weighting']:<5} {r['aw']:9.4f} "
-                     f"{r['a8']:8.4f} {r['vdv']:8.4f} {r['mtvv']:8.4f} {r['exposure_s']:7.1f} "
+                     f"{'-' if r['a8'] is None else format(r['a8'], '.4f'):>8} {r['vdv']:8.4f} {r['mtvv']:8.4f} {r['exposure_s']:7.1f} "
                      f"{r.get('lost_s', 0.0):7.3f}  {r['comfort']}")
     lines.append(f"VI ({vi['cost_id']}) of layout {vi['layout_id']}: {vi['vi']:.6g} (m/s^2)^2")
     if ranking:

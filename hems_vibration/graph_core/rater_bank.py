@@ -31,6 +31,7 @@ from hems_vibration.errors import InputError
 from hems_vibration.graph_core.layout_spec import LayoutSpec, Placement
 from hems_vibration.graph_core.models import Models
 from hems_vibration.graph_core.subject_filter import Gap, GapTracker
+from hems_vibration.plot_series import MetricPoint, decimation_factor
 from hems_vibration.rating_stream import ChannelRating, StreamingRater
 from hems_vibration.signal_block import Block, sample_time_ns
 
@@ -51,8 +52,11 @@ class Metrics:
 
     The SubjectRating view of a :class:`hems_vibration.rating_stream.ChannelRating`:
     running_rms: exponential, tau = 1 s (ISO 2631-1 Eq. 3); mtvv: its maximum so far;
-    a8: daily exposure *projected* to an 8 h day at this a_w (SubjectRating.a8: equals a_w),
-    what the EU action/limit values are checked against while the flight goes on.
+    a8: the daily exposure A(8) (:mod:`hems_vibration.iso2631`'s one definition,
+    ``sqrt(sum (k a_w)^2 T_i / 8 h)``) of a day of ``daily_exposure_s`` at the a_w so far --
+    a configured day (default 8 h: A(8) = a_w), never the time rated so far; what the EU
+    action/limit values are checked against while the flight goes on. NaN for a subject
+    that is not a person (:func:`assessed_for_exposure`): no exposure verdict for a box.
     """
 
     exposure_s: float
@@ -67,14 +71,27 @@ class Metrics:
     settled: bool = True  # False during the rater's lead-in (values provisional)
 
     @classmethod
-    def of(cls, r: ChannelRating | None) -> Metrics:
-        """From a rater's current rating (None: nothing rated yet)."""
+    def of(cls, r: ChannelRating | None, daily_exposure_s: float | None = iso2631.EIGHT_HOURS_S) -> Metrics:
+        """From a rater's current rating (None: nothing rated yet); ``daily_exposure_s`` None: no A(8) (NaN)."""
         if r is None:
-            return cls(0, 0, 0, 0, 0, 0, comfort="; ".join(iso2631.comfort_labels(0.0)), settled=False)
+            a8 = 0.0 if daily_exposure_s is not None else math.nan
+            return cls(0, 0, 0, 0, 0, 0, a8, comfort="; ".join(iso2631.comfort_labels(0.0)), settled=False)
         crest = r.crest_factor if math.isfinite(r.crest_factor) else 0.0
+        # r.aw holds k: the day's one task at this vibration (iso2631.daily_exposure)
+        a8 = iso2631.daily_exposure([r.aw], [daily_exposure_s]) if daily_exposure_s is not None else math.nan
         return cls(exposure_s=r.exposure_s, aw=r.aw, running_rms=r.running_rms_exp, mtvv=r.mtvv_exp,
-                   vdv=r.vdv, crest_factor=crest, a8=r.aw, lost_s=r.gap_s, comfort="; ".join(r.comfort),
+                   vdv=r.vdv, crest_factor=crest, a8=a8, lost_s=r.gap_s, comfort="; ".join(r.comfort),
                    settled=r.settled)
+
+
+def assessed_for_exposure(role: str, weighting: str) -> bool:
+    """Whether a subject is a person whose daily exposure A(8) the EU directive judges.
+
+    Equipment (role ``"equipment"``) and anything rated without a human frequency
+    weighting (``"band"``: band limits only) is not: its A(8) is NaN and no EU
+    action/limit diagnostic is raised for it.
+    """
+    return role != "equipment" and weighting != "band"
 
 
 def make_rater(weighting: str, k: float, sample_rate_hz: float) -> StreamingRater:
@@ -107,7 +124,8 @@ class RatingValue:
         return {"subject_id": self.subject_id, "role": self.role, "location": self.location,
                 "weighting": self.weighting, "k_factor": self.k_factor, "exposure_s": m.exposure_s,
                 "aw": m.aw, "running_rms": m.running_rms, "mtvv": m.mtvv, "vdv": m.vdv,
-                "crest_factor": m.crest_factor, "a8": self.a8, "comfort": self.comfort, "lost_s": m.lost_s,
+                "crest_factor": m.crest_factor, "a8": self.a8 if math.isfinite(self.a8) else None,
+                "comfort": self.comfort, "lost_s": m.lost_s,
                 "settled": m.settled}
 
 
@@ -153,6 +171,8 @@ class _SubjectRater:
         self.start_index = start_index
         self.start_ns = start_ns
         self.absent_since: int | None = None  # sample index from which the subject is absent
+        self.plot_step = 0  # samples between metric plot points (0: not yet known / none)
+        self.points: list[MetricPoint] = []  # metric plot points not yet popped
 
     def boundary(self, k: int) -> int:
         return math.ceil(Fraction(k + 1) * Fraction(self.fs))
@@ -164,10 +184,17 @@ class RaterBank:
     ``feed`` a subject's rating-point block; it returns that subject's rating after
     the block. ``pop_vi`` returns the VI values of every second of data that all
     subjects have completed; ``final_vi`` the VI at the end of the stream.
+    ``plot_metrics_rate_hz`` (set before the first block): also sample each subject's
+    running rms and a_w at that rate on the absolute sample index (:meth:`pop_points`).
     """
 
+    plot_metrics_rate_hz: float | None = None
+
     def __init__(self, models: Models, layout: LayoutSpec, cost: Mapping[str, float],
-                 cost_id: str = "equal") -> None:
+                 cost_id: str = "equal", daily_exposure_s: float = iso2631.EIGHT_HOURS_S) -> None:
+        if not (math.isfinite(daily_exposure_s) and 0 < daily_exposure_s <= 24 * 3600.0):
+            raise InputError(f"daily_exposure_s {daily_exposure_s!r}: must be more than 0 and at most 24 h")
+        self.daily_exposure_s = float(daily_exposure_s)  # the day each subject's A(8) is of
         self.models = models
         self.cost = dict(cost)
         self.cost_id = cost_id
@@ -281,19 +308,50 @@ class RaterBank:
             if b <= start + pos:  # exactly on a boundary: it belongs to the next second
                 sec += 1
                 b = sr.boundary(sec)
-            take = min(n - pos, b - (start + pos))
+            stop = b
+            q = self._plot_step(sr) if x is not None else 0
+            if q:  # also end the update at the next plot instant (inclusive): a point of that sample
+                stop = min(b, start + pos + (-(start + pos)) % q + 1)
+            take = min(n - pos, stop - (start + pos))
             if x is not None:
                 sr.rater.update(x[pos:pos + take])
             pos += take
+            if q and (start + pos - 1) % q == 0:
+                r = sr.rater.result("a")
+                i = start + pos - 1
+                sr.points.append(MetricPoint(i, sample_time_ns(sr.stream_start_ns, i, sr.fs),
+                                             r.running_rms_exp, r.aw))
             if start + pos == b:
                 sr.aw_at[sec] = sr.rater.result("a").aw
                 if sr.absent_since is not None:
                     sr.absent_at.add(sec)
 
+    def _plot_step(self, sr: _SubjectRater) -> int:
+        if self.plot_metrics_rate_hz is None:
+            return 0
+        if not sr.plot_step:
+            sr.plot_step = decimation_factor(sr.fs, self.plot_metrics_rate_hz, "plot_metrics_rate_hz")
+        return sr.plot_step
+
+    def pop_points(self, subject_id: str) -> list[MetricPoint]:
+        """The metric plot points of ``subject_id`` made since the last call, oldest first.
+
+        One point per received sample whose absolute index is a multiple of
+        ``sample rate / plot_metrics_rate_hz``: the rater's running rms and a_w just
+        after that sample (the rater is updated up to it, so the values do not depend
+        on the blocks). None in lost spans.
+        """
+        sr = self.raters.get(subject_id)
+        if sr is None:
+            return []
+        out, sr.points = sr.points, []
+        return out
+
     def rating(self, subject_id: str, stamp_ns: int) -> RatingValue:
         sr = self.raters[subject_id]
-        m = Metrics.of(sr.rater.result("a") if sr.rater is not None else None)
         p = sr.placement
+        day = self.daily_exposure_s if assessed_for_exposure(p.role, sr.weighting) else None
+        m = Metrics.of(sr.rater.result("a") if sr.rater is not None else None, day)
         return RatingValue(p.subject_id, p.role, p.location, sr.weighting, sr.k, stamp_ns, m)
 
     def pop_vi(self) -> list[VIValue]:
