@@ -61,7 +61,8 @@ def _select(items, ids: str | None, attr: str, what: str):
 
 def run(args: argparse.Namespace) -> int:
     from hems_vibration.layouts.executor import open_executor
-    from hems_vibration.layouts.report import format_report, write_csv, write_json
+    from hems_vibration.layouts.report import report_blocks, write_csv, write_json
+    from hems_vibration.tables import print_blocks
     from hems_vibration.layouts.study import load_study, run_study
 
     t0 = time.perf_counter()
@@ -113,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
             names = [p.name for p in write_figures(result, stage).values()]
         written.extend(Path(args.png_dir) / n for n in names)
     if not args.quiet:
-        print(format_report(result, top=args.top or None))
+        # tables fit the terminal (COLUMNS or 100 when not a TTY): wide ones are split, never wrapped
+        print_blocks(report_blocks(result, top=args.top or None))
     for p in written:
         print(f"wrote {p}", file=sys.stderr if args.quiet else sys.stdout)
     if not args.quiet:

@@ -7,6 +7,7 @@ import argparse
 import numpy as np
 
 from hems_vibration.bands import band_centres
+from hems_vibration.tables import Column, Table, print_blocks
 from hems_vibration.weighting import (DEFAULT_MAX_ERROR, WEIGHTINGS, digital_error, frequency_response,
                                       min_sample_rate)
 
@@ -21,26 +22,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sample rate(s) for the digital-error table (default 1000, 2000, 4000); repeatable")
 
 
-def factor_table() -> str:
-    """|W| at the band centres 0.1-400 Hz, one column per weighting."""
+def factor_table() -> Table:
+    """|W| at the one-third-octave band centres 0.1-400 Hz (exact centres), one column per weighting."""
     f = band_centres(-10, 26)
     names = list(WEIGHTINGS)
-    lines = ["f (Hz)   " + "".join(f"{n:>9}" for n in names)]
-    for fi in f:
-        lines.append(f"{fi:<9.4g}" + "".join(f"{abs(frequency_response(n, fi)):9.4g}" for n in names))
-    return "\n".join(lines)
+    return Table("|W(f)| of the ISO 2631 / ISO 8041-1 weightings at one-third-octave band centres",
+                 (Column("f (Hz)", "left"), *(Column(n) for n in names)),
+                 tuple((f"{fi:.4g}", *(f"{abs(frequency_response(n, fi)):.4g}" for n in names)) for fi in f),
+                 keys=1)
 
 
-def error_table(rates: list[float]) -> str:
+def error_table(rates: list[float]) -> Table:
     """Worst digital error (%) in each weighting's band per sample rate, and the minimum rate."""
-    head = "weighting  band (Hz)   " + "".join(f"{f'{r:g} Hz':>10}" for r in rates) + \
-        f"   min rate for {100 * DEFAULT_MAX_ERROR:g} % (Hz)"
-    lines = [head]
-    for name, w in WEIGHTINGS.items():
-        errs = "".join(f"{100 * digital_error(name, r):9.3g}%" for r in rates)
-        band = f"{w.band_hz[0]:g}-{w.band_hz[1]:g}"
-        lines.append(f"{name:<10} {band:<11} {errs}   {min_sample_rate(name):.0f}")
-    return "\n".join(lines)
+    return Table(
+        f"worst digital error in each weighting's band; min rate keeps it <= {100 * DEFAULT_MAX_ERROR:g} %",
+        (Column("weighting", "left"), Column("band (Hz)", "left"), *(Column(f"error (%)\n{r:g} Hz") for r in rates),
+         Column("min rate\n(Hz)")),
+        tuple((name, f"{w.band_hz[0]:g}-{w.band_hz[1]:g}", *(f"{100 * digital_error(name, r):.3g}" for r in rates),
+               f"{min_sample_rate(name):.0f}") for name, w in WEIGHTINGS.items()),
+        keys=1)
 
 
 def draw(path: str) -> None:
@@ -76,11 +76,11 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--sample-rate must be a positive number of Hz, got {r!r}")
     if args.png:
         check_file_output(args.png, "--png")
-    tables = factor_table() + "\n\n" + error_table(rates)
+    tables = [factor_table(), error_table(rates)]
     if args.png:
         with atomic_file(args.png, "--png") as tmp:
             draw(str(tmp))
-    print(tables)
+    print_blocks(tables)  # columns always separated; wide tables split to the terminal (COLUMNS or 100)
     if args.png:
         print(f"wrote {args.png}")
     return 0

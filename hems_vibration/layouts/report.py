@@ -12,8 +12,9 @@ import numpy as np
 
 from hems_vibration.layouts.robustness import SPREAD_PERCENTILES
 from hems_vibration.layouts.study import Ranking, StudyResult
+from hems_vibration.tables import DEFAULT_WIDTH, Column, Table, render
 
-__all__ = ["column_names", "result_to_dict", "write_json", "write_csv", "format_ranking", "format_report"]
+__all__ = ["column_names", "result_to_dict", "write_json", "write_csv", "ranking_tables", "report_blocks", "format_report"]
 
 
 def column_names(result: StudyResult) -> list[str]:
@@ -164,72 +165,97 @@ def _location_cells(result: StudyResult, i: int) -> list[str]:
     return ["+".join(lay.location(m) for m in members) for _, members in _location_groups(result)]
 
 
-def format_ranking(result: StudyResult, r: Ranking, top: int | None = None) -> str:
+def _ranking_heading(result: StudyResult, r: Ranking) -> str:
+    st = result.study
+    plant = next(x for x in st.plants if x.plant_id == r.plant_id)
+    cost = next(k for k in st.costs if k.cost_id == r.cost_id)
+    return (f"== plant {plant.plant_id!r} ({plant.label}), condition {r.condition_id!r}, cost {cost.cost_id!r} "
+            f"({cost.label})\n   baseline {st.layouts.layout_id(st.baseline)} on {st.plants[0].plant_id!r}: "
+            f"VI0 = {r.baseline_vi:.4g} m^2/s^4")
+
+
+_KEYS = (Column("rank"), Column("layout", "left"))
+
+
+def ranking_tables(result: StudyResult, r: Ranking, top: int | None = None) -> list[Table]:
+    """One ranking as tables of one kind each, rows best first, every table keyed
+    by rank and layout: the ranking (VI/VI0, phase robustness, flags), where each
+    subject sits (attachment points), each rating column's a_w (m/s^2), and the
+    cost sensitivity of the best layout. Headers name the subject on the first
+    line and the quantity on the second, so a header never means two things."""
     st = result.study
     p = [x.plant_id for x in st.plants].index(r.plant_id)
     c = [x.condition_id for x in st.conditions].index(r.condition_id)
     names = column_names(result)
-    cost = next(k for k in st.costs if k.cost_id == r.cost_id)
-    plant = st.plants[p]
     aw = result.aw[p, c, 0]
     viol = result.violations[p, c, 0]
     rob = r.robustness
-    groups = _location_groups(result)
-    cells = {int(i): _location_cells(result, int(i)) for i in r.order}
-    widths = [max([len(h)] + [len(c[g]) for c in cells.values()]) for g, (h, _) in enumerate(groups)]
-    lines = [
-        f"plant {plant.plant_id!r} ({plant.label}) | condition {r.condition_id!r} | cost {cost.cost_id!r} "
-        f"({cost.label}) | baseline {st.layouts.layout_id(st.baseline)} on {st.plants[0].plant_id!r}: "
-        f"VI0 = {r.baseline_vi:.4g} m^2/s^4"
-    ]
-    head = f"{'rank':>4} {'layout':<7} " + " ".join(f"{h:<{w}}" for (h, _), w in zip(groups, widths)) \
-        + f" {'VI/VI0':>8}"
+    order = [int(i) for i in (r.order if top is None else r.order[:top])]
+    more = f"... {len(r.order) - top} more layouts (see --json/--csv)" if top is not None and len(r.order) > top \
+        else ""
+    keys = {i: (str(rank), st.layouts.layout_id(i)) for rank, i in enumerate(order, start=1)}
+
+    cols = [*_KEYS, Column("VI/VI0")]
     if rob is not None:
-        head += f" {'P(best)':>7} {'VI/VI0 p5-p95':>15}"
-    head += " " + " ".join(f"{n:>{max(8, len(n))}}" for n in names) + "  flags"
-    lines.append(head)
-    lines.append("-" * len(head))
-    order = r.order if top is None else r.order[:top]
-    for rank, i in enumerate(order, start=1):
-        i = int(i)
-        s = f"{rank:>4} {st.layouts.layout_id(i):<7} " + " ".join(
-            f"{c:<{w}}" for c, w in zip(cells[i], widths)) + f" {r.vi_norm[i]:>8.4f}"
+        cols += [Column("P(best)"), Column("VI/VI0\np5"), Column("VI/VI0\np95")]
+    cols.append(Column("flags", "left"))
+    rows = []
+    for i in order:
+        cells = [*keys[i], f"{r.vi_norm[i]:.4f}"]
         if rob is not None:
-            s += f" {rob.p_best[i]:>7.3f} {rob.spread[i, 1]:>7.3f}-{rob.spread[i, 3]:<7.3f}"
-        s += " " + " ".join(f"{aw[i, j]:>{max(8, len(n))}.4f}" for j, n in enumerate(names))
-        flags = []
-        if result.pareto[p, c, i]:
-            flags.append("pareto")
-        if viol[i].any():
-            flags.append("LIMIT")
-        s += "  " + ",".join(flags)
-        lines.append(s)
-    if top is not None and len(r.order) > top:
-        lines.append(f"     ... {len(r.order) - top} more layouts (see --json/--csv)")
-    best = st.layouts.layout_id(r.best)
-    for sn in r.sensitivity:
-        hi = "inf" if not math.isfinite(sn.high) else f"{sn.high:.3g}"
-        extra = []
-        if sn.below is not None:
-            extra.append(f"below: {st.layouts.layout_id(sn.below)}")
-        if sn.above is not None:
-            extra.append(f"above: {st.layouts.layout_id(sn.above)}")
-        lines.append(f"  sensitivity: {best} stays best for {sn.group} weights x [{sn.low:.3g}, {hi}]"
-                     + (f" ({', '.join(extra)})" if extra else ""))
-    return "\n".join(lines)
+            cells += [f"{rob.p_best[i]:.3f}", f"{rob.spread[i, 1]:.3f}", f"{rob.spread[i, 3]:.3f}"]
+        flags = (["pareto"] if result.pareto[p, c, i] else []) + (["LIMIT"] if viol[i].any() else [])
+        rows.append(tuple(cells + [",".join(flags)]))
+    robust = ("" if rob is None else
+              f"; P(best), p5, p95 over {rob.n_samples} sampled hub-load phase sets")
+    ranking = Table(f"ranking: VI / VI0 at the condition's phases{robust}", tuple(cols), tuple(rows), keys=2,
+                    caption="flags: pareto = not dominated in the group VIs; LIMIT = violates an a_w limit"
+                    + (f"\n{more}" if more else ""))
+
+    groups = _location_groups(result)
+    where = Table("attachment points of each subject", (*_KEYS, *(
+        Column(f"{h}\n{'points' if sum(st.cabin.subject(s).mount.n_points for s in m) > 1 else 'point'}", "left")
+        for h, m in groups)),
+        tuple((*keys[i], *_location_cells(result, i)) for i in order), keys=2, caption=more)
+
+    a_w = Table("a_w (m/s^2) per rating point (ISO 2631-1 weighted rms)",
+                (*_KEYS, *(Column(f"{n}\na_w") for n in names)),
+                tuple((*keys[i], *(f"{aw[i, j]:.4f}" for j in range(len(names)))) for i in order), keys=2,
+                caption=more)
+    tables = [ranking, where, a_w]
+    if r.sensitivity:
+        best = st.layouts.layout_id(r.best)
+
+        def lid(x):
+            return "-" if x is None else st.layouts.layout_id(x)
+
+        tables.append(Table(
+            f"sensitivity: {best} stays best while one group's cost weights are scaled by a factor in [low, high]",
+            (Column("group", "left"), Column("factor\nlow"), Column("factor\nhigh"), Column("best\nbelow", "left"),
+             Column("best\nabove", "left")),
+            tuple((s.group, f"{s.low:.3g}", "inf" if not math.isfinite(s.high) else f"{s.high:.3g}",
+                   lid(s.below), lid(s.above)) for s in r.sensitivity), keys=1))
+    return tables
 
 
-def format_report(result: StudyResult, top: int | None = None) -> str:
+def report_blocks(result: StudyResult, top: int | None = None) -> list[Table | str]:
+    """The whole study as text lines and tables (:mod:`hems_vibration.tables`):
+    a summary, then per plant x condition x cost a heading and :func:`ranking_tables`."""
     st = result.study
     names = column_names(result)
-    lines = [
+    blocks: list[Table | str] = [
         f"{st.cabin.name}: {len(st.layouts)} feasible layouts from {len(st.cabin.rules)} rules "
         f"({st.source}); a_w in m/s^2 ({', '.join(names)})",
     ]
     if st.limits:
-        lines.append("limits: " + ", ".join(f"{lim.who}{':' + lim.output if lim.output else ''} <= {lim.aw_max} m/s^2"
-                                            for lim in st.limits))
+        blocks.append("limits: " + ", ".join(f"{lim.who}{':' + lim.output if lim.output else ''} <= {lim.aw_max} m/s^2"
+                                             for lim in st.limits))
+    blocks.append("")
     for r in result.rankings.values():
-        lines.append("")
-        lines.append(format_ranking(result, r, top))
-    return "\n".join(lines)
+        blocks += [_ranking_heading(result, r), *ranking_tables(result, r, top)]
+    return blocks
+
+
+def format_report(result: StudyResult, top: int | None = None, width: int = DEFAULT_WIDTH) -> str:
+    """:func:`report_blocks` as plain text, every line at most ``width`` columns."""
+    return render(report_blocks(result, top), width)

@@ -1,0 +1,184 @@
+"""Terminal tables that fit the terminal (rendered with ``rich``).
+
+A :class:`Table` is plain data: a title, columns (each header means one thing,
+a second header line may carry the quantity or unit) and rows of already
+formatted cells. :func:`split_to_width` cuts a table that is too wide for the
+terminal into several tables, each repeating the ``keys`` leading columns
+(the row's identity, e.g. rank and layout), so no header ever changes meaning
+from one part to the next and no number is wrapped across lines.
+
+:func:`render` gives colour and Unicode rules on a terminal and plain ASCII text
+with the same content otherwise (a file, a pipe, a test): no ANSI codes, width
+from ``COLUMNS`` or :data:`DEFAULT_WIDTH`.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import IO, Literal
+
+__all__ = ["Column", "Table", "DEFAULT_WIDTH", "MIN_WIDTH", "output_width", "split_to_width", "render",
+           "print_blocks"]
+
+DEFAULT_WIDTH = 100  # columns when stdout is not a terminal and COLUMNS is unset or invalid
+MIN_WIDTH = 40  # below this the key columns alone may not fit; narrower requests are raised to it
+
+
+@dataclass(frozen=True)
+class Column:
+    """``header`` may hold a newline: first line the thing (``pilot1``), second
+    its quantity (``a_w``)."""
+
+    header: str
+    align: Literal["left", "right"] = "right"
+
+
+@dataclass(frozen=True)
+class Table:
+    """``rows`` of formatted cells, one per column; the first ``keys`` columns
+    identify a row and are repeated in every part when the table is split;
+    ``caption`` lines are printed under the table (under the last part)."""
+
+    title: str
+    columns: tuple[Column, ...]
+    rows: tuple[tuple[str, ...], ...]
+    keys: int = 0
+    caption: str = ""
+
+    def __post_init__(self) -> None:
+        n = len(self.columns)
+        for i, r in enumerate(self.rows):
+            if len(r) != n:
+                raise ValueError(f"table {self.title!r}: row {i} has {len(r)} cells for {n} columns")
+        if not 0 <= self.keys < max(n, 1):
+            raise ValueError(f"table {self.title!r}: keys={self.keys} for {n} columns")
+
+
+# rich has no ASCII box with only a rule under the header; this is SIMPLE_HEAD in ASCII
+def _ascii_head_box():
+    from rich.box import Box
+
+    return Box("    \n    \n -- \n    \n    \n    \n    \n    \n", ascii=True)
+
+
+def output_width(stream: IO[str] | None = None) -> int:
+    """The terminal's width on a TTY; otherwise ``COLUMNS`` (if a positive
+    integer) or :data:`DEFAULT_WIDTH`; never below :data:`MIN_WIDTH`."""
+    stream = sys.stdout if stream is None else stream
+    if _isatty(stream):
+        w = shutil.get_terminal_size((DEFAULT_WIDTH, 24)).columns
+    else:
+        try:
+            w = int(os.environ.get("COLUMNS", ""))
+        except ValueError:
+            w = DEFAULT_WIDTH
+        if w <= 0:
+            w = DEFAULT_WIDTH
+    return max(MIN_WIDTH, w)
+
+
+def _isatty(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+def _console(file, width: int, color: bool):
+    from rich.console import Console
+
+    # explicit: a FORCE_COLOR/TTY_COMPATIBLE environment must not put ANSI codes into a file
+    return Console(file=file, width=width, force_terminal=color, color_system="auto" if color else None,
+                   no_color=not color, highlight=False, markup=False, emoji=False, soft_wrap=False,
+                   legacy_windows=False)
+
+
+def _rich_table(t: Table, color: bool):
+    from rich import box
+    from rich.table import Table as RichTable
+
+    rt = RichTable(box=box.SIMPLE_HEAD if color else _ascii_head_box(), show_edge=False, pad_edge=False,
+                   header_style="bold" if color else "", collapse_padding=False, padding=(0, 1, 0, 0),
+                   safe_box=not color)
+    for c in t.columns:
+        rt.add_column(c.header, justify=c.align, no_wrap=True, overflow="fold")
+    for r in t.rows:
+        rt.add_row(*r)
+    return rt
+
+
+def _table_width(t: Table) -> int:
+    buf = io.StringIO()
+    _console(buf, 100_000, False).print(_rich_table(t, False))
+    return max((len(line.rstrip()) for line in buf.getvalue().splitlines()), default=0)
+
+
+def _part(t: Table, cols: list[int]) -> Table:
+    return replace(t, columns=tuple(t.columns[j] for j in cols), rows=tuple(tuple(r[j] for j in cols) for r in t.rows))
+
+
+def split_to_width(t: Table, width: int) -> list[Table]:
+    """``t`` as one table if it fits ``width`` columns, else as several, each
+    with the key columns and as many of the others (in order) as fit; parts are
+    titled ``title (1 of n)``. A single column wider than ``width`` is kept whole
+    (never cut): the only case in which a part is wider than ``width``."""
+    if _table_width(t) <= width:
+        return [t]
+    keys = list(range(t.keys))
+    groups: list[list[int]] = []
+    cur: list[int] = []
+    for j in range(t.keys, len(t.columns)):
+        if cur and _table_width(_part(t, keys + cur + [j])) > width:
+            groups.append(cur)
+            cur = []
+        cur.append(j)
+    if cur:
+        groups.append(cur)
+    n = len(groups)
+    # the same number of parts with evenly shared columns reads better than full parts and a stub
+    rest = list(range(t.keys, len(t.columns)))
+    sizes = [len(rest) // n + (1 if k < len(rest) % n else 0) for k in range(n)]
+    even = [rest[sum(sizes[:k]):sum(sizes[:k + 1])] for k in range(n)]
+    if all(_table_width(_part(t, keys + g)) <= width for g in even):
+        groups = even
+    parts = []
+    for i, g in enumerate(groups):
+        p = _part(t, keys + g)
+        parts.append(replace(p, title=f"{t.title} ({i + 1} of {n})" if n > 1 else t.title,
+                             caption=t.caption if i == n - 1 else ""))
+    return parts
+
+
+def render(blocks: Sequence[Table | str], width: int, color: bool = False) -> str:
+    """Text lines and tables, each table split to ``width``; a blank line
+    after every table. Plain (``color=False``): ASCII rules, no ANSI codes, no
+    trailing spaces. Text lines are wrapped at ``width``."""
+    buf = io.StringIO()
+    con = _console(buf, width, color)
+    from rich.text import Text
+
+    for b in blocks:
+        if isinstance(b, str):
+            con.print(Text(b), overflow="fold")
+            continue
+        for part in split_to_width(b, width):
+            con.print(Text(part.title, style="bold" if color else ""), overflow="fold")
+            con.print(_rich_table(part, color))
+            if part.caption:
+                con.print(Text(part.caption, style="dim" if color else ""), overflow="fold")
+            con.print()
+    text = buf.getvalue()
+    if not color:
+        text = "\n".join(line.rstrip() for line in text.splitlines())
+    return text.rstrip("\n")
+
+
+def print_blocks(blocks: Sequence[Table | str], stream: IO[str] | None = None) -> None:
+    """:func:`render` to ``stream`` (stdout): colour on a terminal, plain text otherwise."""
+    stream = sys.stdout if stream is None else stream
+    print(render(blocks, output_width(stream), color=_isatty(stream)), file=stream)
