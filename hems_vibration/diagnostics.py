@@ -1,7 +1,11 @@
 """Health statuses of the rating graph, as plain data, and their ``/diagnostics`` message.
 
 Levels are those of ``diagnostic_msgs/DiagnosticStatus``: OK 0, WARN 1,
-ERROR 2, STALE 3. Statuses:
+ERROR 2, STALE 3. A status is named for what it reports (``subject pilot1``,
+``input hems/subjects/pilot1/accel``, ``faults``, ``vi``, ``flow``);
+:func:`to_diagnostic_array` prefixes the publishing node's fully qualified name,
+as ROS diagnostic updaters do (``/heli1/rater: subject pilot1``), so statuses of
+several graphs on the one global ``/diagnostics`` stay apart. Statuses:
 
 * subject (``subject_status``): projected daily exposure A(8) against EU
   Directive 2002/44/EC — above the action value 0.5 m/s^2 WARN, above the limit
@@ -13,11 +17,11 @@ ERROR 2, STALE 3. Statuses:
 * input (``input_status`` / :class:`InputWatch`): STALE when no message arrived
   on an input for more than ``max_age_s`` of *wall* time (never received
   counts as stale), OK otherwise.
-* dropped blocks (:class:`FaultLog`, ``hems/faults/<node>``): WARN once a node
+* dropped blocks (:class:`FaultLog`, ``faults``): WARN once a node
   dropped a received block (malformed, non-finite, of a foreign stream, out of
   order, duplicate: :mod:`hems_vibration.block_gate`), with the count per rule
   and the latest rejections (topic, sequence, rule, subject).
-* VI completeness (``vi_status``, ``hems/vi``): WARN while the VI is rated
+* VI completeness (``vi_status``, ``vi``): WARN while the VI is rated
   without one or more subjects (no data from them for ``stale_s``), naming them.
 
 :func:`to_diagnostic_array` converts to ``diagnostic_msgs/DiagnosticArray``
@@ -39,7 +43,8 @@ LEVEL_NAMES: Mapping[int, str] = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE:
 
 @dataclass(frozen=True)
 class Status:
-    """One diagnostic status: ``name`` (e.g. ``hems/subjects/pilot1``), level, message, key/values."""
+    """One diagnostic status: ``name`` (e.g. ``subject pilot1``; the node is prefixed on publication),
+    level, message, key/values."""
 
     name: str
     level: int
@@ -67,7 +72,7 @@ def subject_status(subject_id: str, *, aw: float, a8: float, exposure_s: float, 
     labels (string joined with "; " as in SubjectRating, or a sequence;
     None: derived from aw); lost_samples / lost_s: samples lost so far.
     """
-    name = f"hems/subjects/{subject_id}"
+    name = f"subject {subject_id}"
     if not (math.isfinite(aw) and math.isfinite(a8)):
         return Status(name, ERROR, f"rating not finite (aw={aw}, A(8)={a8})", subject_id)
     if comfort is None:
@@ -106,8 +111,12 @@ def subject_status_from_rating(rating: Any, lost_samples: int = 0, lost_s: float
 
 
 def input_status(name: str, last_wall_s: float | None, now_wall_s: float, max_age_s: float) -> Status:
-    """STALE when nothing arrived on input ``name`` for more than ``max_age_s`` s of wall time."""
-    sname = f"hems/inputs/{name.strip('/')}"
+    """STALE when nothing arrived on input ``name`` for more than ``max_age_s`` s of wall time.
+
+    ``name``: the input's topic as the node names it (relative: the node's name prefix on
+    publication carries the namespace, once).
+    """
+    sname = f"input {name.strip('/')}"
     if last_wall_s is None:
         return Status(sname, STALE, f"no data received on {name}", name)
     age = now_wall_s - last_wall_s
@@ -166,7 +175,7 @@ class FaultLog:
         self.recent = (self.recent + [rejection])[-self.keep:]
 
     def status(self) -> Status:
-        name = f"hems/faults/{self.node}"
+        name = "faults"
         n = self.dropped
         if n == 0:
             return Status(name, OK, "no block dropped", self.node, (("node", self.node), ("dropped", "0")))
@@ -184,7 +193,7 @@ class FaultLog:
 
 
 def vi_status(layout_id: str, subject_ids: Iterable[str], missing_since_s: Mapping[str, float]) -> Status:
-    """``hems/vi``: OK when the VI holds every subject, WARN naming those rated without (data time, s).
+    """``vi``: OK when the VI holds every subject, WARN naming those rated without (data time, s).
 
     missing_since_s: subject -> data time (s since the stream start) from which it had no data.
     """
@@ -192,11 +201,11 @@ def vi_status(layout_id: str, subject_ids: Iterable[str], missing_since_s: Mappi
     gone = [s for s in sids if s in missing_since_s]
     values = [("layout_id", layout_id), ("complete", "false" if gone else "true"), ("missing", ",".join(gone))]
     if not gone:
-        return Status("hems/vi", OK, f"VI of layout {layout_id} holds all {len(sids)} subjects", layout_id,
+        return Status("vi", OK, f"VI of layout {layout_id} holds all {len(sids)} subjects", layout_id,
                       tuple(values))
     values += [(f"missing_since_s.{s}", f"{missing_since_s[s]:.6g}") for s in gone]
     since = ", ".join(f"{s} since {missing_since_s[s]:.3f} s" for s in gone)
-    return Status("hems/vi", WARN, f"VI of layout {layout_id} incomplete: no data from {since} "
+    return Status("vi", WARN, f"VI of layout {layout_id} incomplete: no data from {since} "
                   "(their a_w held at the last value rated)", layout_id, tuple(values))
 
 
@@ -205,14 +214,18 @@ def summary_level(statuses: Iterable[Status]) -> int:
     return max((s.level for s in statuses), default=OK)
 
 
-def to_diagnostic_array(statuses: Iterable[Status], stamp_ns: int) -> Any:
-    """``diagnostic_msgs/msg/DiagnosticArray`` (rclpy class) of ``statuses`` stamped ``stamp_ns``."""
+def to_diagnostic_array(statuses: Iterable[Status], stamp_ns: int, node: str = "") -> Any:
+    """``diagnostic_msgs/msg/DiagnosticArray`` (rclpy class) of ``statuses`` stamped ``stamp_ns``.
+
+    ``node``: the publishing node's fully qualified name, prefixed to every status name
+    (``/heli1/rater: vi``); empty: the names as they are.
+    """
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     msg = DiagnosticArray()
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
     msg.status = [
-        DiagnosticStatus(level=bytes([s.level]), name=s.name, message=s.message, hardware_id=s.hardware_id,
+        DiagnosticStatus(level=bytes([s.level]), name=f"{node}: {s.name}" if node else s.name, message=s.message, hardware_id=s.hardware_id,
                          values=[KeyValue(key=k, value=v) for k, v in s.values])
         for s in statuses]
     return msg

@@ -24,7 +24,7 @@ def test_exposure_levels_at_eu_action_and_limit_values(a8: float, level: int) ->
     # Directive 2002/44/EC Art. 3: action value 0.5 m/s^2, limit value 1.15 m/s^2, "exceeded" = strictly above
     assert dg.exposure_level(a8) == level
     s = dg.subject_status("pilot1", aw=a8, a8=a8, exposure_s=60.0)
-    assert s.level == level and s.name == "hems/subjects/pilot1" and s.hardware_id == "pilot1"
+    assert s.level == level and s.name == "subject pilot1" and s.hardware_id == "pilot1"
     assert s.value("a8") == f"{a8:.6g}"
 
 
@@ -54,8 +54,8 @@ def test_stale_inputs_by_wall_time() -> None:
     assert dg.input_status("/hems/floor_accel", 97.9, 100.0, 2.0).level == dg.STALE
     watch = dg.InputWatch(2.0, expected=["/a", "/b"])
     watch.seen("/a", 10.0)
-    assert [(s.name, s.level) for s in watch.statuses(11.0)] == [("hems/inputs/a", dg.OK),
-                                                                 ("hems/inputs/b", dg.STALE)]
+    assert [(s.name, s.level) for s in watch.statuses(11.0)] == [("input a", dg.OK),
+                                                                 ("input b", dg.STALE)]
     assert [s.level for s in watch.statuses(12.5)] == [dg.STALE, dg.STALE]
     assert dg.summary_level(watch.statuses(11.0)) == dg.STALE and dg.summary_level([]) == dg.OK
 
@@ -68,6 +68,9 @@ def test_to_diagnostic_array_round_trip() -> None:
     from diagnostic_msgs.msg import DiagnosticStatus
     assert msg.status[0].level == DiagnosticStatus.WARN and msg.status[1].level == DiagnosticStatus.STALE
     assert [dg.from_diagnostic_status(s) for s in msg.status] == statuses
+    # published by a node: its fully qualified name once, before the status's own name
+    named = dg.to_diagnostic_array(statuses, 0, "/heli1/rater")
+    assert [s.name for s in named.status] == ["/heli1/rater: subject pilot1", "/heli1/rater: input hems/floor_accel"]
 
 
 def test_module_imports_without_ros() -> None:
@@ -85,7 +88,7 @@ def test_fault_log_counts_rules_and_names_the_latest_rejections() -> None:
     for seq, rule in ((3, "non-finite"), (5, "data-shape"), (9, "non-finite")):
         log.record(Rejection("/hems/floor_accel", seq, rule, "detail", "pilot1"))
     s = log.status()
-    assert (s.name, s.level, s.hardware_id) == ("hems/faults/subject_pilot1", dg.WARN, "subject_pilot1")
+    assert (s.name, s.level, s.hardware_id) == ("faults", dg.WARN, "subject_pilot1")
     assert s.value("dropped") == "3" and s.value("dropped.non-finite") == "2" and s.value("dropped.data-shape") == "1"
     assert s.value("rejected.0").startswith("topic=/hems/floor_accel sequence=5 rule=data-shape subject=pilot1")
     assert "sequence=9 rule=non-finite" in s.value("rejected.1") and "rejected.2" not in dict(s.values)

@@ -139,7 +139,7 @@ def test_node_mixin_drops_reports_or_fails_by_policy(capsys: pytest.CaptureFixtu
     assert drop.block_or_fail(nan, "/hems/floor_accel", "pilot1") is None
     assert not drop.finished and drop.exit_code == 0
     (st,) = [from_diagnostic_status(x) for x in drop.published[-1].status]
-    assert st.name == "hems/faults/subject_pilot1" and st.value("dropped.non-finite") == "1"
+    assert st.name == "faults" and st.value("dropped.non-finite") == "1"
     assert st.value("rejected.0").startswith("topic=/hems/floor_accel sequence=1 rule=non-finite subject=pilot1")
     assert len(drop.timers) == 1  # republished every second
     assert ("hems_vibration subject_pilot1 dropped topic=/hems/floor_accel sequence=1 rule=non-finite "
@@ -368,16 +368,16 @@ def test_bad_floor_blocks_dropped_reported_and_rated_as_gaps(ros_procs, tmp_path
     for s in SUBJECTS:
         assert procs[s].popen.poll() is None, procs[s].output()  # still running
         # reported on /diagnostics by the subject node, named subject_<id> from its -p subject_id
-        assert rejections(rec, f"hems/faults/subject_{s}") == {
+        assert rejections(rec, f"/subject_{s}: faults") == {
             (k, rule, "/hems/floor_accel", s) for k, rule in expected}
-        st = rec["status"][f"hems/faults/subject_{s}"]
+        st = rec["status"][f"/subject_{s}: faults"]
         assert st["values"]["dropped"] == "5" and st["level"] == 1
-        assert rec["status"][f"hems/subjects/{s}"]["values"]["lost_s"] == "0.8"
+        assert rec["status"][f"/rater: subject {s}"]["values"]["lost_s"] == "0.8"
         # and nothing a subject published was bad: the rater dropped nothing
-    assert "hems/faults/rater" not in rec["status"]
+    assert "/rater: faults" not in rec["status"]
     # the advisor (floor_bag mode: it reads the floor too) dropped the same blocks, through the same gate
     assert procs["advisor"].popen.poll() in (None, 0), procs["advisor"].output()
-    assert {(k, r) for k, r, _t, _s in rejections(rec, "hems/faults/layout_advisor")} == expected
+    assert {(k, r) for k, r, _t, _s in rejections(rec, "/layout_advisor: faults")} == expected
 
 
 def offline_ratings(params: Path, until_ns: int) -> dict[str, dict[int, pl.RatingValue]]:
@@ -411,7 +411,7 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
     rogue.wait_for("SENT", 90)
     for s in ("pilot1", "patient"):
         for k in (0, 1):
-            probe.wait_for(rf"probe fault node=hems/faults/subject_{s} topic=/hems/floor_accel sequence={k} "
+            probe.wait_for(rf"probe fault node=/subject_{s}: faults topic=/hems/floor_accel sequence={k} "
                            rf"rule=duplicate subject={s}", 30)
     probe.wait_for(r"probe vi stamp=(?:[2-9]\d{9}|\d{11,}) missing=$", 90)  # 2 s of data, complete
     procs["crew1"].stop(sig=signal.SIGKILL)
@@ -433,7 +433,7 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
     # crew1's outage is lost time for crew1 alone, a whole number of blocks
     lost_s = float(back.group(2))
     assert lost_s > 0 and math.isclose(lost_s / 0.2, round(lost_s / 0.2), abs_tol=1e-9)
-    st = rec["status"]["hems/subjects/crew1"]["values"]
+    st = rec["status"]["/rater: subject crew1"]["values"]
     assert float(st["lost_s"]) == pytest.approx(lost_s)
     # pilot1 and patient: every rating, through the outage, equals the offline chain's at that data time
     last = max(r["stamp"] for s in ("pilot1", "patient") for r in rec["ratings"][s])
@@ -449,7 +449,7 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
                          ("running_rms", m.running_rms), ("crest_factor", m.crest_factor),
                          ("lost_s", m.lost_s), ("settled", m.settled)):
                 assert math.isclose(r[k], v, rel_tol=1e-9, abs_tol=1e-15), (s, r["stamp"], k, r[k], v)
-        assert rec["status"][f"hems/subjects/{s}"]["values"]["lost_s"] == "0"
+        assert rec["status"][f"/rater: subject {s}"]["values"]["lost_s"] == "0"
     # the VI named crew1 as missing while it was, and holds every subject after
     missing = [v["missing"] for v in rec["vi_status"]]
     assert "crew1" in missing and missing[-1] == ""
@@ -460,7 +460,7 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
     assert rec["ratings"]["crew1"][-1]["lost_s"] > 1.0
     # the rogue's blocks: reported by each subject, never in a filter (the numbers above are exact)
     for s in ("pilot1", "patient"):
-        got = rejections(rec, f"hems/faults/subject_{s}")
+        got = rejections(rec, f"/subject_{s}: faults")
         # 3 blocks of another stream; 2 claiming the real one's blocks 0 and 1 (same sequence and first sample)
         assert sorted((k, rule) for k, rule, _t, _s in got) == [
             (0, "duplicate"), (0, "foreign-stream"), (1, "duplicate"), (1, "foreign-stream"),
@@ -468,7 +468,7 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
         assert {t for _k, _r, t, _s in got} == {"/hems/floor_accel"} and {x for *_, x in got} == {s}
         assert procs[s].popen.poll() is None
     # the rater drops only what crew1's new process sent for a span it had already declared lost
-    assert {(r, sub) for _k, r, _t, sub in rejections(rec, "hems/faults/rater")} <= {("late", "crew1")}
+    assert {(r, sub) for _k, r, _t, sub in rejections(rec, "/rater: faults")} <= {("late", "crew1")}
 
 
 @pytest.mark.parametrize("outcome", ["raises", "exit 2", "exit 0"])

@@ -32,6 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the MCAP log of every topic into a new folder here (created if missing)")
     parser.add_argument("--log-level", choices=("debug", "info", "warn", "error"), default="info",
                         help="ROS log level of the nodes (warn: only problems and the result)")
+    parser.add_argument("--namespace", default=None, metavar="NS",
+                        help="run the graph under this ROS namespace (e.g. /heli1: topics /heli1/hems/..., "
+                             "clock /heli1/clock, the log holds only that namespace's topics)")
+    parser.add_argument("--use-sim-time", action="store_true",
+                        help="every node's ROS clock follows the replay's clock topic (data time)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
                 subject_ids.append(s)
     path = args.config if args.config is not None else default_config()
     ros_args = ["--ros-args", "--log-level", args.log_level]
+    if args.namespace is not None:
+        ros_args += ["-r", f"__ns:={namespace_arg(args.namespace)}"]
     if path is not None:
         ros_args += ["--params-file", str(path)]
 
@@ -62,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
     from hems_vibration.nodes.vehicle import VehicleNode
 
     graph = [Parameter(k, value=getattr(cfg, k)) for k in pl.SCALAR_FIELDS]
+    if args.use_sim_time:
+        graph.append(Parameter("use_sim_time", value=True))
     veh = list(graph) + [Parameter("exit_on_end", value=True)]
     if args.pacing is not None:
         veh.append(Parameter("pacing", value=args.pacing))
@@ -143,6 +152,21 @@ def run(args: argparse.Namespace) -> int:
     if stopped:
         print("hems-vibration graph: stopped before the end of the stream (no final ratings)")
     return result
+
+
+def namespace_arg(text: str) -> str:
+    """``--namespace`` as an absolute ROS namespace (``heli1`` -> ``/heli1``); InputError if invalid."""
+    from rclpy.exceptions import InvalidNamespaceException
+    from rclpy.validate_namespace import validate_namespace
+
+    from hems_vibration.errors import InputError
+
+    ns = text if text.startswith("/") else "/" + text
+    try:
+        validate_namespace(ns)
+    except InvalidNamespaceException as exc:
+        raise InputError(f"--namespace {text!r} is not a ROS namespace: {str(exc).splitlines()[0]}") from None
+    return ns
 
 
 def _mark_incomplete(advisor: Any) -> list[Path]:

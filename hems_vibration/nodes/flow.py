@@ -50,7 +50,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-STREAM_END = "/hems/stream_end"
+from hems_vibration.nodes.common import wall_timer
+
+STREAM_END = "hems/stream_end"  # relative, like every topic of the graph (nodes.common)
 REPEAT_S = 0.5          # wall s between repeats of an unchanged ready ack
 END_CONFIRM_S = 2.0     # wall s a node waits for the source's word on an end it reached
 LOG_DRAIN_S = 5.0       # wall s the MCAP log may take, after the end, to receive the stream's last messages
@@ -108,7 +110,7 @@ class ReadyAck:
         self.layout_id: str | None = None
         self._sent: tuple[int, float] | None = None  # (n, wall time) of the last line sent
         # polls only while armed (an always-on 100 Hz timer costs each process ~0.02 core)
-        self._timer = node.create_timer(poll_s, self._tick, autostart=False)
+        self._timer = wall_timer(node, poll_s, self._tick, autostart=False)
 
     def arm(self, layout_id: str) -> None:
         self.layout_id = layout_id
@@ -191,7 +193,7 @@ class StreamEndWatch:
         self._pending: tuple[int, int, Callable[[bool], None], float] | None = None
         self._confirmed = False
         node.create_subscription(String, STREAM_END, self._on_end, latched_qos())
-        self._timer = node.create_timer(0.05, self._poll, autostart=False)
+        self._timer = wall_timer(node, 0.05, self._poll, autostart=False)
 
     def _on_end(self, msg: Any) -> None:
         end = StreamEnd.parse(msg.data)

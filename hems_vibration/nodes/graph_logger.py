@@ -97,7 +97,7 @@ class GraphLogger:
     def __init__(self, node: Node, output_dir: str | Path, topics: Iterable[str] | Mapping[str, str] | None = None,
                  split_bytes: int | None = None, split_seconds: float | None = None, *,
                  bag_name: str | None = None, exclude: Sequence[str] = DEFAULT_EXCLUDE,
-                 discovery_period_s: float = 0.5) -> None:
+                 discovery_period_s: float = 0.5, namespace: str = "/") -> None:
         self.node = node
         self.output_dir = Path(output_dir)
         self.recorder = Recorder(self.output_dir / (bag_name or default_bag_name(self.output_dir)),
@@ -111,13 +111,19 @@ class GraphLogger:
         else:
             self._wanted = {str(t): None for t in topics}
         self._exclude = set(exclude)
+        # only topics under this namespace ("/": every topic): one aircraft's graph of several in a domain
+        self._prefix = "/" if namespace.rstrip("/") == "" else namespace.rstrip("/") + "/"
         self._subs: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self._lock = threading.Lock()
         self._closed = False
         self.ignored_after_close = 0
         self._discover()
-        self._timer = node.create_timer(discovery_period_s, self._discover, callback_group=self.callback_group)
+        # on the wall clock: with use_sim_time a ROS-time timer stands still until the first /clock,
+        # which the source publishes only once the log subscribed everything
+        from hems_vibration.nodes.common import wall_timer
+
+        self._timer = wall_timer(node, discovery_period_s, self._discover, callback_group=self.callback_group)
         node.context.on_shutdown(self.close)
 
     # --- discovery -----------------------------------------------------------------
@@ -125,7 +131,7 @@ class GraphLogger:
         if self._closed:
             return
         for topic, types in self.node.get_topic_names_and_types():
-            if topic in self._subs or topic in self._skipped:
+            if topic in self._subs or topic in self._skipped or not topic.startswith(self._prefix):
                 continue
             if self._wanted is None:
                 if topic in self._exclude or _is_hidden(topic):

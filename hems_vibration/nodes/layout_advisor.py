@@ -36,7 +36,7 @@ from hems_vibration.nodes import common, convert, flow, params
 
 class LayoutAdvisorNode(common.GraphNodeMixin, Node):
     def __init__(self, name: str = "layout_advisor", **kw: Any) -> None:
-        super().__init__(name, **kw)
+        super().__init__(name, **common.node_kwargs(kw))
         self.cfg, self.p = params.read_config(self, "layout_advisor")
         self.models = pl.load_models(self.cfg.models)
         self.layout = self.cfg.initial_layout(self.models)
@@ -61,8 +61,11 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if self.p["record_dir"]:
             from hems_vibration.nodes.graph_logger import GraphLogger
 
+            # the log is this aircraft's: the topics of the node's namespace only (every topic in the
+            # root namespace), so graphs under /heli1 and /heli2 in one domain log apart
             self.logger = GraphLogger(self, self.p["record_dir"], split_bytes=self.p["split_bytes"] or None,
-                                      split_seconds=self.p["split_seconds"] or None)
+                                      split_seconds=self.p["split_seconds"] or None,
+                                      namespace=self.get_namespace())
         from std_msgs.msg import String
 
         self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
@@ -73,7 +76,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
                                     lambda: self._block_sub.get_publisher_count() > 0, min_matched=0,
                                     before=lambda lid: [f"record {lid}"] if self.logger is not None else [])
         if self.logger is not None:
-            self._ack_timer = self.create_timer(0.1, self._ack_recorder)
+            self._ack_timer = common.wall_timer(self, 0.1, self._ack_recorder)
         self._rating_subs: dict[str, Any] = {}
         self.running: dict[str, float] = {}
         self.measured: float | None = None
@@ -104,7 +107,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             self._ack_layout = self.layout.layout_id
             self._ready.arm(self.layout.layout_id)
             if self.logger is not None:
-                self._floor_at_layout = self.logger.counts.get(common.FLOOR, 0)
+                self._floor_at_layout = self.logger.counts.get(self.resolve_topic_name(common.FLOOR), 0)
                 self._ack_sent = 0.0
                 self._ack_timer.reset()
             self._follow_ratings()
@@ -146,7 +149,8 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         return float(sum(ci * self.running[s] ** 2 for ci, s in zip(c, self.layout.subject_ids)))
 
     def recorder_topics(self) -> set[str]:
-        """Topics the log must hold before the stream starts (nothing published is missed)."""
+        """Topics (resolved names, as the log keys them) the log must hold before the stream starts
+        (nothing published is missed)."""
         t = {common.FLOOR, common.VI, common.LAYOUT}
         if self.cfg.source != "floor_bag":
             t.add(common.HUB)
@@ -154,7 +158,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             t.add(common.CLOCK)
         for sid in self.layout.subject_ids:
             t |= {common.subject_accel_topic(sid), common.subject_rating_topic(sid)}
-        return t
+        return {self.resolve_topic_name(x) for x in t}
 
     def _ack_recorder(self) -> None:
         """``layout <id> recorder`` once the log subscribed every stream topic, matched with its
@@ -164,7 +168,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
         if self._ack_layout is None or self.logger is None:
             return
-        if self.logger.counts.get(common.FLOOR, 0) > self._floor_at_layout:
+        if self.logger.counts.get(self.resolve_topic_name(common.FLOOR), 0) > self._floor_at_layout:
             self._ack_layout = None
             self._ack_timer.cancel()  # the stream flows; until the next layout
             return
@@ -229,7 +233,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self.stream_complete = complete
         if not complete:
             # ended elsewhere: the rater's last VI may stop short of our end; wait for it a little only
-            self._vi_wait = self.create_timer(flow.END_CONFIRM_S, self._stop_waiting_for_vi)
+            self._vi_wait = common.wall_timer(self, flow.END_CONFIRM_S, self._stop_waiting_for_vi)
         self._maybe_finish()
 
     def _stop_waiting_for_vi(self) -> None:
@@ -272,7 +276,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
 
             # the log's subscriptions may still have the stream's last messages on their way
             self._log_wait_t0 = time.monotonic()
-            self._log_timer = self.create_timer(0.05, self._log_drained)
+            self._log_timer = common.wall_timer(self, 0.05, self._log_drained)
         elif self.p["exit_on_end"]:
             self.finished = True
 
@@ -286,11 +290,12 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         """
         assert self.logger is not None
         n = self._end_sequence + 1  # the source numbers its blocks from 0
-        want = {t: n for t in self.recorder_topics() if t not in (common.VI, common.LAYOUT)}
+        name = self.resolve_topic_name
+        want = {t: n for t in self.recorder_topics() if t not in (name(common.VI), name(common.LAYOUT))}
         for sid in self.layout.subject_ids:
-            want[common.subject_rating_topic(sid)] = n + 1
-        want[common.VI] = self._vi_count
-        want[flow.STREAM_END] = 1
+            want[name(common.subject_rating_topic(sid))] = n + 1
+        want[name(common.VI)] = self._vi_count
+        want[name(flow.STREAM_END)] = 1
         counts = self.logger.counts
         return {t: (counts.get(t, 0), k) for t, k in want.items() if counts.get(t, 0) < k}
 

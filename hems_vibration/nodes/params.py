@@ -6,6 +6,12 @@ per-node sections) configures the graph and ``hems-vibration replay --config``
 alike. Values outside a declared range are rejected by rclpy at declaration
 (startup) and at run time; :func:`read_config` turns that into an InputError
 naming the parameter, the value and the range.
+
+Every parameter of ours is declared ``read_only``: the graph is configured at
+start-up (a model, a source, a window cannot change under a running stream), so
+rclpy refuses a ``set_parameters`` on any of them ("read-only parameter"); a
+layout change goes through the ``hems/active_layout`` topic instead. rclpy's own
+``use_sim_time`` stays settable.
 """
 
 from __future__ import annotations
@@ -68,22 +74,28 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
                   choices=("fast", "realtime")),
         ParamSpec("rate_factor", 1.0, "realtime pacing: data seconds per wall second", 0.01, 1000.0),
         ParamSpec("max_in_flight", 4, "fast pacing: blocks published but not yet acknowledged by the rater", 1, 64),
-        ParamSpec("min_floor_subscribers", -1, "subscribers of /hems/floor_accel to wait for "
+        ParamSpec("min_floor_subscribers", -1, "subscribers of hems/floor_accel to wait for "
                   "(-1 = one per subject, plus the advisor in floor_bag mode and the logger with wait_for_recorder)",
                   -1, 64),
-        ParamSpec("min_hub_subscribers", 1, "subscribers of /hems/hub_loads to wait for (the advisor)", 0, 64),
+        ParamSpec("min_hub_subscribers", 1, "subscribers of hems/hub_loads to wait for (the advisor)", 0, 64),
         ParamSpec("wait_for_recorder", False, "start only once the advisor's MCAP log records every topic and "
                   "every writer is matched with it (both pacings; without it, when the advisor says it records)"),
         ParamSpec("start_timeout_s", 60.0, "give up when the graph is not there after this wall time, s", 1.0, 3600.0),
         ParamSpec("ack_timeout_s", 10.0, "fast pacing: after this wall time without progress (a dead rater), go on "
                   "without its acknowledgements, counting the blocks never acknowledged, s", 0.1, 3600.0),
         ParamSpec("exit_on_end", True, "exit after the end-of-stream block was acknowledged"),
+        ParamSpec("plot_rate_hz", 100.0, "rate of the plottable floor series (anti-aliased, decimated; must "
+                  "divide the sample rate; 0 = none), Hz", 0.0, 100000.0),
     ),
     "subject": (
         ParamSpec("subject_id", "", "id of the subject this node filters (e.g. pilot1)"),
     ),
     "rater": (
         ParamSpec("stale_s", 5.0, "an input is stale after this wall time without data, s", 0.1, 3600.0),
+        ParamSpec("plot_rate_hz", 100.0, "rate of the plottable rating-point acceleration series (anti-aliased, "
+                  "decimated; must divide the sample rate; 0 = none), Hz", 0.0, 100000.0),
+        ParamSpec("plot_metrics_rate_hz", 10.0, "rate of the plottable running rms and a_w series (must divide "
+                  "the sample rate; 0 = none), Hz", 0.0, 100000.0),
         ParamSpec("exit_on_end", True, "exit after the final ratings of a finite stream"),
     ),
     "layout_advisor": (
@@ -108,7 +120,7 @@ def declare(node: Any, specs: tuple[ParamSpec, ...]) -> dict[str, Any]:
     later = later_command_line_values(argv, node.get_name(), node.get_fully_qualified_name())
     out: dict[str, Any] = {}
     for p in specs:
-        d = ParameterDescriptor(name=p.name, description=p.description)
+        d = ParameterDescriptor(name=p.name, description=p.description, read_only=True)
         if p.choices:
             d.additional_constraints = "one of: " + ", ".join(p.choices)
         if p.lo is not None and isinstance(p.default, float):
@@ -130,20 +142,25 @@ def declare(node: Any, specs: tuple[ParamSpec, ...]) -> dict[str, Any]:
     return out
 
 
-def _reject_changes(params: list[Any]) -> Any:
-    from rcl_interfaces.msg import SetParametersResult
-
-    # the graph is configured at start-up; a layout change goes through /hems/active_layout
-    return SetParametersResult(successful=False,
-                               reason="parameters are read at start-up; change layouts via /hems/active_layout")
-
-
 def read_config(node: Any, role: str) -> tuple[GraphConfig, dict[str, Any]]:
     """Declare the graph and ``role`` parameters; returns (GraphConfig, node parameters)."""
     g = declare(node, GRAPH_PARAMS)
     own = declare(node, COMMON_NODE_PARAMS + NODE_PARAMS.get(role, ()))
-    node.add_on_set_parameters_callback(_reject_changes)  # after declaring: declarations pass
+    g, own = _resolve_paths(node, g), _resolve_paths(node, own)
     return config_from_mapping(g, f"node {node.get_name()} parameters"), own
+
+
+def _resolve_paths(node: Any, params: dict[str, Any]) -> dict[str, Any]:
+    """File references made absolute relative to the params file that set them (graph_core.config's rule;
+    a ``-p`` value, an override or a default is relative to the current directory)."""
+    from hems_vibration.graph_core.config import PATH_PARAMS, resolve_config_paths
+
+    out = dict(params)
+    for name in (*PATH_PARAMS, "models"):
+        if name in out:
+            src = params_file_of(tuple(sys.argv), node.get_name(), node.get_fully_qualified_name(), name)
+            out[name] = resolve_config_paths({name: out[name]}, src.resolve().parent if src else None)[name]
+    return out
 
 
 # ---------------------------------------------------------------- params files and -p on the command line
@@ -262,6 +279,26 @@ def later_command_line_values(argv: Sequence[str], node_name: str, fqn: str) -> 
                 for name in params:
                     last[name] = (pos, None, False)
     return {name: v for name, (_pos, v, from_p) in last.items() if from_p}
+
+
+def params_file_of(argv: Sequence[str], node_name: str, fqn: str, name: str) -> Path | None:
+    """The ``--params-file`` whose value of ``name`` this node gets: the last one setting it for the node,
+    None when a later ``-p`` sets it or no file does."""
+    from hems_vibration.graph_core.config import params_file_sections
+
+    src: Path | None = None
+    for kind, item in ros_args_in_order(argv):
+        if kind == "param":
+            if item[0] == name:
+                src = None
+            continue
+        try:
+            sections = params_file_sections(item)
+        except InputError:
+            continue  # rclpy reports an unreadable params file itself
+        if any(_section_applies(key, node_name, fqn) and name in params for key, params in sections.items()):
+            src = Path(item)
+    return src
 
 
 @functools.lru_cache(maxsize=8)

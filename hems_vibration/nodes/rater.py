@@ -28,6 +28,7 @@ import time
 from collections import deque
 from typing import Any
 
+import numpy as np
 from rclpy.node import Node
 
 from hems_vibration import diagnostics
@@ -35,14 +36,16 @@ from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.block_gate import Rejection
 from hems_vibration.nodes import common, convert, flow, params
-from hems_vibration.signal_block import Block
+from hems_vibration.nodes.plot_pub import PlotPublisher
+from hems_vibration.plot_series import Decimator, as_vectors, axis_of, decimation_factor
+from hems_vibration.signal_block import Block, sample_time_ns
 
 
 class RaterNode(common.GraphNodeMixin, Node):
     publishes_own_diagnostics = True
 
     def __init__(self, name: str = "rater", **kw: Any) -> None:
-        super().__init__(name, **kw)
+        super().__init__(name, **common.node_kwargs(kw))
         self.cfg, self.p = params.read_config(self, "rater")
         self.models = pl.load_models(self.cfg.models, vehicle=False)
         from diagnostic_msgs.msg import DiagnosticArray
@@ -54,6 +57,10 @@ class RaterNode(common.GraphNodeMixin, Node):
         self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
         self._rating_cls = SubjectRating
         self.pub_rating: dict[str, Any] = {}
+        # plottable series per subject (hems_vibration.plot_series): series -> publisher, and the
+        # waveform decimator with the subject rater it belongs to (a moved subject starts anew)
+        self.pub_plot: dict[str, dict[str, PlotPublisher]] = {}
+        self._decim: dict[str, tuple[Any, Decimator]] = {}
         self.subs: dict[str, Any] = {}
         self.queues: dict[str, deque[Block]] = {}
         self.delivered: dict[str, int] = {}
@@ -66,14 +73,15 @@ class RaterNode(common.GraphNodeMixin, Node):
         # the layout ack: inputs matched with every subject, outputs with the logger (nodes.flow)
         self._ready = flow.ReadyAck(
             self, "rater", self.pub_ack,
-            lambda: [self.pub_vi, *(self.pub_rating[s] for s in self.layout.subject_ids)] if self.layout else [],
+            lambda: [self.pub_vi, *(self.pub_rating[s] for s in self.layout.subject_ids),
+                     *(p for s in self.layout.subject_ids for p in self.pub_plot[s].values())] if self.layout else [],
             lambda: self.layout is not None and all(self.subs[s].get_publisher_count() > 0
                                                     for s in self.layout.subject_ids), min_matched=0)
         self._end = flow.StreamEndWatch(self)  # is the end we reach the source's complete one?
-        self.create_timer(1.0, self._publish_diagnostics)
+        common.wall_timer(self, 1.0, self._publish_diagnostics)
         # a dead subject sends no callback: look for stale ones while blocks wait
         self._tick_s = min(0.5, self.p["stale_s"] / 4)
-        self.create_timer(self._tick_s, self._check_stale)
+        common.wall_timer(self, self._tick_s, self._check_stale)
         self._missing_reported: set[str] = set()
         self._arrived: dict[int, float] = {}  # block sequence -> wall time its first subject block came
         self._awake_wall = time.monotonic()  # the latest callback of this node
@@ -90,6 +98,7 @@ class RaterNode(common.GraphNodeMixin, Node):
             lay = convert.layout_from_msg(msg)
             if self.bank is None:
                 self.bank = pl.RaterBank(self.models, lay, self.cfg.cost, self.cfg.cost_id)
+                self.bank.plot_metrics_rate_hz = self.p["plot_metrics_rate_hz"] or None
             else:
                 # new subjects' exposure (and lost data) starts where the layout took effect
                 self.bank.set_layout(lay, start_ns=convert.stamp_ns(msg.header))
@@ -109,6 +118,10 @@ class RaterNode(common.GraphNodeMixin, Node):
                     common.block_qos())
                 self.pub_rating[sid] = self.create_publisher(self._rating_cls, common.subject_rating_topic(sid),
                                                              common.block_qos())
+                self.pub_plot[sid] = {
+                    s: PlotPublisher(self, common.subject_plot_topic(sid, s)) for s, on in (
+                        ("accel", self.p["plot_rate_hz"]), ("running_rms", self.p["plot_metrics_rate_hz"]),
+                        ("aw", self.p["plot_metrics_rate_hz"])) if on}
         for sid in list(self.subs):
             if sid not in lay.subject_ids:
                 self.watch.forget(common.subject_accel_topic(sid))
@@ -132,7 +145,7 @@ class RaterNode(common.GraphNodeMixin, Node):
         self._ready.data()
         self.watch.seen(topic, time.monotonic())
         if self.bank is not None and self.bank.late(sid, b):
-            self.report_dropped(Rejection(topic, b.sequence, "late", (
+            self.report_dropped(Rejection(self.resolve_topic_name(topic), b.sequence, "late", (
                 f"samples {b.first_sample_index}..{b.next_sample_index} were declared lost while {sid} was "
                 f"silent for more than stale_s = {self.p['stale_s']:g} s"), sid, b.first_sample_index))
             return
@@ -208,6 +221,7 @@ class RaterNode(common.GraphNodeMixin, Node):
                         print(f"hems_vibration rater gap subject={s} samples={lost - lost_before} "
                               f"lost_s={r.metrics.lost_s:.6g} exposure_s={r.metrics.exposure_s:.6g}", flush=True)
                     self.last[s] = r
+                    self._publish_plot(s, b)
                     self.pub_rating[s].publish(convert.rating_to_msg(r))
                     if s in self._missing_reported:
                         self._missing_reported.discard(s)
@@ -224,6 +238,28 @@ class RaterNode(common.GraphNodeMixin, Node):
                 end = next(h for h in heads if h.sequence == seq)
                 self._end.confirm(end.sequence, end.next_sample_index, self._finish)
                 return
+
+    def _publish_plot(self, sid: str, b: Block) -> None:
+        """The plot points of subject ``sid``'s rated block ``b`` (a burst per block)."""
+        assert self.bank is not None
+        sr = self.bank.raters[sid]
+        pa = axis_of(sr.channel)
+        group = ((0, pa[1]),) if pa is not None else ((0, 2),)  # an axis-less channel: plotted as z
+        pubs = self.pub_plot[sid]
+        points = self.bank.pop_points(sid)
+        if points and "running_rms" in pubs:
+            stamps = [p.stamp_ns for p in points]
+            pubs["running_rms"].publish(stamps, as_vectors(np.array([[p.running_rms] for p in points]), group),
+                                        sid)
+            pubs["aw"].publish(stamps, as_vectors(np.array([[p.aw] for p in points]), group), sid)
+        if "accel" in pubs:
+            held = self._decim.get(sid)
+            if held is None or held[0] is not sr:
+                held = self._decim[sid] = (sr, Decimator(decimation_factor(
+                    b.sample_rate_hz, self.p["plot_rate_hz"], "rater plot_rate_hz"), 1))
+            idx, y = held[1].feed(b.first_sample_index, b.channel(sr.channel))
+            pubs["accel"].publish([sample_time_ns(b.stream_start_ns, int(i), b.sample_rate_hz) for i in idx],
+                                  as_vectors(y, group), sid)
 
     def _finish(self, complete: bool = True) -> None:
         """Final ratings and VI; ``complete``: the stream ended at the source's end (nodes.flow)."""
@@ -261,7 +297,7 @@ class RaterNode(common.GraphNodeMixin, Node):
             st.append(diagnostics.vi_status(self.layout.layout_id, self.layout.subject_ids, self.bank.missing()))
         st += self.fault_statuses()
         t = stamp_ns if stamp_ns is not None else max((r.stamp_ns for r in self.last.values()), default=0)
-        self.pub_diag.publish(diagnostics.to_diagnostic_array(st, t))
+        self.pub_diag.publish(diagnostics.to_diagnostic_array(st, t, self.get_fully_qualified_name()))
 
 
 def main(args: list[str] | None = None) -> int:

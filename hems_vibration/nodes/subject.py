@@ -32,7 +32,7 @@ from hems_vibration.signal_block import to_msg
 
 class SubjectNode(common.GraphNodeMixin, Node):
     def __init__(self, subject_id: str | None = None, name: str | None = None, **kw: Any) -> None:
-        super().__init__(name or (f"subject_{subject_id}" if subject_id else "subject"), **kw)
+        super().__init__(name or (f"subject_{subject_id}" if subject_id else "subject"), **common.node_kwargs(kw))
         self.cfg, self.p = params.read_config(self, "subject")
         self.subject_id = subject_id or self.p["subject_id"]
         if not self.subject_id:

@@ -5,7 +5,10 @@ Publishes ``/hems/floor_accel`` (SignalBlock ``<dof>:acc``), ``/hems/hub_loads``
 through and no hub loads exist), ``/clock`` when replaying a bag, the
 effective ``/hems/active_layout`` (transient local), the source's end on
 ``/hems/stream_end`` and its flow-control state on ``/diagnostics``
-(``hems/flow/vehicle``). The last block carries ``end_of_stream``.
+(``<vehicle fqn>: flow``). The last block carries ``end_of_stream``. Topic names
+are relative (:mod:`hems_vibration.nodes.common`): ``/hems/...`` in the root
+namespace, ``/heli1/hems/...`` under ``-r __ns:=/heli1``; ``/clock`` likewise
+(``/heli1/clock``).
 
 Start, flow and end follow :mod:`hems_vibration.nodes.flow`: the first block is
 published only when every node's writers are matched with the readers that must
@@ -37,7 +40,7 @@ from hems_vibration.signal_block import Block, to_msg
 
 class VehicleNode(common.GraphNodeMixin, Node):
     def __init__(self, name: str = "vehicle", **kw: Any) -> None:
-        super().__init__(name, **kw)
+        super().__init__(name, **common.node_kwargs(kw))
         self.cfg, self.p = params.read_config(self, "vehicle")
         pl.check_source(self.cfg)
         self.models = pl.load_models(self.cfg.models)
@@ -96,8 +99,8 @@ class VehicleNode(common.GraphNodeMixin, Node):
         # realtime: one tick per block period (capped at 50 ms), phased in _work so a block is due a
         # quarter period before its tick -- polling at 100 Hz cost this process ~0.03 core for nothing
         self._period_s = min(0.05, max(0.002, self.cfg.block_s / self.p["rate_factor"]))
-        self._timer = self.create_timer(0.002 if self.fast else self._period_s, self._tick)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self._timer = common.wall_timer(self, 0.002 if self.fast else self._period_s, self._tick)
+        common.wall_timer(self, 1.0, self._publish_diagnostics)
 
     def announce(self) -> None:
         common.ready_line("vehicle")
@@ -177,7 +180,7 @@ class VehicleNode(common.GraphNodeMixin, Node):
         if key == self._own_end or self._foreign_end is not None:
             return
         self._foreign_end = key
-        self.get_logger().error(f"{common.FLOOR}: an end_of_stream this source did not publish (block {key[0]}, "
+        self.get_logger().error(f"{self.pub_floor.topic_name}: an end_of_stream this source did not publish (block {key[0]}, "
                                 f"sample {key[1]}; latest published {self.published}): the graph ends its "
                                 "stream there, so this source ends too, at its next block; results incomplete")
         print(f"hems_vibration vehicle foreign_end block={key[0]} sample={key[1]} published={self.published}",
@@ -344,12 +347,12 @@ class VehicleNode(common.GraphNodeMixin, Node):
                "every block acknowledged" if self.fast else "real-time pacing")
         if self._foreign_end is not None:
             msg += f"; stream ended early at block {self._own_end[0] if self._own_end else '?'} (foreign end_of_stream)"
-        st = diagnostics.Status("hems/flow/vehicle", level, msg, "vehicle", (
+        st = diagnostics.Status("flow", level, msg, "vehicle", (
             ("pacing", self.p["pacing"]), ("published_blocks", str(self.published + 1)),
             ("acknowledged_up_to", str(self.acked)), ("unacknowledged_blocks", str(lost)),
             ("ack_timeouts", str(self.ack_timeouts)),
             ("complete", "" if self.complete is None else str(self.complete).lower())))
-        self.pub_diag.publish(diagnostics.to_diagnostic_array([st], self._end_ns))
+        self.pub_diag.publish(diagnostics.to_diagnostic_array([st], self._end_ns, self.get_fully_qualified_name()))
 
 
 def main(args: list[str] | None = None) -> int:

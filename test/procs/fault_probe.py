@@ -51,7 +51,7 @@ def main() -> int:
                 values = {kv.key: kv.value for kv in s.values}
                 st["status"][s.name] = {"level": s.level[0] if isinstance(s.level, bytes) else int(s.level),
                                         "message": s.message, "values": values}
-                if s.name == "hems/vi":
+                if s.name == "/rater: vi":
                     if values.get("missing", "") != missing["now"]:
                         print(f"probe vi_status missing={values.get('missing', '')}", flush=True)
                     missing["now"] = values.get("missing", "")
