@@ -8,15 +8,25 @@ so Foxglove, ``ros2 bag`` and the ``mcap`` reader decode them.
 
 A bag is written into ``<path>.partial`` and renamed to ``<path>`` only when
 complete, so a failed or interrupted write never leaves a file that looks valid.
+
+Every bag follows rosbag2 Jazzy's conventions (``docs/bags.md``): ``metadata.yaml``
+version 9 with ``ros_distro: jazzy``; MCAP profile ``ros2``, schemas ``ros2msg``,
+messages ``cdr``, a ``rosbag2`` metadata record holding the serialised bag metadata,
+and per channel the two metadata entries rosbag2_storage_mcap writes and reads:
+``topic_type_hash`` (the RIHS01 hash of the type description, as rosidl computes it)
+and ``offered_qos_profiles`` (YAML, as rosbag2 serialises it). rosbags writes the
+files; :class:`_Rosbag2Writer` adds what rosbags leaves out.
 """
 
 from __future__ import annotations
 
 import shutil
 import sys
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 from functools import lru_cache
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +45,109 @@ MAX_ABS_SAMPLE = 1.0e30
 MSG_PACKAGE = "hems_vibration_msgs"
 SIGNAL_BLOCK = f"{MSG_PACKAGE}/msg/SignalBlock"
 STORAGES = ("mcap", "sqlite3")
+
+#: the ROS distribution the bags are written for (``ros_distro`` of the bag metadata)
+ROS_DISTRO = "jazzy"
+#: rosbag2 metadata version of ROS 2 Jazzy
+METADATA_VERSION = 9
+
+#: data time of the first sample when a source has no absolute time of its own (synthetic
+#: flights, recordings with a relative time column or a sample rate only):
+#: 2020-01-01T00:00:00Z, in ns since the Unix epoch. Not 0: a bag starting on 1970-01-01
+#: reads as a broken clock in every tool that shows dates (Foxglove, ``ros2 bag info``).
+DEFAULT_EPOCH_NS = 1_577_836_800 * 1_000_000_000
+#: a recording's first time value at or beyond this (2001-09-09T01:46:40Z, 1e9 s) is taken as an
+#: absolute Unix time; below it, as time relative to the start of the recording
+ABSOLUTE_TIME_MIN_NS = 10**18
+
+#: RMW_DURATION_INFINITE as rosbag2 serialises it: what the RMW reports for a QoS duration a
+#: publisher left unset (no deadline, lifespan or lease), and so what ``ros2 bag record`` writes
+INFINITE_DURATION = (9223372036, 854775807)
+QOS_HISTORY = ("keep_last", "keep_all", "system_default", "unknown")
+
+
+@dataclass(frozen=True)
+class TopicQos:
+    """QoS a topic's publishers offer, recorded in the bag (``offered_qos_profiles``) for ``ros2 bag play``.
+
+    reliable: RELIABLE (else BEST_EFFORT). transient_local: TRANSIENT_LOCAL durability
+    (latched, e.g. the active layout), else VOLATILE. history: one of
+    :data:`QOS_HISTORY` (``unknown``: the RMW did not report it, as DDS discovery does
+    not carry it); depth: history depth as the publisher set it (ignored for
+    ``keep_all``). deadline_ns, lifespan_ns, liveliness_lease_ns: ns, None = unset
+    (infinite). liveliness: ``automatic`` or ``manual_by_topic``.
+    """
+
+    reliable: bool = True
+    transient_local: bool = False
+    history: str = "keep_all"
+    depth: int = 1
+    deadline_ns: int | None = None
+    lifespan_ns: int | None = None
+    liveliness: str = "automatic"
+    liveliness_lease_ns: int | None = None
+    avoid_ros_namespace_conventions: bool = False
+
+    def __post_init__(self) -> None:
+        if self.history not in QOS_HISTORY:
+            raise InputError(f"QoS history must be one of {', '.join(QOS_HISTORY)}, got {self.history!r}")
+        if self.liveliness not in ("automatic", "manual_by_topic", "system_default", "unknown"):
+            raise InputError(f"QoS liveliness {self.liveliness!r} is not a ROS 2 liveliness policy")
+
+    def as_rosbag2(self) -> dict[str, Any]:
+        """The profile as rosbag2 (metadata version 9) serialises it: keys in its order, policy names."""
+        def duration(ns: int | None) -> dict[str, int]:
+            sec, nsec = INFINITE_DURATION if ns is None else divmod(int(ns), 1_000_000_000)
+            return {"sec": sec, "nsec": nsec}
+
+        return {"history": self.history, "depth": int(self.depth),
+                "reliability": "reliable" if self.reliable else "best_effort",
+                "durability": "transient_local" if self.transient_local else "volatile",
+                "deadline": duration(self.deadline_ns), "lifespan": duration(self.lifespan_ns),
+                "liveliness": self.liveliness, "liveliness_lease_duration": duration(self.liveliness_lease_ns),
+                "avoid_ros_namespace_conventions": bool(self.avoid_ros_namespace_conventions)}
+
+    def to_rosbags(self) -> Any:
+        from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                        QosReliability, QosTime)
+
+        d = self.as_rosbag2()
+        return Qos(history=QosHistory[self.history.upper()], depth=d["depth"],
+                   reliability=QosReliability[d["reliability"].upper()],
+                   durability=QosDurability[d["durability"].upper()],
+                   deadline=QosTime(**d["deadline"]), lifespan=QosTime(**d["lifespan"]),
+                   liveliness=QosLiveliness[self.liveliness.upper()],
+                   liveliness_lease_duration=QosTime(**d["liveliness_lease_duration"]),
+                   avoid_ros_namespace_conventions=d["avoid_ros_namespace_conventions"])
+
+
+#: what the project's nodes offer on a SignalBlock (and every other stream) topic:
+#: ``nodes.common.block_qos()`` (RELIABLE, VOLATILE, KEEP_ALL; rclpy's depth 1 kept as set)
+BLOCK_QOS = TopicQos()
+#: what they offer on a latched topic (active layout, ranking, stream end): ``nodes.common.latched_qos()``
+LATCHED_QOS = TopicQos(transient_local=True, history="keep_last", depth=1)
+
+
+def qos_profiles_yaml(profiles: Sequence[Any]) -> str:
+    """``offered_qos_profiles`` as rosbag2 Jazzy writes it into an MCAP channel / sqlite3 topic row.
+
+    rosbag2 serialises the profile list with yaml-cpp (``YAML::Dump`` of a sequence of
+    maps, block style, keys in rmw order, no trailing newline); this emits the same text.
+    ``profiles``: :class:`TopicQos` or rosbags ``Qos`` objects.
+    """
+    from rosbags.rosbag2.metadata import dump_qos_v9
+
+    lines: list[str] = []
+    for p in profiles:
+        d = p.as_rosbag2() if isinstance(p, TopicQos) else dump_qos_v9([p])[0]
+        for i, (k, v) in enumerate(d.items()):
+            lead = "- " if i == 0 else "  "
+            if isinstance(v, dict):
+                lines.append(f"{lead}{k}:")
+                lines += [f"    {kk}: {vv}" for kk, vv in v.items()]
+            else:
+                lines.append(f"{lead}{k}: {str(v).lower() if isinstance(v, bool) else v}")
+    return "\n".join(lines) if lines else "[]"
 
 
 def msg_definitions_dir() -> Path:
@@ -75,13 +188,69 @@ def _storage_plugin(storage: str) -> Any:
     return StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
 
 
+def _jazzy(serialized_metadata: str) -> str:
+    # rosbags names itself as the distribution; rosbag2 readers take the field as the ROS distro
+    return serialized_metadata.replace("ros_distro: rosbags", f"ros_distro: {ROS_DISTRO}")
+
+
+@lru_cache(maxsize=1)
+def _writer_class() -> type:
+    """rosbags' ``Writer`` with rosbag2 Jazzy's per-topic metadata and distribution name.
+
+    rosbags 0.11 writes the type hash into ``metadata.yaml`` and the sqlite3 topic
+    table but not into the MCAP channel (where rosbag2_storage_mcap reads it from,
+    key ``topic_type_hash``), serialises the offered QoS with another YAML layout,
+    and writes ``ros_distro: rosbags``. The storage classes below change exactly that.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
+    from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+
+    class Rosbag2Mcap(McapWriter):  # type: ignore[misc]
+        def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
+            # rosbag2_storage_mcap (Jazzy) MCAPStorage::create_topic: these two keys, this order
+            meta = BytesIO()
+            write_string(meta, "offered_qos_profiles")
+            write_string(meta, qos_profiles_yaml(connection.ext.offered_qos_profiles))
+            write_string(meta, "topic_type_hash")
+            write_string(meta, connection.digest)
+            self.channels.append(Channel(connection.id, connection.msgtype, connection.topic,
+                                         connection.ext.serialization_format, meta.getvalue()))
+            self.channel_stats[connection.id] = 0
+            write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+
+        def close(self, version: int, metadata: str) -> None:
+            super().close(version, _jazzy(metadata))
+
+    class Rosbag2Sqlite3(Sqlite3Writer):  # type: ignore[misc]
+        SQLITE_SCHEMA = Sqlite3Writer.SQLITE_SCHEMA.replace("'rosbags'", f"'{ROS_DISTRO}'")
+
+        def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
+            super().add_connection(connection, qos_profiles_yaml(connection.ext.offered_qos_profiles))
+
+        def close(self, version: int, metadata: str) -> None:
+            super().close(version, _jazzy(metadata))
+
+    class Rosbag2Writer(Writer):  # type: ignore[misc]
+        STORAGE_PLUGINS = {StoragePlugin.SQLITE3: Rosbag2Sqlite3, StoragePlugin.MCAP: Rosbag2Mcap}
+
+        def close(self) -> None:
+            super().close()
+            meta = self.path / "metadata.yaml"
+            meta.write_text(_jazzy(meta.read_text()))
+
+    return Rosbag2Writer
+
+
 @contextmanager
 def open_writer(path: str | Path, storage: str = "mcap") -> Iterator[Any]:
-    """rosbags ``Writer`` on ``<path>.partial``, renamed to ``path`` on success.
+    """rosbag2 (Jazzy conventions) bag writer on ``<path>.partial``, renamed to ``path`` on success.
 
-    On an exception the partial bag is removed and ``path`` is left untouched.
+    A rosbags ``Writer`` (``add_connection(topic, type, typestore=..., offered_qos_profiles=...)``,
+    ``write(connection, log_time_ns, cdr)``). On an exception the partial bag is removed
+    and ``path`` is left untouched.
     """
-    from rosbags.rosbag2 import Writer
+    Writer = _writer_class()
 
     path = Path(path)
     if path.exists():
@@ -89,7 +258,7 @@ def open_writer(path: str | Path, storage: str = "mcap") -> Iterator[Any]:
     partial = path.with_name(path.name + ".partial")
     if partial.exists():
         shutil.rmtree(partial)
-    writer = Writer(partial, version=9, storage_plugin=_storage_plugin(storage))
+    writer = Writer(partial, version=METADATA_VERSION, storage_plugin=_storage_plugin(storage))
     writer.open()
     try:
         yield writer
@@ -120,13 +289,19 @@ def _rename_bag(partial: Path, path: Path) -> None:
     partial.rename(path)
 
 
+def add_connection(writer: Any, topic: str, msgtype: str, *offered: TopicQos) -> Any:
+    """Register ``topic`` of ``msgtype`` on an open writer, with its publishers' offered QoS and the type hash."""
+    return writer.add_connection(topic, msgtype, typestore=typestore(),
+                                 offered_qos_profiles=[q.to_rosbags() for q in offered])
+
+
 def add_signal_connection(writer: Any, topic: str) -> Any:
-    """Register a SignalBlock topic on an open writer."""
-    return writer.add_connection(topic, SIGNAL_BLOCK, typestore=typestore())
+    """Register a SignalBlock topic on an open writer, offered as the nodes offer blocks (:data:`BLOCK_QOS`)."""
+    return add_connection(writer, topic, SIGNAL_BLOCK, BLOCK_QOS)
 
 
 def write_block(writer: Any, connection: Any, block: Block) -> None:
-    """Serialise one block; the bag timestamp is the block's (data-time) stamp."""
+    """Serialise one block; the bag (log) time is the block's data-time stamp."""
     store = typestore()
     raw = store.serialize_cdr(to_bag_msg(block, store), SIGNAL_BLOCK)
     writer.write(connection, block.stamp_ns, raw)

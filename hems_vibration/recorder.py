@@ -15,8 +15,8 @@ Usage::
     rec = Recorder("out/graph_log", split_bytes=100_000_000)
     rec.add_topic("/hems/vi", "hems_vibration_msgs/msg/VibrationIndex")
     rec.add_topic("/hems/active_layout", "hems_vibration_msgs/msg/CabinLayout",
-                  TopicQos(transient_local=True))
-    rec.write("/hems/vi", cdr_bytes, timestamp_ns)
+                  bagio.LATCHED_QOS)
+    rec.log("/hems/vi", cdr_bytes, received_ns)   # log time = the message's header stamp
     rec.close()            # -> list of complete bag directories
 
 Splitting: with ``split_bytes`` (serialised payload bytes per bag) and/or
@@ -39,6 +39,10 @@ that require a rosbag2 bag reject it and nothing that looks valid is left
 behind; bags of earlier splits are complete. ``mcap recover`` can salvage the
 finished chunks of such a file.
 
+Time base (``docs/bags.md``): :meth:`Recorder.log` gives a message the log time of
+its own data time (header stamp) and an unstamped one the latest data time logged;
+:meth:`Recorder.write` takes an explicit log time.
+
 Thread-safe: every public method takes one lock (several rclpy callback threads
 may write concurrently). This module does not import rclpy.
 """
@@ -46,13 +50,14 @@ may write concurrently). This module does not import rclpy.
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from hems_vibration import bagio
+from hems_vibration.bagio import TopicQos
 from hems_vibration.errors import InputError
 
 
@@ -61,37 +66,45 @@ class RecorderError(RuntimeError):
 
 
 @dataclass(frozen=True)
-class TopicQos:
-    """QoS offered by a topic's publishers, recorded in the bag for ``ros2 bag play``.
-
-    reliable: RELIABLE (else BEST_EFFORT). transient_local: TRANSIENT_LOCAL
-    durability (latched, e.g. ``/hems/active_layout``), else VOLATILE.
-    depth: history depth, 0 = KEEP_ALL.
-    """
-
-    reliable: bool = True
-    transient_local: bool = False
-    depth: int = 0
-
-    def to_rosbags(self) -> Any:
-        from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                        QosReliability, QosTime)
-
-        unset = QosTime(0, 0)  # rmw default = no deadline/lifespan/lease, as rosbag2 writes it
-        return Qos(
-            history=QosHistory.KEEP_ALL if self.depth == 0 else QosHistory.KEEP_LAST,
-            depth=int(self.depth),
-            reliability=QosReliability.RELIABLE if self.reliable else QosReliability.BEST_EFFORT,
-            durability=QosDurability.TRANSIENT_LOCAL if self.transient_local else QosDurability.VOLATILE,
-            deadline=unset, lifespan=unset, liveliness=QosLiveliness.AUTOMATIC,
-            liveliness_lease_duration=unset, avoid_ros_namespace_conventions=False)
-
-
-@dataclass(frozen=True)
 class _Topic:
     name: str
     msgtype: str
-    qos: TopicQos
+    qos: tuple[TopicQos, ...]  # one profile per publisher, as rosbag2 records them
+    stamped: bool  # the message carries its own data time (see carries_data_time)
+
+
+#: types whose leading time is not data time: a log record is stamped with the wall clock of
+#: the log call, so it takes the log time of an unstamped message
+NOT_DATA_TIME = frozenset({"rcl_interfaces/msg/Log"})
+
+
+def carries_data_time(msgtype: str) -> bool:
+    """Whether messages of ``msgtype`` carry their own time: a leading ``std_msgs/Header``
+    or ``builtin_interfaces/Time`` field (e.g. ``rosgraph_msgs/Clock``), not a log record."""
+    fields = bagio.typestore().fielddefs[msgtype][1]
+    if msgtype in NOT_DATA_TIME or not fields:
+        return False
+    _name, (_kind, sub) = fields[0]
+    return sub in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+
+
+def cdr_leading_time_ns(raw: bytes | memoryview) -> int | None:
+    """The leading ``builtin_interfaces/Time`` of a CDR message (a Header starts with it), ns.
+
+    Read from the bytes without deserialising: 4 bytes encapsulation header (odd id =
+    little endian), then ``int32 sec``, ``uint32 nanosec``. Zero is a time like any other
+    (the start of a stream in relative time); None for a negative time or a malformed
+    message -- those get the log time of unstamped messages.
+    """
+    b = bytes(raw[:12])
+    if len(b) < 12:
+        return None
+    order = "little" if b[1] & 1 else "big"
+    sec = int.from_bytes(b[4:8], order, signed=True)
+    nsec = int.from_bytes(b[8:12], order)
+    if sec < 0 or nsec >= 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nsec
 
 
 class _Bag:
@@ -109,8 +122,7 @@ class _Bag:
             self.add(t)
 
     def add(self, t: _Topic) -> None:
-        self.connections[t.name] = self.writer.add_connection(
-            t.name, t.msgtype, typestore=bagio.typestore(), offered_qos_profiles=[t.qos.to_rosbags()])
+        self.connections[t.name] = bagio.add_connection(self.writer, t.name, t.msgtype, *t.qos)
 
     def write(self, topic: str, raw: bytes | memoryview, timestamp_ns: int) -> None:
         self.writer.write(self.connections[topic], timestamp_ns, raw)
@@ -153,6 +165,8 @@ class Recorder:
         self._topics: dict[str, _Topic] = {}
         self._counts: dict[str, int] = {}
         self._done: list[Path] = []
+        self._latest_data_ns: int | None = None  # newest data time logged (log())
+        self._held: list[tuple[str, bytes, int]] = []  # unstamped messages before the first data time
         self._closed = False
         self._part = 0
         self._bag: _Bag | None = None
@@ -168,14 +182,16 @@ class Recorder:
         path.parent.mkdir(parents=True, exist_ok=True)
         return _Bag(path, self.storage, self._topics)
 
-    def add_topic(self, name: str, msgtype: str, qos: TopicQos | None = None) -> None:
+    def add_topic(self, name: str, msgtype: str, qos: TopicQos | Sequence[TopicQos] | None = None) -> None:
         """Register ``name`` with message type ``msgtype`` (``pkg/msg/Name``).
 
+        qos: what its publishers offer (one profile, or one per publisher; default
+        :data:`~hems_vibration.bagio.BLOCK_QOS`), recorded as ``offered_qos_profiles``.
         Raises :class:`InputError` for a type the typestore does not know, and for
         a topic already registered with another type; re-adding the same topic
         and type is a no-op.
         """
-        qos = qos or TopicQos()
+        profiles = (bagio.BLOCK_QOS,) if qos is None else (qos,) if isinstance(qos, TopicQos) else tuple(qos)
         with self._lock:
             self._check_open()
             old = self._topics.get(name)
@@ -187,32 +203,73 @@ class Recorder:
             if msgtype not in bagio.typestore().fielddefs:
                 raise InputError(f"recorder: topic {name!r}: message type {msgtype!r} is unknown "
                                  "(not a ROS 2 Jazzy or hems_vibration_msgs type)")
-            topic = _Topic(name, msgtype, qos)
+            topic = _Topic(name, msgtype, profiles, carries_data_time(msgtype))
             assert self._bag is not None
             self._bag.add(topic)
             self._topics[name] = topic
             self._counts[name] = 0
+
+    @staticmethod
+    def type_hash(msgtype: str) -> str:
+        """RIHS01 hash recorded for ``msgtype`` (``topic_type_hash``; equal to rosidl's, see test_messages)."""
+        return bagio.typestore().hash_rihs01(msgtype)
 
     def has_topic(self, name: str) -> bool:
         with self._lock:
             return name in self._topics
 
     def write(self, topic: str, raw: bytes | memoryview, timestamp_ns: int) -> None:
-        """Append one serialised (CDR) message of ``topic`` stamped ``timestamp_ns`` (ns)."""
+        """Append one serialised (CDR) message of ``topic`` with log time ``timestamp_ns`` (ns)."""
         with self._lock:
             self._check_open()
             if topic not in self._topics:
                 raise RecorderError(f"recorder: topic {topic!r} was not added")
-            bag = self._bag
-            assert bag is not None
-            if bag.first_ns is not None and self._must_split(bag, len(raw), timestamp_ns):
-                self._bag = None  # while switching: a failed close must not be retried as "open"
-                bag.close()
-                if bag.finished:
-                    self._done.append(bag.path)
-                self._bag = bag = self._open_next()
-            bag.write(topic, raw, int(timestamp_ns))
+            self._write(topic, raw, int(timestamp_ns))
             self._counts[topic] += 1
+
+    def log(self, topic: str, raw: bytes | memoryview, received_ns: int) -> int | None:
+        """Append a message with the log time of the bags' one time base (``docs/bags.md``).
+
+        Log time = the message's own data time (header stamp) when its type carries one
+        and it is set; else the latest data time logged so far (any topic), so unstamped
+        messages (acknowledgements, a stream's end) sit where they happened in the data;
+        before the first data time they are held and written at it. Held messages still
+        held at :meth:`close` (nothing ever carried a data time) are written at their
+        ``received_ns`` (the host's clock at reception). Returns the log time, None while held.
+        """
+        with self._lock:
+            self._check_open()
+            t = self._topics.get(topic)
+            if t is None:
+                raise RecorderError(f"recorder: topic {topic!r} was not added")
+            stamp = cdr_leading_time_ns(raw) if t.stamped else None
+            self._counts[topic] += 1
+            if stamp is None and self._latest_data_ns is None:
+                self._held.append((topic, bytes(raw), int(received_ns)))
+                return None
+            if stamp is not None:
+                self._latest_data_ns = stamp if self._latest_data_ns is None else max(self._latest_data_ns, stamp)
+                for h_topic, h_raw, _r in self._held:
+                    self._write(h_topic, h_raw, stamp)
+                self._held.clear()
+                log_ns = stamp
+            else:
+                assert self._latest_data_ns is not None
+                log_ns = self._latest_data_ns
+            self._write(topic, raw, log_ns)
+            return log_ns
+
+    def _write(self, topic: str, raw: bytes | memoryview, timestamp_ns: int) -> None:
+        """Write into the open bag, rolling over to the next part first when a split limit is reached."""
+        bag = self._bag
+        assert bag is not None
+        if bag.first_ns is not None and self._must_split(bag, len(raw), timestamp_ns):
+            self._bag = None  # while switching: a failed close must not be retried as "open"
+            bag.close()
+            if bag.finished:
+                self._done.append(bag.path)
+            self._bag = bag = self._open_next()
+        bag.write(topic, raw, int(timestamp_ns))
 
     def _must_split(self, bag: _Bag, size: int, timestamp_ns: int) -> bool:
         if self.split_bytes is not None and bag.payload_bytes + size > self.split_bytes:
@@ -255,6 +312,10 @@ class Recorder:
         """
         with self._lock:
             if not self._closed:
+                if self._bag is not None:
+                    for h_topic, h_raw, received_ns in self._held:  # no data time ever came
+                        self._write(h_topic, h_raw, received_ns)
+                self._held.clear()
                 self._closed = True
                 bag, self._bag = self._bag, None
                 if bag is not None:

@@ -22,7 +22,8 @@ from rosbags.highlevel import AnyReader
 
 from hems_vibration import bagio
 from hems_vibration.errors import InputError
-from hems_vibration.recorder import Recorder, RecorderError, TopicQos, message_counts
+from hems_vibration.bagio import TopicQos
+from hems_vibration.recorder import Recorder, RecorderError, message_counts
 from hems_vibration.signal_block import Block, from_msg, to_bag_msg
 
 PROCS = Path(__file__).parent / "procs"

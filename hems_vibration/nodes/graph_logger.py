@@ -65,8 +65,9 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from hems_vibration.bagio import TopicQos
 from hems_vibration.errors import InputError
-from hems_vibration.recorder import Recorder, RecorderError, TopicQos
+from hems_vibration.recorder import Recorder, RecorderError
 
 DEFAULT_EXCLUDE: tuple[str, ...] = ("/parameter_events",)
 
@@ -89,6 +90,78 @@ def message_class(msgtype: str) -> Any:
 
 def _is_hidden(topic: str) -> bool:
     return any(part.startswith("_") for part in topic.split("/"))
+
+
+_INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE in ns
+
+
+def _duration_ns(d: Any) -> int | None:
+    n = int(d.nanoseconds)
+    return None if n == 0 or n >= _INFINITE_NS else n  # 0: unset (rmw default), infinite: none
+
+
+def topic_qos(profile: QoSProfile) -> TopicQos:
+    """An rclpy QoS profile as the bag records it (:class:`~hems_vibration.bagio.TopicQos`)."""
+    from rclpy.qos import LivelinessPolicy
+
+    return TopicQos(
+        reliable=profile.reliability == ReliabilityPolicy.RELIABLE,
+        transient_local=profile.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+        history=HistoryPolicy(profile.history).name.lower(), depth=int(profile.depth),
+        deadline_ns=_duration_ns(profile.deadline), lifespan_ns=_duration_ns(profile.lifespan),
+        liveliness=LivelinessPolicy(profile.liveliness).name.lower(),
+        liveliness_lease_ns=_duration_ns(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def _matches(topic: str, name: str) -> bool:
+    """Whether fully qualified ``topic`` is ``name`` (a glob; relative: in any namespace)."""
+    from fnmatch import fnmatchcase
+
+    if name.startswith("/"):
+        return fnmatchcase(topic, name)
+    return fnmatchcase(topic, "/" + name) or fnmatchcase(topic, "*/" + name)
+
+
+def declared_qos(topic: str) -> QoSProfile | None:
+    """The QoS profile the project's nodes publish ``topic`` with; None for a topic not theirs.
+
+    DDS discovery reports a publisher's reliability, durability, deadline, lifespan and
+    liveliness but not its history and depth (the RMW says ``unknown``, 0); for the
+    project's topics these come from here. Keep in step with the nodes' ``create_publisher``
+    calls (test_bag_conventions compares a live graph's publishers with it).
+    """
+    from hems_vibration.nodes import common, flow
+
+    if any(_matches(topic, n) for n in (common.LAYOUT, common.RANKING, flow.STREAM_END)):
+        return common.latched_qos()
+    if _matches(topic, common.DIAGNOSTICS):
+        return QoSProfile(depth=10)  # vehicle, rater, fault reports: create_publisher(..., 10)
+    streams = (common.FLOOR, common.HUB, common.VI, common.ACK, common.CLOCK,
+               common.subject_accel_topic("*"), common.subject_rating_topic("*"))
+    if any(_matches(topic, n) for n in streams):
+        return common.block_qos()
+    return None
+
+
+def offered_qos(topic: str, discovered: QoSProfile) -> TopicQos:
+    """What a publisher of ``topic`` offers, as recorded in the bag.
+
+    The discovered profile (as ``ros2 bag record`` records it), with history and depth
+    from :func:`declared_qos` when the topic is one of the project's and the discovered
+    reliability and durability agree with the declared profile; otherwise history
+    ``unknown``, depth 0, as the RMW reports them.
+    """
+    got = topic_qos(discovered)
+    dec = declared_qos(topic)
+    if dec is None:
+        return got
+    want = topic_qos(dec)
+    if (want.reliable, want.transient_local) != (got.reliable, got.transient_local):
+        return got
+    from dataclasses import replace
+
+    return replace(got, history=want.history, depth=want.depth)
 
 
 class GraphLogger:
@@ -145,41 +218,51 @@ class GraphLogger:
                 self.node.get_logger().warning(f"graph logger: {topic} has several types {types}; recording {msgtype}")
             self._subscribe(topic, msgtype)
 
-    def _publisher_qos(self, topic: str) -> TopicQos | None:
+    def _publisher_qos(self, topic: str, msgtype: str) -> tuple[TopicQos, ...]:
+        """Offered QoS of every publisher of ``topic`` (empty: none yet); warns of a foreign type hash."""
         infos = self.node.get_publishers_info_by_topic(topic)
-        if not infos:
-            return None
-        profiles = [i.qos_profile for i in infos]
-        return TopicQos(
-            reliable=all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles),
-            transient_local=all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles))
+        ours = self.recorder.type_hash(msgtype)
+        for i in infos:
+            theirs = str(getattr(i, "topic_type_hash", "") or "")
+            if theirs and not theirs.endswith("_" + "0" * 64) and theirs != ours:
+                # the bag embeds our definition: a publisher of another one would not decode from it
+                self.node.get_logger().warning(
+                    f"graph logger: {topic}: publisher {i.node_namespace}/{i.node_name} offers {msgtype} with "
+                    f"type hash {theirs}, the log's definition has {ours}")
+        return tuple(offered_qos(topic, i.qos_profile) for i in infos)
 
     def _subscribe(self, topic: str, msgtype: str) -> None:
-        qos = self._publisher_qos(topic)
-        if qos is None:
+        offered = self._publisher_qos(topic, msgtype)
+        if not offered:
             return  # no publisher yet (subscribers only): try again at the next discovery
         try:
             cls = message_class(msgtype)
-            self.recorder.add_topic(topic, msgtype, qos)
+            self.recorder.add_topic(topic, msgtype, offered)
         except (ImportError, AttributeError, ValueError, InputError) as exc:
             self._skipped.add(topic)
             self.node.get_logger().warning(f"graph logger: not recording {topic} ({msgtype}): {exc}")
             return
         except RecorderError:
             return  # closed meanwhile
+        # requested as rosbag2 adapts its request to the offers: reliable / transient-local only
+        # when every publisher offers it (else it would not match them all); KEEP_ALL: no loss
+        reliable = all(q.reliable for q in offered)
+        latched = all(q.transient_local for q in offered)
         profile = QoSProfile(
             history=HistoryPolicy.KEEP_ALL, depth=1,
-            reliability=ReliabilityPolicy.RELIABLE if qos.reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if qos.transient_local else DurabilityPolicy.VOLATILE)
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         self._subs[topic] = self.node.create_subscription(
             cls, topic, lambda raw, t=topic: self._on_message(t, raw), profile,
             callback_group=self.callback_group, raw=True)
-        self.node.get_logger().debug(f"graph logger: recording {topic} ({msgtype}, {qos})")
+        self.node.get_logger().debug(f"graph logger: recording {topic} ({msgtype}, offered {offered})")
 
     def _on_message(self, topic: str, raw: bytes) -> None:
-        stamp = self.node.get_clock().now().nanoseconds
+        # log time = the message's data time (Recorder.log); the node clock only for messages
+        # that never get one (nothing stamped arrived before the log closed)
+        received = self.node.get_clock().now().nanoseconds
         try:
-            self.recorder.write(topic, raw, stamp)
+            self.recorder.log(topic, raw, received)
         except RecorderError:
             self.ignored_after_close += 1
 
@@ -202,8 +285,31 @@ class GraphLogger:
     def bag_paths(self) -> list[Path]:
         return self.recorder.bag_paths
 
+    def take_pending(self) -> int:
+        """Record every message already waiting in the subscriptions' queues; returns how many.
+
+        The executor takes one message per subscription per wait, so after bursts (a plot
+        series publishes ~100 points per block, :mod:`hems_vibration.plot_series`) such a
+        topic lags behind the others: what has reached this process is taken before closing.
+        """
+        n = 0
+        for topic, sub in list(self._subs.items()):
+            while not self._closed:
+                try:
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:  # noqa: BLE001 - destroyed subscription / context: nothing to take
+                    break
+                if got is None:
+                    break
+                self._on_message(topic, got[0])
+                n += 1
+        return n
+
     def close(self) -> list[Path]:
-        """Finish the bag(s) so they are complete and readable; idempotent."""
+        """Finish the bag(s) so they are complete and readable (what has arrived taken first); idempotent."""
+        if not self._closed:
+            self.take_pending()
         with self._lock:
             self._closed = True
             return self.recorder.close()
