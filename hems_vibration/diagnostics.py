@@ -7,10 +7,12 @@ ERROR 2, STALE 3. A status is named for what it reports (``subject pilot1``,
 as ROS diagnostic updaters do (``/heli1/rater: subject pilot1``), so statuses of
 several graphs on the one global ``/diagnostics`` stay apart. Statuses:
 
-* subject (``subject_status``): projected daily exposure A(8) against EU
+* subject (``subject_status``): daily exposure A(8) (of the configured day, see
+  :class:`hems_vibration.graph_core.rater_bank.Metrics`) against EU
   Directive 2002/44/EC — above the action value 0.5 m/s^2 WARN, above the limit
   value 1.15 m/s^2 ERROR (strictly above, as "exceeds" in the directive and in
-  :func:`hems_vibration.iso2631.eu_assessment`, whose constants are used);
+  :func:`hems_vibration.iso2631.eu_assessment`, whose constants are used). A
+  subject that is not a person (equipment) has A(8) NaN: no exposure verdict;
   ISO 2631-1 Annex C comfort labels of a_w (:func:`hems_vibration.iso2631.comfort_labels`)
   as a value; lost samples (gaps in ``first_sample_index``) raise WARN and are
   reported in samples and seconds (the rater leaves them out of the exposure).
@@ -67,21 +69,27 @@ def subject_status(subject_id: str, *, aw: float, a8: float, exposure_s: float, 
                    lost_samples: int = 0, lost_s: float = 0.0, vdv: float | None = None) -> Status:
     """Status of one subject from its current rating.
 
-    aw: weighted rms acceleration (m/s^2); a8: projected daily exposure A(8)
-    (m/s^2); exposure_s: rated exposure (s, gaps excluded); comfort: Annex C
+    aw: weighted rms acceleration (m/s^2); a8: daily exposure A(8) of the configured
+    day (m/s^2), NaN for a subject that is not a person (equipment: no EU verdict,
+    no comfort label); exposure_s: rated exposure (s, gaps excluded); comfort: Annex C
     labels (string joined with "; " as in SubjectRating, or a sequence;
     None: derived from aw); lost_samples / lost_s: samples lost so far.
     """
     name = f"subject {subject_id}"
-    if not (math.isfinite(aw) and math.isfinite(a8)):
+    person = not math.isnan(a8)
+    if not (math.isfinite(aw) and (math.isfinite(a8) or not person)):
         return Status(name, ERROR, f"rating not finite (aw={aw}, A(8)={a8})", subject_id)
-    if comfort is None:
+    if not person:
+        labels = ""  # ISO 2631-1 comfort and the EU exposure values are for people
+    elif comfort is None:
         labels = "; ".join(iso2631.comfort_labels(aw))
     else:
         labels = comfort if isinstance(comfort, str) else "; ".join(comfort)
-    level = exposure_level(a8)
+    level = exposure_level(a8) if person else OK
     parts = []
-    if level == ERROR:
+    if not person:
+        parts.append(f"a_w {aw:.3f} m/s^2 (not a person: no exposure verdict)")
+    elif level == ERROR:
         parts.append(f"A(8) {a8:.3f} m/s^2 above the EU limit value {iso2631.EU_LIMIT_A8} m/s^2")
     elif level == WARN:
         parts.append(f"A(8) {a8:.3f} m/s^2 above the EU action value {iso2631.EU_ACTION_A8} m/s^2")
@@ -90,8 +98,9 @@ def subject_status(subject_id: str, *, aw: float, a8: float, exposure_s: float, 
     if lost_samples > 0:
         level = max(level, WARN)
         parts.append(f"{lost_samples} samples lost ({lost_s:.3f} s, excluded from exposure)")
-    parts.append(labels)
-    values = [("aw", f"{aw:.6g}"), ("a8", f"{a8:.6g}"), ("exposure_s", f"{exposure_s:.6g}"),
+    if labels:
+        parts.append(labels)
+    values = [("aw", f"{aw:.6g}"), ("a8", f"{a8:.6g}" if person else "none"), ("exposure_s", f"{exposure_s:.6g}"),
               ("comfort", labels), ("lost_samples", str(int(lost_samples))), ("lost_s", f"{lost_s:.6g}")]
     if vdv is not None:
         values.append(("vdv", f"{vdv:.6g}"))
