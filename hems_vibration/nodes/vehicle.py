@@ -35,7 +35,9 @@ from hems_vibration import diagnostics
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.nodes import common, convert, flow, params
-from hems_vibration.signal_block import Block, to_msg
+from hems_vibration.nodes.plot_pub import PlotPublisher
+from hems_vibration.plot_series import Decimator, as_vectors, decimation_factor, vector_groups
+from hems_vibration.signal_block import Block, sample_time_ns, to_msg
 
 
 class VehicleNode(common.GraphNodeMixin, Node):
@@ -58,6 +60,16 @@ class VehicleNode(common.GraphNodeMixin, Node):
                           if self.cfg.source != "model" else None)
         self.pub_end = flow.stream_end_publisher(self)
         self.pub_diag = self.create_publisher(DiagnosticArray, common.DIAGNOSTICS, 10)
+        # plottable floor series per attachment point (hems_vibration.plot_series), created up front for
+        # every point a candidate layout uses: matched with the MCAP log before the stream starts
+        self.pub_floor_plot: dict[str, PlotPublisher] = {}
+        self._floor_decim: dict[tuple[str, tuple[int, ...]], Decimator] = {}  # (point, axes) ->
+        if self.p["plot_rate_hz"] and self.cfg.source != "floor_bag":
+            from hems_vibration.graph_core.models import used_dofs
+
+            for lay in self.models.candidates:
+                for point in vector_groups([f"{d}:acc" for d in used_dofs(self.models, lay)]):
+                    self._floor_plot_pub(point)
         self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
         self.create_subscription(String, common.ACK, self._on_ack, common.block_qos())
         # our own floor topic: an end_of_stream on it that we did not publish (a second publisher)
@@ -142,6 +154,8 @@ class VehicleNode(common.GraphNodeMixin, Node):
             ok = ok and self.pub_hub.get_subscription_count() >= self.p["min_hub_subscribers"] + rec
         if self.pub_clock is not None and rec:
             ok = ok and self.pub_clock.get_subscription_count() >= rec
+        if rec:
+            ok = ok and all(p.get_subscription_count() >= rec for p in self.pub_floor_plot.values())
         # the same in both pacings: realtime only changes the pace once started
         return ok and not self._missing()
 
@@ -319,8 +333,30 @@ class VehicleNode(common.GraphNodeMixin, Node):
         if self.cfg.source != "floor_bag":
             self.pub_hub.publish(to_msg(src))
         self.pub_floor.publish(to_msg(floor))
+        self._publish_floor_plot(floor)
         self.published = src.sequence
         self._end_ns = src.end_ns
+
+    def _floor_plot_pub(self, point: str) -> PlotPublisher:
+        pub = self.pub_floor_plot.get(point)
+        if pub is None:  # a floor bag's points are known from its first block only
+            pub = self.pub_floor_plot[point] = PlotPublisher(self, common.floor_plot_topic(point))
+        return pub
+
+    def _publish_floor_plot(self, floor: Block) -> None:
+        """The floor block's plot points, per attachment point (a burst per block)."""
+        if not self.p["plot_rate_hz"]:
+            return
+        q = decimation_factor(floor.sample_rate_hz, self.p["plot_rate_hz"], "vehicle plot_rate_hz")
+        for point, group in vector_groups(floor.channels).items():
+            cols, axes = [c for c, _a in group], tuple(a for _c, a in group)
+            dec = self._floor_decim.get((point, axes))
+            if dec is None:  # a point's filter carries on across layouts that keep its axes
+                dec = self._floor_decim[(point, axes)] = Decimator(q, len(cols))
+            idx, y = dec.feed(floor.first_sample_index, floor.data[:, cols])
+            stamps = [sample_time_ns(floor.stream_start_ns, int(i), floor.sample_rate_hz) for i in idx]
+            self._floor_plot_pub(point).publish(stamps, as_vectors(y, tuple((k, a) for k, (_c, a) in enumerate(group))),
+                                                floor.frame_id)
 
     def _finish(self) -> None:
         self.complete = self._foreign_end is None
