@@ -86,18 +86,12 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec("exit_on_end", True, "exit after the end-of-stream block was acknowledged"),
         ParamSpec("plot_rate_hz", 100.0, "rate of the plottable floor series (anti-aliased, decimated; must "
                   "divide the sample rate; 0 = none), Hz", 0.0, 100000.0),
-        ParamSpec("plot_rate_hz", 100.0, "rate of the plottable floor series (anti-aliased, decimated; must "
-                  "divide the sample rate; 0 = none), Hz", 0.0, 100000.0),
     ),
     "subject": (
         ParamSpec("subject_id", "", "id of the subject this node filters (e.g. pilot1)"),
     ),
     "rater": (
         ParamSpec("stale_s", 5.0, "an input is stale after this wall time without data, s", 0.1, 3600.0),
-        ParamSpec("plot_rate_hz", 100.0, "rate of the plottable rating-point acceleration series (anti-aliased, "
-                  "decimated; must divide the sample rate; 0 = none), Hz", 0.0, 100000.0),
-        ParamSpec("plot_metrics_rate_hz", 10.0, "rate of the plottable running rms and a_w series (must divide "
-                  "the sample rate; 0 = none), Hz", 0.0, 100000.0),
         ParamSpec("plot_rate_hz", 100.0, "rate of the plottable rating-point acceleration series (anti-aliased, "
                   "decimated; must divide the sample rate; 0 = none), Hz", 0.0, 100000.0),
         ParamSpec("plot_metrics_rate_hz", 10.0, "rate of the plottable running rms and a_w series (must divide "

@@ -2,10 +2,7 @@
 
 Subscribes the subject accel topics of the effective layout (re-wired on a
 layout change); publishes ``/hems/subjects/<id>/rating`` per subject per block,
-``/hems/vi`` per second of data (stamped with data time), the plottable series of
-each subject (``hems/subjects/<id>/plot/{accel,running_rms,aw}``, Vector3Stamped per
-point, :mod:`hems_vibration.plot_series`: the rating-point acceleration decimated to
-``plot_rate_hz``, the rater's own running rms and a_w at ``plot_metrics_rate_hz``), ``/diagnostics``
+``/hems/vi`` per second of data (stamped with data time), ``/diagnostics``
 (:mod:`hems_vibration.diagnostics`) and the acknowledgements on ``/hems/ack``.
 Blocks are rated in floor-block order across subjects (a block is rated once
 every subject has delivered it or a later one), so the numbers equal
@@ -32,7 +29,6 @@ from collections import deque
 from typing import Any
 
 import numpy as np
-import numpy as np
 from rclpy.node import Node
 
 from hems_vibration import diagnostics
@@ -40,8 +36,6 @@ from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.block_gate import Rejection
 from hems_vibration.nodes import common, convert, flow, params
-from hems_vibration.nodes.plot_pub import PlotPublisher
-from hems_vibration.plot_series import Decimator, as_vectors, axis_of, decimation_factor
 from hems_vibration.nodes.plot_pub import PlotPublisher
 from hems_vibration.plot_series import Decimator, as_vectors, axis_of, decimation_factor
 from hems_vibration.signal_block import Block, sample_time_ns
@@ -63,10 +57,6 @@ class RaterNode(common.GraphNodeMixin, Node):
         self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
         self._rating_cls = SubjectRating
         self.pub_rating: dict[str, Any] = {}
-        # plottable series per subject (hems_vibration.plot_series): series -> publisher, and the
-        # waveform decimator with the subject rater it belongs to (a moved subject starts anew)
-        self.pub_plot: dict[str, dict[str, PlotPublisher]] = {}
-        self._decim: dict[str, tuple[Any, Decimator]] = {}
         # plottable series per subject (hems_vibration.plot_series): series -> publisher, and the
         # waveform decimator with the subject rater it belongs to (a moved subject starts anew)
         self.pub_plot: dict[str, dict[str, PlotPublisher]] = {}
@@ -109,7 +99,6 @@ class RaterNode(common.GraphNodeMixin, Node):
             if self.bank is None:
                 self.bank = pl.RaterBank(self.models, lay, self.cfg.cost, self.cfg.cost_id)
                 self.bank.plot_metrics_rate_hz = self.p["plot_metrics_rate_hz"] or None
-                self.bank.plot_metrics_rate_hz = self.p["plot_metrics_rate_hz"] or None
             else:
                 # new subjects' exposure (and lost data) starts where the layout took effect
                 self.bank.set_layout(lay, start_ns=convert.stamp_ns(msg.header))
@@ -129,10 +118,6 @@ class RaterNode(common.GraphNodeMixin, Node):
                     common.block_qos())
                 self.pub_rating[sid] = self.create_publisher(self._rating_cls, common.subject_rating_topic(sid),
                                                              common.block_qos())
-                self.pub_plot[sid] = {
-                    s: PlotPublisher(self, common.subject_plot_topic(sid, s)) for s, on in (
-                        ("accel", self.p["plot_rate_hz"]), ("running_rms", self.p["plot_metrics_rate_hz"]),
-                        ("aw", self.p["plot_metrics_rate_hz"])) if on}
                 self.pub_plot[sid] = {
                     s: PlotPublisher(self, common.subject_plot_topic(sid, s)) for s, on in (
                         ("accel", self.p["plot_rate_hz"]), ("running_rms", self.p["plot_metrics_rate_hz"]),
@@ -275,28 +260,6 @@ class RaterNode(common.GraphNodeMixin, Node):
             idx, y = held[1].feed(b.first_sample_index, b.channel(sr.channel))
             pubs["accel"].publish([sample_time_ns(b.stream_start_ns, int(i), b.sample_rate_hz) for i in idx],
                                   as_vectors(y, group), sid)
-
-    def _publish_plot(self, sid: str, b: Block) -> None:
-        """The plot points of subject ``sid``'s rated block ``b`` (a burst per block)."""
-        assert self.bank is not None
-        sr = self.bank.raters[sid]
-        pa = axis_of(sr.channel)
-        group = ((0, pa[1]),) if pa is not None else ((0, 2),)  # an axis-less channel: plotted as z
-        pubs = self.pub_plot[sid]
-        points = self.bank.pop_points(sid)
-        if points and "running_rms" in pubs:
-            stamps = [p.stamp_ns for p in points]
-            pubs["running_rms"].publish(stamps, as_vectors(np.array([[p.running_rms] for p in points]), group),
-                                        b.frame_id)
-            pubs["aw"].publish(stamps, as_vectors(np.array([[p.aw] for p in points]), group), b.frame_id)
-        if "accel" in pubs:
-            held = self._decim.get(sid)
-            if held is None or held[0] is not sr:
-                held = self._decim[sid] = (sr, Decimator(decimation_factor(
-                    b.sample_rate_hz, self.p["plot_rate_hz"], "rater plot_rate_hz"), 1))
-            idx, y = held[1].feed(b.first_sample_index, b.channel(sr.channel))
-            pubs["accel"].publish([sample_time_ns(b.stream_start_ns, int(i), b.sample_rate_hz) for i in idx],
-                                  as_vectors(y, group), b.frame_id)
 
     def _finish(self, complete: bool = True) -> None:
         """Final ratings and VI; ``complete``: the stream ended at the source's end (nodes.flow)."""
