@@ -39,7 +39,7 @@ from hems_vibration.graph_core.advisor import (Advisor, LayoutScoreValue, Phasor
                                                predict_aw, rank_layouts)
 from hems_vibration.graph_core.config import (COSTS, SCALAR_FIELDS, SOURCES, GraphConfig,  # noqa: F401
                                               config_from_mapping, config_from_params_file, load_params_file,
-                                              resolve_bag_path)
+                                              resolve_config_paths)
 from hems_vibration.graph_core.layout_spec import LayoutSpec, Placement, layout_from_mapping  # noqa: F401
 from hems_vibration.graph_core.models import (ElementFactory, Models, couple_elements, demo_models,  # noqa: F401
                                               layout_elements, load_models, resolve_callable, used_dofs)

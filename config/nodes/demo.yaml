@@ -10,7 +10,7 @@
     models: demo                 # demo helicopter + demo cabin (8 candidate layouts); demo_modified: + strut absorbers
     layout_id: L1                # initial layout among the candidates
     source: strut_bag            # model | strut_bag | floor_bag
-    bag_path: bags/synthetic_flight_struts.mcap
+    bag_path: package://hems_vibration/bags/synthetic_flight_struts.mcap  # a relative path is relative to this file
     bag_topic: ""                # "" = /hems/strut_elongation (strut_bag) or /hems/floor_accel (floor_bag)
     sample_rate_hz: 1000.0       # model source only
     duration_s: 30.0             # model source only, s of data (0 = endless, realtime pacing)

@@ -13,23 +13,25 @@ from hems_vibration.errors import InputError
 
 HELP = "rank cabin layouts (rule-based enumeration, coupled harmonic rating, VI per cost matrix)"
 
-def _default_config() -> Path:
-    """The demo study: source tree first, then the installed share directory."""
+#: the demo study inside the package's share directory (source tree or install)
+DEFAULT_STUDY = "config/cabin/demo_cabin.yaml"
+
+
+def default_study() -> Path:
+    """The shipped demo study (never one in the current directory); InputError saying where it looked."""
     from hems_vibration.resources import data_path
 
-    rel = "config/cabin/demo_cabin.yaml"
     try:
-        return data_path(rel)
-    except FileNotFoundError:
-        return Path(rel)  # reported as missing by run()
-
-
-DEFAULT_CONFIG = _default_config()
+        return data_path(DEFAULT_STUDY)
+    except (FileNotFoundError, InputError) as exc:
+        raise InputError(f"no --config given and the shipped study {DEFAULT_STUDY} was not found ({exc}); "
+                         "pass --config FILE") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG),
-                        help="study file: cabin, rules, vehicle plants, conditions, costs (default: %(default)s)")
+    parser.add_argument("--config", default=None,
+                        help=f"study file: cabin, rules, vehicle plants, conditions, costs (default: the shipped "
+                             f"{DEFAULT_STUDY})")
     parser.add_argument("--plants", help="comma-separated plant ids (default: all)")
     parser.add_argument("--conditions", help="comma-separated flight condition ids (default: all)")
     parser.add_argument("--costs", help="comma-separated cost ids (default: all)")
@@ -66,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from hems_vibration.layouts.study import load_study, run_study
 
     t0 = time.perf_counter()
-    cfg = Path(args.config)
+    cfg = Path(args.config) if args.config is not None else default_study()
     if not cfg.is_file():
         raise InputError(f"--config: study file {str(cfg)!r} does not exist")
     if args.chunk_size < 1:

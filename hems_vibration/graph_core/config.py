@@ -93,8 +93,15 @@ class GraphConfig:
 SCALAR_FIELDS = tuple(f for f in GraphConfig.__dataclass_fields__ if f != "layout")
 
 
-def config_from_mapping(d: Mapping[str, Any], where: str = "config") -> GraphConfig:
-    """GraphConfig from a flat mapping; unknown keys are errors naming ``where``."""
+def config_from_mapping(d: Mapping[str, Any], where: str = "config",
+                        base_dir: str | Path | None = None) -> GraphConfig:
+    """GraphConfig from a flat mapping; unknown keys are errors naming ``where``.
+
+    File references (``bag_path``, a ``file.py:function`` models spec) are made absolute
+    by :func:`resolve_config_paths`: relative to ``base_dir``, the folder of the params
+    file they were written in (None: command-line values, relative to the current
+    directory), or ``package://hems_vibration/...``.
+    """
     bad = sorted(set(d) - set(SCALAR_FIELDS))
     if bad:
         raise InputError(f"{where}: unknown key(s) {', '.join(bad)} (known: {', '.join(SCALAR_FIELDS)})")
@@ -105,9 +112,7 @@ def config_from_mapping(d: Mapping[str, Any], where: str = "config") -> GraphCon
             kw[k] = type(default)(v) if not isinstance(v, bool) else v
         except (TypeError, ValueError):
             raise InputError(f"{where}: {k} = {v!r} is not a {type(default).__name__}") from None
-    if "bag_path" in kw:
-        kw["bag_path"] = resolve_bag_path(kw["bag_path"])
-    return GraphConfig(**kw)
+    return GraphConfig(**resolve_config_paths(kw, base_dir))
 
 
 def params_file_sections(path: str | Path) -> dict[str, Mapping[str, Any]]:
@@ -137,26 +142,60 @@ def load_params_file(path: str | Path, nodes: Sequence[str] = ()) -> dict[str, A
     """Parameters of a ROS 2 params file: the ``/**`` section, then each node's section in ``nodes``."""
     sections = params_file_sections(path)
     out: dict[str, Any] = {}
-    for key in ("/**", *nodes, *(f"/{n}" for n in nodes)):
+    for key in ("/**", *nodes, *(f"/{n}" for n in nodes), *(f"/**/{n}" for n in nodes)):
         if key in sections:
             out.update(sections[key])
     return out
 
 
 def config_from_params_file(path: str | Path, nodes: Sequence[str] = ("vehicle",)) -> GraphConfig:
-    """GraphConfig from the graph fields of a ROS 2 params file (other node parameters ignored)."""
+    """GraphConfig from the graph fields of a ROS 2 params file (other node parameters ignored).
+
+    Relative file references in it resolve relative to the file's folder, never the current directory.
+    """
     params = load_params_file(path, nodes)
-    return config_from_mapping({k: v for k, v in params.items() if k in SCALAR_FIELDS}, str(path))
+    return config_from_mapping({k: v for k, v in params.items() if k in SCALAR_FIELDS}, str(path),
+                               base_dir=Path(path).resolve().parent)
 
 
-def resolve_bag_path(path: str) -> str:
-    """A relative bag path as given (cwd), else relative to the source tree / installed share dir."""
+#: parameters that hold file references (resolved like ``bag_path``); ``models`` only as ``file.py:function``
+PATH_PARAMS = ("bag_path", "record_dir")
+
+
+def resolve_config_paths(params: Mapping[str, Any], base_dir: str | Path | None) -> dict[str, Any]:
+    """``params`` with every file reference absolute (see :func:`hems_vibration.resources.resolve_reference`).
+
+    ``bag_path``/``record_dir``: the path; ``models``: the file of a ``file.py:function``
+    spec (``demo`` and ``module:function`` are names, not files).
+    """
+    from hems_vibration.resources import resolve_reference
+
+    out = dict(params)
+    for name in PATH_PARAMS:
+        if isinstance(out.get(name), str):
+            out[name] = resolve_reference(out[name], base_dir)
+    models = out.get("models")
+    if isinstance(models, str) and ":" in models:
+        mod, func = models.rsplit(":", 1)
+        if mod.endswith(".py"):
+            out["models"] = f"{resolve_reference(mod, base_dir)}:{func}"
+    return out
+
+
+#: the graph's shipped params file, inside the package's share directory
+DEFAULT_PARAMS_FILE = "config/nodes/demo.yaml"
+
+
+def default_params_file() -> Path:
+    """The shipped params file (source tree or installed share directory, never the current directory).
+
+    Raises :class:`InputError` saying where it looked: a command without ``--config``
+    must not run another source than the shipped one silently.
+    """
     from hems_vibration.resources import data_path
 
-    p = Path(path)
-    if not path or p.is_absolute() or p.exists():
-        return path
     try:
-        return str(data_path(p))
-    except FileNotFoundError:
-        return path  # reported by check_source, naming the path as given
+        return data_path(DEFAULT_PARAMS_FILE)
+    except (FileNotFoundError, InputError) as exc:
+        raise InputError(f"no --config given and the default params file {DEFAULT_PARAMS_FILE} was not found "
+                         f"({exc}); pass --config FILE") from None

@@ -28,6 +28,7 @@ from typing import Any
 
 from hems_vibration.errors import InputError
 from hems_vibration.layouts._yaml import Where, load_yaml
+from hems_vibration.resources import resolve_reference
 
 __all__ = [
     "MOUNT_PATTERNS",
@@ -358,9 +359,7 @@ def _parse_subjects(w: Where, data: Any, base_dir: Path) -> tuple[SubjectSpec, .
         seen.add(sid)
         role = (sw / "role").name(sw.required(sm, "role"))
         model_raw = (sw / "model").string(sw.required(sm, "model"))
-        model = Path(model_raw)
-        if not model.is_absolute():
-            model = (base_dir / model).resolve()
+        model = Path(resolve_reference(model_raw, base_dir, str(sw / "model")))  # the file's folder or package://
         if not model.is_file():
             raise (sw / "model").error(f"model parameter file {model_raw!r} does not exist (looked for {model})")
         mount = _parse_mount(sw, sm)

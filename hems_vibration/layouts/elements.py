@@ -20,6 +20,7 @@ import numpy as np
 
 from hems_vibration.errors import InputError
 from hems_vibration.layouts._yaml import Where
+from hems_vibration.resources import resolve_reference
 from hems_vibration.layouts.cabin import Cabin, SubjectSpec
 from hems_vibration.layouts.evaluate import Plant
 from hems_vibration.statespace import StateSpace
@@ -76,8 +77,7 @@ def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
     if "file" in m:
         from hems_vibration.vehicle.model_files import load_model
 
-        path = Path((w / "file").string(m["file"]))
-        path = path if path.is_absolute() else (base_dir / path).resolve()
+        path = Path(resolve_reference((w / "file").string(m["file"]), base_dir, str(w / "file")))
         if not path.is_file():
             raise (w / "file").error(f"vehicle model file {str(path)!r} does not exist")
         vm = load_model(path)
@@ -105,8 +105,7 @@ def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
 
     cfg = None
     if "config" in m:
-        cfg = Path((w / "config").string(m["config"]))
-        cfg = cfg if cfg.is_absolute() else (base_dir / cfg).resolve()
+        cfg = Path(resolve_reference((w / "config").string(m["config"]), base_dir, str(w / "config")))
         if not cfg.is_file():
             raise (w / "config").error(f"vehicle config {str(cfg)!r} does not exist")
     h = load_demo_helicopter(cfg)
@@ -164,8 +163,7 @@ def _absorbers(w: Where, data: Any, base_dir: Path, vehicle: VehicleSetup) -> tu
     from hems_vibration.subjects import absorber as ab
 
     m = w.mapping(data, ("model", "struts"))
-    model = Path((w / "model").string(w.required(m, "model")))
-    model = model if model.is_absolute() else (base_dir / model).resolve()
+    model = Path(resolve_reference((w / "model").string(w.required(m, "model")), base_dir, str(w / "model")))
     if not model.is_file():
         raise (w / "model").error(f"absorber parameter file {str(model)!r} does not exist")
     names = m.get("struts", "all")

@@ -231,8 +231,11 @@ def load_study(path: str | Path, builder: ElementBuilder | None = None,
     roles = [s.role for s in cabin.subjects]
     costs_raw = top.get("costs", {"table6": ["equal", "patient", "two_crew", "equipment"]})
     if isinstance(costs_raw, str):
-        cp = Path(costs_raw)
-        costs = load_costs(cp if cp.is_absolute() else base / cp, cabin.subject_ids, roles, cabin.interchangeable)
+        from hems_vibration.resources import resolve_reference
+
+        # relative to the study file or package://, never the current directory
+        cp = Path(resolve_reference(costs_raw, base, str(root / "costs")))
+        costs = load_costs(cp, cabin.subject_ids, roles, cabin.interchangeable)
     else:
         costs = parse_costs(costs_raw, cabin.subject_ids, roles, cabin.interchangeable, root / "costs")
     b_raw = top.get("baseline", "first")
