@@ -7,17 +7,23 @@ rejection, and a rater fed the record up to each point's sample in one block.
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import signal
 
-from hems_vibration import pipeline as pl
+from hems_vibration import bagio, pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.graph_core.rater_bank import RaterBank
-from hems_vibration.plot_series import (ALIAS_REJECTION_DB, Decimator, antialias_sos, decimation_factor,
-                                        group_delay_s, instants)
+from hems_vibration.plot_series import (ALIAS_REJECTION_DB, Decimator, antialias_sos, as_vectors,
+                                        decimation_factor, group_delay_s, instants, vector_groups)
 from hems_vibration.rating_stream import StreamingRater
-from hems_vibration.signal_block import Block, sample_time_ns
+from hems_vibration.signal_block import Block, from_msg, sample_time_ns
 
 FS = 1000.0
 
@@ -168,3 +174,94 @@ def test_rating_points_partition_invariant() -> None:
 def test_rating_points_rate_must_divide() -> None:
     with pytest.raises(InputError, match="plot_metrics_rate_hz = 3 Hz does not divide"):
         _bank_points(np.zeros(100), [100], rate_hz=3.0)
+
+
+# ----------------------------------------------------------------------------- the graph publishes and logs them
+SHIPPED = Path(__file__).parent.parent / "bags" / "synthetic_flight_struts.mcap"
+BIN = Path(sys.executable).parent
+SECONDS = 3
+
+
+def _log_messages(rec: Path) -> dict[str, list]:
+    from rosbags.highlevel import AnyReader
+
+    (bag,) = [p for p in rec.iterdir() if (p / "metadata.yaml").exists()]
+    out: dict[str, list] = {}
+    with AnyReader([bag], default_typestore=bagio.typestore()) as r:
+        for c, _t, raw in r.messages():
+            out.setdefault(c.topic, []).append(r.deserialize(raw, c.msgtype))
+    return out
+
+
+def _series(msgs: list) -> tuple[np.ndarray, np.ndarray]:
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs], dtype=np.int64)
+    return stamps, np.array([[m.vector.x, m.vector.y, m.vector.z] for m in msgs])
+
+
+def _record(msgs: list) -> Block:
+    blocks = [from_msg(m) for m in msgs]
+    return Block(np.concatenate([b.data for b in blocks]), blocks[0].channels, blocks[0].units,
+                 blocks[0].sample_rate_hz, blocks[0].first_sample_index, 0, blocks[0].stream_start_ns)
+
+
+def _decimated_reference(x: np.ndarray, q: int) -> np.ndarray:
+    """One sosfilt over the whole record from the steady state of its first sample, every q-th sample."""
+    sos = antialias_sos(q)
+    y, _ = signal.sosfilt(sos, x, axis=0, zi=signal.sosfilt_zi(sos)[:, :, None] * x[0][None, None, :])
+    return y[::q]
+
+
+@pytest.mark.skipif(not SHIPPED.exists(), reason="shipped strut bag not in this checkout")
+def test_graph_publishes_the_series_into_its_log(tmp_path: Path) -> None:
+    topic = "/hems/strut_elongation"
+    blocks = []
+    for b in bagio.read_blocks(SHIPPED, topic):
+        blocks.append(b)
+        if b.next_sample_index >= SECONDS * b.sample_rate_hz:
+            break
+    bag = tmp_path / "struts"
+    bagio.write_blocks(bag, topic, [*blocks[:-1], replace(blocks[-1], end_of_stream=True)])
+    # 0.25 s blocks: the log's blocks and the plot points' decimation do not line up with 1 s
+    params = tmp_path / "params.yaml"
+    params.write_text("\n".join([
+        "/**:", "  ros__parameters:", f"    models: {Path(__file__).parent / 'graph_models.py'}:small_models",
+        "    advisor_window_s: 1.0", '    source: "strut_bag"', f"    bag_path: {json.dumps(str(bag))}",
+        "    block_s: 0.25", "    plot_rate_hz: 100.0", "rater:", "  ros__parameters:", "    plot_metrics_rate_hz: 20.0"])
+        + "\n")
+    rec = tmp_path / "rec"
+    res = subprocess.run([str(BIN / "hems-vibration"), "graph", "--config", str(params), "--pacing", "fast",
+                          "--record-dir", str(rec), "--log-level", "warn"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    log = _log_messages(rec)
+    n = int(SECONDS * FS)
+
+    models = pl.load_models(str(Path(__file__).parent / "graph_models.py") + ":small_models", vehicle=False)
+    layout = models.candidates[0]
+    for p in layout.placements:
+        sid = p.subject_id
+        acc = _record(log[f"/hems/subjects/{sid}/accel"])
+        spec = models.element(p).rating_spec[0]
+        x = acc.channel(spec.output)
+        assert acc.first_sample_index == 0 and len(x) == n
+        # the waveform: one point per 10 samples, stamped with its sample's data time, = the whole-record filter
+        stamps, v = _series(log[f"/hems/subjects/{sid}/plot/accel"])
+        np.testing.assert_array_equal(stamps, [sample_time_ns(acc.stream_start_ns, i, FS) for i in range(0, n, 10)])
+        assert np.isnan(v[:, :2]).all()  # only the vertical axis is rated
+        np.testing.assert_allclose(v[:, 2], _decimated_reference(x[:, None], 10)[:, 0], rtol=0, atol=1e-12)
+        # running rms and a_w: the rater's values after every 50th sample
+        for name in ("running_rms", "aw"):
+            stamps, v = _series(log[f"/hems/subjects/{sid}/plot/{name}"])
+            np.testing.assert_array_equal(stamps, [sample_time_ns(acc.stream_start_ns, i, FS)
+                                                   for i in range(0, n, 50)])
+            for k in (1, 17, len(v) - 1):
+                ref = StreamingRater(("a",), FS, spec.weighting, float(spec.k))
+                ref.update(x[:50 * k + 1])
+                r = ref.result("a")
+                assert v[k, 2] == pytest.approx(r.running_rms_exp if name == "running_rms" else r.aw, rel=1e-9)
+    floor = _record(log["/hems/floor_accel"])
+    for point, group in vector_groups(floor.channels).items():
+        stamps, v = _series(log[f"/hems/floor_plot/point_{point}"])
+        assert len(stamps) == n // 10
+        ref = as_vectors(_decimated_reference(floor.data[:, [c for c, _a in group]], 10),
+                         tuple((k, a) for k, (_c, a) in enumerate(group)))
+        np.testing.assert_allclose(v, ref, rtol=0, atol=1e-12)
