@@ -102,6 +102,12 @@ class _FakeNode:
     def get_name(self) -> str:
         return "subject_pilot1"
 
+    def get_fully_qualified_name(self) -> str:
+        return "/subject_pilot1"
+
+    def resolve_topic_name(self, topic: str) -> str:
+        return topic if topic.startswith("/") else "/" + topic
+
     def get_logger(self):
         node = self
 
@@ -120,7 +126,7 @@ class _FakeNode:
                 node.published.append(m)
         return Pub()
 
-    def create_timer(self, period, cb):
+    def create_timer(self, period, cb, **_kw):
         self.timers.append((period, cb))
         return object()
 
@@ -139,7 +145,7 @@ def test_node_mixin_drops_reports_or_fails_by_policy(capsys: pytest.CaptureFixtu
     assert drop.block_or_fail(nan, "/hems/floor_accel", "pilot1") is None
     assert not drop.finished and drop.exit_code == 0
     (st,) = [from_diagnostic_status(x) for x in drop.published[-1].status]
-    assert st.name == "faults" and st.value("dropped.non-finite") == "1"
+    assert st.name == "/subject_pilot1: faults" and st.value("dropped.non-finite") == "1"
     assert st.value("rejected.0").startswith("topic=/hems/floor_accel sequence=1 rule=non-finite subject=pilot1")
     assert len(drop.timers) == 1  # republished every second
     assert ("hems_vibration subject_pilot1 dropped topic=/hems/floor_accel sequence=1 rule=non-finite "

@@ -1,6 +1,8 @@
 # ROS 2 parameters of the hems_vibration node graph (ros2 params-file format).
 # The `/**` section configures every node (the graph fields); node sections add
-# each node's own parameters. Read by the node executables
+# each node's own parameters. They are keyed `/**/<node>` so they apply in any
+# namespace (`--ros-args -r __ns:=/heli1`); a bare `vehicle:` would match only
+# the root namespace's /vehicle. Read by the node executables
 #   vehicle_node --ros-args --params-file config/nodes/demo.yaml
 # by `hems-vibration graph --config config/nodes/demo.yaml` (all nodes in one process)
 # and by `hems-vibration replay BAG --config config/nodes/demo.yaml` (offline twin),
@@ -25,7 +27,7 @@
     rerank_threshold: 0.05       # re-rank when the estimate moves by > 5 %
     rank_period_s: 1.0           # advisor estimate instants: once per s of data (ranks at most that often)
     cost_id: equal               # equal | patient | two_crew | equipment (paper Table 6)
-vehicle:
+/**/vehicle:
   ros__parameters:
     pacing: fast                 # fast (flow-controlled, as fast as the graph consumes) | realtime
     rate_factor: 1.0
@@ -36,11 +38,11 @@ vehicle:
     start_timeout_s: 60.0
     ack_timeout_s: 10.0          # fast: go on without the rater's acks after this (blocks counted as unacknowledged)
     exit_on_end: true
-rater:
+/**/rater:
   ros__parameters:
     stale_s: 5.0
     exit_on_end: true
-layout_advisor:
+/**/layout_advisor:
   ros__parameters:
     record_dir: ""               # e.g. out/ to log every topic to MCAP
     split_bytes: 0

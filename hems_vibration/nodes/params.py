@@ -253,7 +253,10 @@ def _section_applies(key: str, node_name: str, fqn: str) -> bool:
     if key == "/**":
         return True
     pattern = key if key.startswith("/") else "/" + key
-    return pattern in (fqn, f"/{node_name}") or fnmatch.fnmatchcase(fqn, pattern.replace("**", "*"))
+    # rcl's rule: ``/**`` stands for any namespace, the root one included (``/**/vehicle`` is ``/vehicle``
+    # and ``/heli1/vehicle``); a bare ``vehicle`` is the root namespace's node only
+    return pattern == fqn or any(fnmatch.fnmatchcase(fqn, p) for p in
+                                 (pattern.replace("**", "*"), pattern.replace("/**", "", 1)))
 
 
 def later_command_line_values(argv: Sequence[str], node_name: str, fqn: str) -> dict[str, Any]:
