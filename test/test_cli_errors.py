@@ -374,9 +374,12 @@ def test_graph_failing_unexpectedly_leaves_its_log_marked_incomplete(tmp_path, m
 
 
 # ------------------------------------------------------------------ 7. rate streams large files
-def test_chunked_reader_and_rating_equal_the_whole_record(tmp_path):
+def test_chunked_reader_and_rating_equal_the_whole_record(tmp_path, monkeypatch):
     from hems_vibration.commands import rate
     from hems_vibration.rating_stream import rate_record
+    from hems_vibration.recordings import csv_text
+    from hems_vibration.recordings.read import read_recording
+    from hems_vibration.recordings.record import ReadOptions
 
     src = csv_file(tmp_path / "x.csv", seconds=9.0)
     text = src.read_text().splitlines()
@@ -384,16 +387,13 @@ def test_chunked_reader_and_rating_equal_the_whole_record(tmp_path):
     text[100:100] = ["", "# a note"]
     src.write_text("\n".join(text) + "\n")
     ref = np.loadtxt(src, delimiter=",", skiprows=1, comments="#")
-    monkeypatch_chunk = 1000  # several chunks, one of them holding the skipped lines
-    old = rate.CHUNK_ROWS
-    rate.CHUNK_ROWS = monkeypatch_chunk
-    try:
-        rec = rate.read_csv(src, ",", lambda names: ("time", ["z"]))
-    finally:
-        rate.CHUNK_ROWS = old
+    # several chunks of bytes, one of them holding the skipped lines, lines cut at chunk ends
+    monkeypatch.setattr(csv_text, "CHUNK_BYTES", 4000)
+    rec = read_recording(src, ReadOptions(channels=("z",)))
     assert np.array_equal(rec.data[0], ref[:, 1])
-    assert rec.line(0) == 2 and rec.line(98) == 100 and rec.line(99) == 103 and rec.line(8999) == 9003
-    assert rec.time is not None and rate.sample_rate_from_time(rec, 0.01) == pytest.approx(FS, rel=1e-9)
+    assert rec.lines.line(0) == 2 and rec.lines.line(98) == 100 and rec.lines.line(99) == 103
+    assert rec.lines.line(8999) == 9003
+    assert rec.time_column == "time" and rec.sample_rate_hz == pytest.approx(FS, rel=1e-9)
     whole = rate_record(ref[:, 1:], FS, ["z"], ["Wk"], [1.0], msdv=True, settle_s=0.5)
     for chunk in (777, 4096):
         (got,) = rate.rate_chunked(rec.data, FS, ["z"], ["Wk"], [1.0], settle_s=0.5, chunk=chunk)
@@ -402,9 +402,9 @@ def test_chunked_reader_and_rating_equal_the_whole_record(tmp_path):
 
 
 def test_time_errors_name_the_right_lines_across_chunks(tmp_path, capsys, monkeypatch):
-    from hems_vibration.commands import rate
+    from hems_vibration.recordings import csv_text
 
-    monkeypatch.setattr(rate, "CHUNK_ROWS", 500)
+    monkeypatch.setattr(csv_text, "CHUNK_BYTES", 5000)
     src = csv_file(tmp_path / "x.csv", seconds=2.0)
     lines = src.read_text().splitlines()
     lines[1000] = lines[999]  # data row 999 repeats the time of row 998: line 1001 of the file
@@ -412,7 +412,7 @@ def test_time_errors_name_the_right_lines_across_chunks(tmp_path, capsys, monkey
     line = error_line(capsys, ["rate", str(src)])
     assert "line 1001" in line and "does not increase" in line
     lines = csv_file(tmp_path / "y.csv", seconds=2.0).read_text().splitlines()
-    # a late sample, the first of a chunk (rows 0-62 come with the header's read, then 500 per chunk)
+    # a late sample in the second chunk of bytes
     t, z = lines[564].split(",")  # line 565, data row 563
     lines[564] = f"{float(t) + 0.0004:.6f},{z}"
     (tmp_path / "y.csv").write_text("\n".join(lines) + "\n")
