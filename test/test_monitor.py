@@ -36,7 +36,7 @@ def test_render_shows_vi_ratings_diagnostics_and_ranking() -> None:
     assert "VI 0.042 (m/s^2)^2  layout L2  cost patient  data t=7.500 s  (1.0 s ago" in text
     assert any(line.startswith("patient") and "3L-3R" in line and "0.2000" in line and "not uncomfortable" in line
                for line in text.splitlines())
-    assert "ERROR hems/subjects/patient: A(8) 1.200 m/s^2 above the EU limit value" in text
+    assert "ERROR subject patient: A(8) 1.200 m/s^2 above the EU limit value" in text
     assert "1. L5       VI       0.03  normalized  0.7500" in text
 
 
@@ -45,7 +45,7 @@ def test_monitor_shows_vi_of_another_process_and_stops_on_sigint(ros_procs) -> N
     mon = ros_procs.start("monitor", [CLI, "monitor", "--no-tty", "--period", "0.2"], ready="==== monitor")
     mon.wait_for(r"^VI 0.0123457 \(m/s\^2\)\^2  layout L3  cost equal", 30)
     mon.wait_for(r"^pilot1 +pilot +1L +Wk .* 0\.6000 +0\.600 .*a little uncomfortable; fairly uncomfortable", 30)
-    mon.wait_for(r"WARN +hems/subjects/pilot1: A\(8\) 0\.600 m/s\^2 above the EU action value", 30)
+    mon.wait_for(r"WARN +subject pilot1: A\(8\) 0\.600 m/s\^2 above the EU action value", 30)
     mon.wait_for(r"^ +1\. L3 ", 30)  # transient-local ranking published before the monitor started
     assert mon.stop(10, sig=signal.SIGINT) == 0
     assert "Traceback" not in mon.output()
