@@ -1,7 +1,8 @@
 """Namespaces, simulated time and read-only parameters of the node graph.
 
-* Two aircraft in one ROS domain: two ``hems-vibration graph`` processes at once,
-  under ``/heli1`` and ``/heli2``, on two different bags (the first seconds of the
+* Two aircraft in one ROS domain, at once: ``hems-vibration graph --namespace /heli1``
+  (every node in one process) and the node executables one per process with
+  ``--ros-args -r __ns:=/heli2``, on two different bags (the first seconds of the
   shipped strut bag; the same elongations times 1.5, an hour later). Each MCAP log
   holds only its own namespace's topics, and each VI equals the offline ``replay``
   of its own bag (to 1e-9) -- and the second is 1.5^2 times the first (the chain
@@ -39,6 +40,7 @@ SECONDS = 4.0
 BLOCK_S = 0.5  # the graph's blocks (the bag's are re-blocked to this)
 SCALE = 1.5
 SHIFT_NS = 3600 * 10**9
+SUBJECTS = ("pilot1", "crew1", "patient")  # of the small test models
 RTOL = 1e-9
 pytestmark = pytest.mark.skipif(not SHIPPED.exists(), reason="shipped strut bag not in this checkout")
 
@@ -97,21 +99,31 @@ def test_two_aircraft_in_one_domain_keep_their_data_apart(ros_procs, tmp_path: P
 
     probe = ros_procs.python("clock_probe", HERE / "procs" / "clock_probe.py", "--ros-args", "-r", "__ns:=/heli1",
                              ready="READY")
-    graphs = {}
-    for ns, p in params.items():
-        argv = [str(BIN / "hems-vibration"), "graph", "--config", str(p), "--namespace", f"/{ns}",
-                "--record-dir", str(tmp_path / f"rec_{ns}"), "--json", str(tmp_path / f"{ns}.json"),
-                "--log-level", "warn"] + (["--use-sim-time"] if ns == "heli1" else [])
-        graphs[ns] = ros_procs.start(ns, argv)
-    for ns, g in graphs.items():
-        assert g.wait(300) == 0, g.output()
+    # heli1: the composed graph, on the replay's clock
+    graphs = {"heli1": ros_procs.start("heli1", [
+        str(BIN / "hems-vibration"), "graph", "--config", str(params["heli1"]), "--namespace", "/heli1",
+        "--record-dir", str(tmp_path / "rec_heli1"), "--json", str(tmp_path / "heli1.json"), "--log-level", "warn",
+        "--use-sim-time"])}
+    # heli2: one process per node, as `ros2 run` starts them
+    ros_args = ["--ros-args", "--params-file", str(params["heli2"]), "-r", "__ns:=/heli2"]
+    for s in SUBJECTS:
+        graphs[s] = ros_procs.start(f"{s}_heli2", [str(BIN / "subject_node"), *ros_args, "-p", f"subject_id:={s}"])
+    graphs["rater"] = ros_procs.start("rater_heli2", [str(BIN / "rater_node"), *ros_args])
+    graphs["advisor"] = ros_procs.start("advisor_heli2", [str(BIN / "layout_advisor_node"), *ros_args,
+                                                         "-p", f"record_dir:={tmp_path / 'rec_heli2'}"])
+    graphs["vehicle"] = ros_procs.start("vehicle_heli2", [str(BIN / "vehicle_node"), *ros_args])
+    finals = {"heli2": json.loads(graphs["rater"].wait_for(r"hems_vibration rater final (\{.*\})", 300).group(1))}
+    for name, g in graphs.items():
+        if name not in SUBJECTS:  # the subject nodes spin until stopped
+            assert g.wait(300) == 0, g.output()
     probe.stop()
+    got = json.loads((tmp_path / "heli1.json").read_text())
+    finals["heli1"] = {"vi": got["final_vi"]["vi"], "complete": got["complete"]}
 
     vi = {}
     for ns, ref in refs.items():
-        got = json.loads((tmp_path / f"{ns}.json").read_text())
-        assert got["complete"] is True
-        vi[ns] = got["final_vi"]["vi"]
+        assert finals[ns]["complete"] is True
+        vi[ns] = finals[ns]["vi"]
         assert math.isclose(vi[ns], ref.final_vi.vi, rel_tol=RTOL), (ns, vi[ns], ref.final_vi.vi)
         counts, log_vi = log_topics(tmp_path / f"rec_{ns}")
         other = "heli2" if ns == "heli1" else "heli1"
