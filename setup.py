@@ -14,6 +14,7 @@ NODES = {
     "subject_node": "hems_vibration.nodes.subject:main",
     "rater_node": "hems_vibration.nodes.rater:main",
     "layout_advisor_node": "hems_vibration.nodes.layout_advisor:main",
+    "live_view_node": "hems_vibration.nodes.live_view:main",
 }
 
 

@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the MCAP log of every topic into a new folder here (created if missing)")
     parser.add_argument("--log-level", choices=("debug", "info", "warn", "error"), default="info",
                         help="ROS log level of the nodes (warn: only problems and the result)")
+    parser.add_argument("--live-view", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                        help="also serve the graph's topics to Foxglove on ws://127.0.0.1:PORT (default 8765; "
+                             "0 = a free port, printed)")
     parser.add_argument("--namespace", default=None, metavar="NS",
                         help="run the graph under this ROS namespace (e.g. /heli1: topics /heli1/hems/..., "
                              "clock /heli1/clock, the log holds only that namespace's topics)")
@@ -83,13 +86,18 @@ def run(args: argparse.Namespace) -> int:
     nodes: dict[str, Any] = {}
 
     def make() -> list[Any]:
+        live = []
+        if args.live_view is not None:  # first: a port in use fails before any log file exists
+            from hems_vibration.nodes.live_view import LiveViewNode
+
+            live = [LiveViewNode(parameter_overrides=[Parameter("port", value=int(args.live_view))])]
         # the vehicle first: a bad source fails before any log file exists
         nodes["vehicle"] = VehicleNode(parameter_overrides=veh)
         nodes["advisor"] = LayoutAdvisorNode(parameter_overrides=adv)
         nodes["rater"] = RaterNode(parameter_overrides=graph)
         subs = [SubjectNode(subject_id=s, parameter_overrides=graph) for s in subject_ids]
         nodes["rater"].print_final = nodes["advisor"].print_final = nodes["vehicle"].print_final = False
-        return [nodes["advisor"], nodes["rater"], *subs, nodes["vehicle"]]
+        return [nodes["advisor"], nodes["rater"], *subs, nodes["vehicle"], *live]
 
     def done(ns: Any) -> bool:
         if any(getattr(n, "exit_code", 0) for n in ns):
