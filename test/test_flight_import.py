@@ -14,8 +14,10 @@ from matlab_files import write_mat73
 from hems_vibration import bagio
 from hems_vibration.cli import main
 from hems_vibration.errors import InputError
-from hems_vibration.vehicle.flight_test import (G0, FlightDataError, NonUniformSamplingError, UnknownChannelError,
-                                                import_recording, read_recording, recording_blocks)
+from hems_vibration.recordings.read import read_recording
+from hems_vibration.recordings.record import G0, NonUniformSamplingError, UnknownChannelError
+from hems_vibration.recordings.record import RecordingError as FlightDataError
+from hems_vibration.vehicle.flight_test import import_recording, recording_blocks
 from hems_vibration.vehicle.synthetic import flight_blocks, load_profile, profile_series, synthesize
 
 REPO = Path(__file__).resolve().parents[1]
@@ -188,7 +190,7 @@ def test_missing_unit_is_named(tmp_path):
 @pytest.mark.parametrize("mangle, message", [
     (lambda t: np.concatenate([t[:20], t[21:]]), "interval .* at sample 20 differs"),          # a lost sample
     (lambda t: t + np.where(np.arange(t.size) == 30, 2e-4, 0.0), "non-uniform sampling"),     # 20 % jitter
-    (lambda t: np.concatenate([t[:10], t[9:10], t[11:]]), "time is not increasing at sample 10"),
+    (lambda t: np.concatenate([t[:10], t[9:10], t[11:]]), "time does not increase at sample 10"),
 ])
 def test_non_uniform_sampling(tmp_path, mangle, message):
     t = mangle(np.arange(100) / 1000.0)
@@ -202,7 +204,7 @@ def test_non_uniform_sampling(tmp_path, mangle, message):
 @pytest.mark.parametrize("content, message", [
     ("time,SG1\n0.0,1.0\n0.001,abc\n", r"line 3, column 'SG1': 'abc' is not a number"),
     ("time,SG1\n0.0,1.0\n0.001\n", "line 3 has 1 values, the header has 2"),
-    ("time,SG1\n0.0,1.0\n0.001,nan\n", "channel 'SG1' has a non-finite value at sample 1 .line 3."),
+    ("time,SG1\n0.0,1.0\n0.001,nan\n", "line 3, column 'SG1': value 'nan' is not a finite number .sample 1."),
     ("time,SG1,SG1\n0.0,1.0,2.0\n", "appears more than once"),
     ("time,SG1\n", "needs a header row and at least one data row"),
     ("SG1\n1.0\n2.0\n", "no time column"),

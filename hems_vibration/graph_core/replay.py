@@ -21,7 +21,7 @@ from hems_vibration.graph_core.sources import (StrutToHub, floor_channels, model
 from hems_vibration.graph_core.subject_filter import SubjectFilter
 from hems_vibration.graph_core.vehicle_stream import VehicleStream
 from hems_vibration.signal_block import Block
-from hems_vibration.vehicle.flight_test import unit_factor
+from hems_vibration.recordings.record import unit_factor
 
 
 def check_source(cfg: GraphConfig) -> None:

@@ -15,7 +15,8 @@ from hems_vibration.graph_core.layout_spec import LayoutSpec
 from hems_vibration.graph_core.models import Models
 from hems_vibration.signal_block import Block
 from hems_vibration.statespace import StateSpace
-from hems_vibration.vehicle.flight_test import ROTOR_SPEED, unit_factor
+from hems_vibration.recordings.record import unit_factor
+from hems_vibration.vehicle.flight_test import ROTOR_SPEED
 from hems_vibration.vehicle.sources import HUB_FORCES, harmonic_phasors, table5_hub_loads
 
 PHASE = "rotor.phase"   # Nb/rev phase, rad

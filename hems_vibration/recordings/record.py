@@ -218,10 +218,10 @@ def rate_from_time(src: str, t: TimeStats, lines: LineMap, max_jitter: float = D
     if dev > max_jitter * step:
         dt = t.max_dt if i == t.max_at else t.min_dt
         a, b = lines.line(i), lines.line(i + 1)
-        place = f"between lines {a} and {b}" if a is not None else f"at sample {i + 1}"
+        place = f" (between lines {a} and {b})" if a is not None else ""
         raise NonUniformSamplingError(
-            f"{src}: column {col!r}: time stamps are not uniform (non-uniform sampling): interval {dt:.9g} s "
-            f"at sample {i + 1} ({place}) differs from the mean step {step:.6g} s; worst jitter {dev:.6g} s "
+            f"{src}: column {col!r}: time stamps are not uniform (non-uniform sampling): interval {dt:.9g} s"
+            f"{place} at sample {i + 1} differs from the mean step {step:.6g} s; worst jitter {dev:.6g} s "
             f"({100 * dev / step:.3g} % > {100 * max_jitter:g} %); resample the data or give --sample-rate "
             f"with --force-sample-rate")
     return _snap(1.0 / step)
