@@ -113,9 +113,15 @@ def _rich_table(t: Table, color: bool):
 
 
 def _table_width(t: Table) -> int:
-    buf = io.StringIO()
-    _console(buf, 100_000, False).print(_rich_table(t, False))
-    return max((len(line.rstrip()) for line in buf.getvalue().splitlines()), default=0)
+    """Rendered width of ``t`` in terminal cells: the widest header line or cell
+    per column, plus two cells between columns (the right padding and the rule
+    box's blank divider; no outer edge, no outer padding). test_rank_output
+    checks this against rich's rendering."""
+    from rich.cells import cell_len
+
+    widths = [max([cell_len(h) for h in c.header.split("\n")] + [cell_len(r[j]) for r in t.rows])
+              for j, c in enumerate(t.columns)]
+    return sum(widths) + 2 * max(len(widths) - 1, 0)
 
 
 def _part(t: Table, cols: list[int]) -> Table:
@@ -168,7 +174,9 @@ def render(blocks: Sequence[Table | str], width: int, color: bool = False) -> st
             continue
         for part in split_to_width(b, width):
             con.print(Text(part.title, style="bold" if color else ""), overflow="fold")
-            con.print(_rich_table(part, color))
+            # a part that cannot fit (one column wider than the terminal) is printed whole, not folded
+            wide = _table_width(part)
+            (con if wide <= width else _console(buf, wide, color)).print(_rich_table(part, color))
             if part.caption:
                 con.print(Text(part.caption, style="dim" if color else ""), overflow="fold")
             con.print()
