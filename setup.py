@@ -37,7 +37,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        *tree("config", ("*.yaml", "*.yml", "*.csv", "*.xml")),  # *.xml: the DDS loopback profile
+        *tree("config", ("*.yaml", "*.yml", "*.csv", "*.xml", "*.json")),  # *.xml: the DDS loopback profile; *.json: the Foxglove layout
         *tree("bags", ("*",)),
         *tree("msg_defs", ("*.msg",)),
     ],

@@ -1,0 +1,287 @@
+"""live_view: the graph's topics over the Foxglove WebSocket protocol, and the shipped Foxglove layout.
+
+* A real WebSocket client (test/foxglove_client.py) on the composed graph's live
+  view receives VI, ratings, the ranking and the plottable series; each payload
+  is byte for byte a message of the run's MCAP log, and decodes (with the
+  advertised schema, through mcap_ros2, not the typestore that wrote it) to the
+  values the log decodes to.
+* A client that subscribes and then never reads does not stop the graph (it
+  ends with its results and a complete log) and the live view reports the
+  client as dropping (stdout line, ``live view`` status on /diagnostics).
+* config/foxglove/hems_live.json parses and every topic and message path it
+  uses exists in a recorded graph log.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from foxglove_client import FoxgloveClient  # noqa: E402
+
+from hems_vibration import bagio  # noqa: E402
+from hems_vibration.live_bridge import BridgeStats, bridge_status, ros2msg_schema, select_topics  # noqa: E402
+
+HERE = Path(__file__).parent
+REPO = HERE.parent
+BIN = Path(sys.executable).parent
+LAYOUT = REPO / "config" / "foxglove" / "hems_live.json"
+SUBJECTS = ("pilot1", "crew1", "patient")  # test/graph_models.py small_models
+LISTENING = r"hems_vibration live_view listening ws://127\.0\.0\.1:(\d+)"
+
+
+def write_params(tmp: Path, duration_s: float, pacing: str) -> Path:
+    p = tmp / "params.yaml"
+    p.write_text("\n".join([
+        "/**:", "  ros__parameters:", f"    models: {HERE / 'graph_models.py'}:small_models",
+        "    advisor_window_s: 1.0", "    block_s: 0.5", "    source: model", f"    duration_s: {duration_s}",
+        "vehicle:", "  ros__parameters:", f"    pacing: {pacing}"]) + "\n")
+    return p
+
+
+def log_messages(rec: Path) -> dict[str, list[bytes]]:
+    """Raw CDR payloads per topic of the one MCAP log under ``rec`` (mcap's own reader)."""
+    from mcap.reader import make_reader
+
+    (mcap_file,) = rec.glob("*/*.mcap")
+    out: dict[str, list[bytes]] = {}
+    with open(mcap_file, "rb") as fh:
+        for _schema, channel, message in make_reader(fh).iter_messages():
+            out.setdefault(channel.topic, []).append(bytes(message.data))
+    return out
+
+
+def decode_log(topic: str, payloads: list[bytes], types: dict[str, str]) -> list:
+    """The log's messages decoded by the project's typestore (what wrote the log's schemas)."""
+    ts = bagio.typestore()
+    return [ts.deserialize_cdr(p, types[topic]) for p in payloads]
+
+
+def log_types(rec: Path) -> dict[str, str]:
+    from mcap.reader import make_reader
+
+    (mcap_file,) = rec.glob("*/*.mcap")
+    with open(mcap_file, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    return {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+
+
+def assert_same_message(live: object, logged: object, where: str) -> None:
+    """Every field of ``logged`` (rosbags dataclass) equals that of ``live`` (mcap_ros2 object), NaN = NaN."""
+    import dataclasses
+
+    import numpy as np
+
+    if dataclasses.is_dataclass(logged):
+        for f in dataclasses.fields(logged):
+            if f.name != "__msgtype__":
+                assert_same_message(getattr(live, f.name), getattr(logged, f.name), f"{where}.{f.name}")
+    elif isinstance(logged, (list, tuple, np.ndarray)) and not isinstance(logged, (str, bytes)):
+        assert len(live) == len(logged), where
+        for i, (a, b) in enumerate(zip(live, logged)):
+            assert_same_message(a, b, f"{where}[{i}]")
+    elif isinstance(logged, float) or isinstance(logged, np.floating):
+        assert float(live) == float(logged) or (math.isnan(float(live)) and math.isnan(float(logged))), where
+    else:
+        assert live == logged, (where, live, logged)
+
+
+# ---------------------------------------------------------------------------------------------- core, no ROS
+def test_select_topics_namespace_and_exclusions() -> None:
+    graph = [("/hems/vi", ["hems_vibration_msgs/msg/VibrationIndex"]),
+             ("/hems/floor_accel", ["hems_vibration_msgs/msg/SignalBlock"]),
+             ("/hems/ack", ["std_msgs/msg/String"]),
+             ("/hems/_hidden", ["std_msgs/msg/String"]),
+             ("/heli2/hems/vi", ["hems_vibration_msgs/msg/VibrationIndex"]),
+             ("/diagnostics", ["diagnostic_msgs/msg/DiagnosticArray"]),
+             ("/rosout", ["rcl_interfaces/msg/Log"])]
+    got = select_topics(graph, "/hems/", extra=("/diagnostics",), exclude_topics=("/hems/ack",),
+                        exclude_types=("hems_vibration_msgs/msg/SignalBlock",))
+    assert got == {"/hems/vi": "hems_vibration_msgs/msg/VibrationIndex",
+                   "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+    assert set(select_topics(graph, "/heli2/hems/")) == {"/heli2/hems/vi"}
+
+
+def test_bridge_status_reports_drops() -> None:
+    base = dict(received=10, forwarded=10, dropped=0, dropped_by_topic=(), clients=1, slow_clients=(),
+                outbox_full_reports=0, queue_size=8, client_backlog=4)
+    assert bridge_status(BridgeStats(**base), "ws://x", 3).level == 0
+    st = bridge_status(BridgeStats(**{**base, "outbox_full_reports": 1, "slow_clients": ("127.0.0.1:5",)}), "ws://x", 3)
+    assert st.level == 1 and "127.0.0.1:5" in st.message and st.value("slow_clients") == "127.0.0.1:5"
+
+
+def test_bridge_serves_cdr_decodable_with_advertised_schema() -> None:
+    # in-process: the bridge's bytes reach a client untouched and its schema decodes them
+    from rclpy.serialization import serialize_message
+
+    from hems_vibration.live_bridge import FoxgloveBridge
+    from hems_vibration_msgs.msg import VibrationIndex
+
+    b = FoxgloveBridge(port=0)
+    port = b.start()
+    try:
+        b.add_topic("/hems/vi", "hems_vibration_msgs/msg/VibrationIndex")
+        b.add_topic("/hems/active_layout", "hems_vibration_msgs/msg/CabinLayout", latched=True)
+        from hems_vibration_msgs.msg import CabinLayout
+
+        b.offer("/hems/active_layout", serialize_message(CabinLayout(layout_id="L7")))  # before any client
+        c = FoxgloveClient(port)
+        assert c.pump(lambda c: len(c.topics) == 2 and b.stats().clients == 1, 20)
+        msgs = [VibrationIndex(vi=0.1 * k, layout_id="L1", subject_ids=["a", "b"], aw=[0.01 * k, 0.5], cost=[1., 2.])
+                for k in range(1, 6)]
+        raw = [serialize_message(m) for m in msgs]
+        # subscribed once the server says so: has_sinks
+        assert c.pump(lambda c: b._channels["/hems/vi"].has_sinks(), 20)
+        for r in raw:
+            b.offer("/hems/vi", r)
+        assert c.pump(lambda c: len(c.messages.get("/hems/vi", [])) == 5 and "/hems/active_layout" in c.messages, 20)
+        assert [p for _t, p in c.messages["/hems/vi"]] == raw
+        got = [c.decode("/hems/vi", p) for _t, p in c.messages["/hems/vi"]]
+        assert [g.vi for g in got] == [m.vi for m in msgs] and list(got[2].aw) == [0.03, 0.5]
+        assert c.decode("/hems/active_layout", c.messages["/hems/active_layout"][0][1]).layout_id == "L7"
+        assert c.server_info is not None and b.stats().forwarded >= 6
+        c.close()
+    finally:
+        b.close()
+    assert b"MSG: builtin_interfaces/Time" in ros2msg_schema("hems_vibration_msgs/msg/VibrationIndex")
+
+
+# ---------------------------------------------------------------------------------------------- real processes
+def test_graph_live_view_equals_log_and_layout_matches(ros_procs, tmp_path: Path) -> None:
+    # the demo graph (the layout's subjects) on the shipped bag, fast pacing, in one process
+    rec = tmp_path / "rec"
+    g = ros_procs.start("graph", [str(BIN / "hems-vibration"), "graph", "--record-dir", str(rec),
+                                  "--live-view", "0", "--json", str(tmp_path / "g.json")])
+    port = int(g.wait_for(LISTENING, 90).group(1))
+    c = FoxgloveClient(port)
+    c.pump(lambda c: c.closed or g.popen.poll() is not None, 120)
+    assert g.wait(60) == 0, g.output()
+    c.close()
+    log, types = log_messages(rec), log_types(rec)
+    wanted = ["/hems/vi", "/hems/subjects/patient/rating", "/hems/layout_ranking", "/hems/active_layout"]
+    series = sorted(t for t in log if "/plot/" in t or "/floor_plot/" in t)
+    if series:  # the plottable series (when the graph publishes them)
+        wanted.append(next((t for t in series if t.endswith("/plot/aw")), series[0]))
+    for topic in wanted:
+        got = [p for _t, p in c.messages.get(topic, [])]
+        assert got, f"no {topic} over the WebSocket (advertised: {sorted(c.topics)})"
+        assert set(got) <= set(log[topic]), f"{topic}: a live message that is not in the log"
+        live = [c.decode(topic, p) for p in got]
+        ref = {p: m for p, m in zip(log[topic], decode_log(topic, log[topic], types))}
+        for p, m in zip(got, live):
+            assert_same_message(m, ref[p], topic)
+    # the final VI of the run (--json) is the last one the client saw
+    final = json.loads((tmp_path / "g.json").read_text())["final_vi"]["vi"]
+    assert c.decode("/hems/vi", c.messages["/hems/vi"][-1][1]).vi == pytest.approx(final, rel=1e-12)
+    assert_layout_matches_log(json.loads(LAYOUT.read_text()), log, types)
+
+
+def test_stalled_client_does_not_stop_the_graph_and_is_reported(ros_procs, tmp_path: Path) -> None:
+    params = write_params(tmp_path, 4.0, "fast")
+    rec = tmp_path / "rec"
+    lv = ros_procs.start("live_view", [str(BIN / "live_view_node"), "--ros-args", "-p", "port:=0",
+                                       "-p", "client_backlog:=4"])
+    port = int(lv.wait_for(LISTENING, 90).group(1))
+    stalled = FoxgloveClient(port, rcvbuf=4096)
+    g = ros_procs.start("graph", [str(BIN / "hems-vibration"), "graph", "--config", str(params),
+                                  "--record-dir", str(rec)])
+    # subscribe to what the graph publishes, then never read again
+    want = {"/hems/vi", "/hems/layout_ranking", *(f"/hems/subjects/{s}/rating" for s in SUBJECTS)}
+    assert stalled.pump(lambda c: want <= set(c.topics), 120), sorted(stalled.topics)
+    assert g.wait(120) == 0, g.output()
+    assert "VI (equal) of layout S1" in "\n".join(g.lines)
+    m = lv.wait_for(r"hems_vibration live_view drops dropped=(\d+) outbox_full=(\d+) slow_clients=(\S*)", 30)
+    assert int(m.group(2)) >= 1 and stalled.address in m.group(3).split(","), m.group(0)
+    # ... and on /diagnostics (in the run's log: the live view's status, WARN, naming the client)
+    ts = bagio.typestore()
+    statuses = [s for raw in log_messages(rec)["/diagnostics"]
+                for s in ts.deserialize_cdr(raw, "diagnostic_msgs/msg/DiagnosticArray").status
+                if s.name.endswith("live view")]
+    assert statuses, "no live view status on /diagnostics"
+    assert any(s.level == 1 and stalled.address in {kv.value for kv in s.values} | set(s.message.split())
+               or any(kv.key == "slow_clients" and stalled.address in kv.value for kv in s.values)
+               for s in statuses)
+    stalled.close()
+    assert lv.stop() == 0
+
+
+# ---------------------------------------------------------------------------------------------- the layout
+#: topics a layout's own user scripts publish (Foxglove computes them; not in any log)
+SCRIPT_PREFIX = "/studio_script/"
+
+
+def layout_references(layout: dict) -> list[tuple[str, str]]:
+    """(topic, field path) of every message path the layout's panels use, plus its scripts' input topics.
+
+    A Foxglove message path is ``/topic.field.sub`` with optional ``[...]`` slices and
+    ``{...}`` filters; the topic is what precedes the first ``.``, ``[`` or ``{``.
+    """
+    refs: list[tuple[str, str]] = []
+
+    def walk(x: object, key: str = "") -> None:
+        if isinstance(x, dict):
+            for k, v in x.items():
+                walk(v, k)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v, key)
+        elif isinstance(x, str) and key in ("value", "topicPath", "path", "topicToRender", "messagePath"):
+            m = re.match(r"^(/[A-Za-z0-9_/]+)((?:\.|\[|\{).*)?$", x)
+            if m:
+                refs.append((m.group(1), m.group(2) or ""))
+
+    walk(layout["configById"])
+    for node in layout.get("userNodes", {}).values():
+        m = re.search(r"export const inputs = \[([^\]]*)\]", node["sourceCode"])
+        assert m, f"user script {node['name']}: no inputs"
+        refs += [(t, "") for t in re.findall(r'"(/[^"]+)"', m.group(1))]
+    return refs
+
+
+def _fields(path: str) -> list[str]:
+    """``.status[:]{name=="x"}.values[:]{key=="y"}.value`` -> ["status", "values", "value"]."""
+    clean = re.sub(r"\{[^}]*\}|\[[^\]]*\]", "", path)
+    return [f for f in clean.split(".") if f]
+
+
+def assert_layout_matches_log(layout: dict, log: dict[str, list[bytes]], types: dict[str, str]) -> None:
+    refs = layout_references(layout)
+    assert refs, "the layout references no topic"
+    ts = bagio.typestore()
+    for topic, path in refs:
+        if topic.startswith(SCRIPT_PREFIX):
+            continue  # the layout's user script publishes it (its inputs are checked)
+        assert topic in log, f"layout: topic {topic} is not in the recorded log ({sorted(log)})"
+        msg = ts.deserialize_cdr(log[topic][-1], types[topic])
+        obj = msg
+        for f in _fields(path):
+            if isinstance(obj, (list, tuple)):
+                assert obj, f"layout: {topic}{path}: empty sequence before {f}"
+                obj = obj[0]
+            assert hasattr(obj, f), f"layout: {topic}{path}: no field {f!r} in {type(obj).__name__}"
+            obj = getattr(obj, f)
+
+
+def test_layout_parses_and_names_the_graph_topics() -> None:
+    layout = json.loads(LAYOUT.read_text())
+    assert "configById" in layout and "layout" in layout
+    refs = layout_references(layout)
+    topics = {t for t, _ in refs}
+    assert {"/hems/vi", "/hems/layout_ranking", "/hems/active_layout", "/diagnostics"} <= topics
+    # every panel of the layout tree is configured, every configured panel is in the tree
+    def leaves(node: object) -> set[str]:
+        return {node} if isinstance(node, str) else leaves(node["first"]) | leaves(node["second"])
+    assert leaves(layout["layout"]) == set(layout["configById"])
+    # the EU action value 0.5 m/s^2 is a series of the a_w and running rms plots, from the layout's script
+    (script,) = layout["userNodes"].values()
+    assert re.search(r"action_value: 0\.5\b", script["sourceCode"])
+    out = re.search(r'export const output = "([^"]+)"', script["sourceCode"]).group(1)
+    for pid in ("Plot!aw", "Plot!rms"):
+        assert f"{out}.action_value" in [p["value"] for p in layout["configById"][pid]["paths"]]
