@@ -1,126 +1,263 @@
 """Live terminal view of the rating graph: VI, per-subject ratings, diagnostics, layout ranking.
 
 :class:`Monitor` attaches subscriptions to a node and keeps the latest message
-of each in a :class:`MonitorState`; :func:`render` turns a state into the text
-table (pure function, no ROS). Subscribed:
+of each input in a :class:`MonitorState`, with its wall time of arrival and
+recent arrival intervals; :func:`render` turns a state into text tables that
+fit a terminal width (pure function, no ROS; :mod:`hems_vibration.tables`).
+Subscribed (relative names, in the monitor node's namespace):
 
-* ``/hems/vi`` (VibrationIndex),
-* ``/hems/subjects/<id>/rating`` (SubjectRating; topics discovered every
+* ``hems/vi`` (VibrationIndex): the *measured* VI, from the subjects' ratings,
+* ``hems/subjects/<id>/rating`` (SubjectRating; topics discovered every
   ``discovery_period_s`` from the graph),
 * ``/diagnostics`` (DiagnosticArray; the latest status per name is kept),
-* ``/hems/layout_ranking`` (LayoutRanking, transient local: a monitor started
-  late still shows the last ranking) and ``/hems/active_layout`` (CabinLayout,
-  transient local).
+* ``hems/layout_ranking`` (LayoutRanking, transient local: a monitor started
+  late still shows the last ranking): its VI of the active layout is the
+  *predicted* one (the model at the latest hub-force estimate), and
+  ``hems/active_layout`` (CabinLayout, transient local).
+
+Silence: every value shows its age (wall seconds since it arrived). A streamed
+input (VI, each rating, each diagnostic status) is ``STALE`` once older than
+its stale time: ``stale_after_s`` when given, else :data:`STALE_PERIODS` of its
+own arrival period (the median of its recent intervals: a block period for a
+rating, a second of data for the VI, the rater's 1 s diagnostics), at least
+:data:`MIN_STALE_S`; :data:`DEFAULT_STALE_S` until it has arrived three times.
+The ranking and the layout are published on change only (latched): their age
+is shown, they never go stale. Ratings are sorted by role (:data:`ROLE_ORDER`),
+then subject id.
 
 The command ``hems-vibration monitor`` (:mod:`hems_vibration.commands.monitor`)
-redraws the table periodically.
+redraws the tables periodically.
 """
 
 from __future__ import annotations
 
+import math
 import re
+import statistics
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
 from hems_vibration.diagnostics import LEVEL_NAMES, Status, from_diagnostic_status
+from hems_vibration.tables import Column, Table, render as render_tables
 
-RATING_TOPIC = re.compile(r"^/hems/subjects/([^/]+)/rating$")
-VI_TOPIC = "/hems/vi"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-RANKING_TOPIC = "/hems/layout_ranking"
-LAYOUT_TOPIC = "/hems/active_layout"
+#: stale after this many of an input's own arrival periods (a few block periods for a rating)
+STALE_PERIODS = 3.0
+#: never stale sooner (s): the redraw period and DDS/scheduling jitter of a loaded machine
+MIN_STALE_S = 2.0
+#: stale time (s) of an input whose period is not known yet (fewer than 3 arrivals)
+DEFAULT_STALE_S = 5.0
+#: order of the rows of the subjects' table (other roles after these, by name)
+ROLE_ORDER = ("pilot", "crew", "patient", "equipment")
+_INTERVALS = 20  # arrival intervals kept per input (their median is its period)
 
-LIVE = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+@dataclass
+class Seen:
+    """The latest message of one input, when it arrived (wall s) and how often it came."""
+
+    msg: Any
+    wall_s: float
+    count: int = 1
+    intervals: deque = field(default_factory=lambda: deque(maxlen=_INTERVALS))
+
+    def update(self, msg: Any, wall_s: float) -> None:
+        self.intervals.append(wall_s - self.wall_s)
+        self.msg, self.wall_s = msg, wall_s
+        self.count += 1
+
+    @property
+    def period_s(self) -> float | None:
+        """Median arrival interval (s); None before two intervals were seen."""
+        return statistics.median(self.intervals) if len(self.intervals) >= 2 else None
+
+    def stale_after_s(self, fixed_s: float | None) -> float:
+        if fixed_s is not None:
+            return fixed_s
+        p = self.period_s
+        return DEFAULT_STALE_S if p is None else max(MIN_STALE_S, STALE_PERIODS * p)
+
+    def age_s(self, now_wall_s: float) -> float:
+        return max(0.0, now_wall_s - self.wall_s)
+
+    def stale(self, now_wall_s: float, fixed_s: float | None) -> bool:
+        return self.age_s(now_wall_s) > self.stale_after_s(fixed_s)
+
+
+def _note(state: dict[str, Seen], key: str, msg: Any, wall_s: float) -> None:
+    s = state.get(key)
+    if s is None:
+        state[key] = Seen(msg, wall_s)
+    else:
+        s.update(msg, wall_s)
 
 
 @dataclass
 class MonitorState:
-    """Latest messages seen (messages duck-typed: rclpy or rosbags), with wall time of arrival (s)."""
+    """Latest messages seen (duck-typed: rclpy or rosbags messages), each with its arrival.
 
-    vi: Any = None
-    vi_wall_s: float | None = None
-    ratings: dict[str, Any] = field(default_factory=dict)
-    rating_wall_s: dict[str, float] = field(default_factory=dict)
-    diagnostics: dict[str, Status] = field(default_factory=dict)
-    ranking: Any = None
-    layout: Any = None
-    n_vi: int = 0
-    n_ratings: int = 0
+    ``stale_after_s``: fixed stale time of every streamed input (None: from its period).
+    """
+
+    vi: Seen | None = None
+    ratings: dict[str, Seen] = field(default_factory=dict)
+    diagnostics: dict[str, Seen] = field(default_factory=dict)  # status name -> Seen(Status)
+    ranking: Seen | None = None
+    layout: Seen | None = None
+    stale_after_s: float | None = None
+    namespace: str = "/"
+
+    def on_vi(self, msg: Any, wall_s: float) -> None:
+        if self.vi is None:
+            self.vi = Seen(msg, wall_s)
+        else:
+            self.vi.update(msg, wall_s)
+
+    def on_rating(self, msg: Any, wall_s: float) -> None:
+        _note(self.ratings, msg.subject_id, msg, wall_s)
+
+    def on_status(self, status: Status, wall_s: float) -> None:
+        _note(self.diagnostics, status.name, status, wall_s)
+
+    def on_ranking(self, msg: Any, wall_s: float) -> None:
+        self.ranking = Seen(msg, wall_s)
+
+    def on_layout(self, msg: Any, wall_s: float) -> None:
+        self.layout = Seen(msg, wall_s)
 
 
 def _stamp_s(msg: Any) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def _age(then: float | None, now: float) -> str:
-    return "never" if then is None else f"{now - then:.1f} s ago"
+def _num(x: float, fmt: str) -> str:
+    return format(float(x), fmt) if math.isfinite(float(x)) else "n/a"
 
 
-def render(state: MonitorState, now_wall_s: float, max_ranking: int = 8) -> str:
-    """The monitor table as text (no ANSI codes); ``now_wall_s`` gives the ages shown."""
-    lines = [f"hems-vibration monitor  {time.strftime('%H:%M:%S', time.localtime(now_wall_s))}"]
-    if state.layout is not None:
-        subs = ", ".join(f"{s}@{loc}" for s, loc in zip(state.layout.subject_ids, state.layout.locations))
-        lines.append(f"active layout {state.layout.layout_id}: {subs}")
+def _role_key(role: str, subject_id: str) -> tuple[int, str, str]:
+    return (ROLE_ORDER.index(role) if role in ROLE_ORDER else len(ROLE_ORDER), role, subject_id)
+
+
+def _state(seen: Seen, now: float, fixed: float | None) -> str:
+    return "STALE" if seen.stale(now, fixed) else "OK"
+
+
+def render(state: MonitorState, now_wall_s: float, width: int = 100, color: bool = False,
+           max_ranking: int = 8) -> str:
+    """The monitor's screen as text, at most ``width`` columns (tables split, text wrapped).
+
+    ``now_wall_s`` gives the ages shown; ``color`` False: plain ASCII, no ANSI codes.
+    """
+    fixed = state.stale_after_s
+    stale_rule = (f"STALE: {fixed:g} s silent" if fixed is not None else
+                  f"STALE: {STALE_PERIODS:g} arrival periods silent, >= {MIN_STALE_S:g} s")
+    streamed = [s for s in (state.vi, *state.ratings.values(), *state.diagnostics.values()) if s is not None]
+    n_stale = sum(s.stale(now_wall_s, fixed) for s in streamed)
+    blocks: list[Table | str] = [
+        f"hems-vibration monitor  {time.strftime('%H:%M:%S', time.localtime(now_wall_s))}  "
+        f"namespace {state.namespace}  ({stale_rule})"]
+    if streamed and n_stale == len(streamed):
+        newest = min(s.age_s(now_wall_s) for s in streamed)
+        blocks.append(f"ALL {n_stale} INPUTS STALE: nothing received for {newest:.1f} s (has the graph stopped?)")
+    elif n_stale:
+        blocks.append(f"{n_stale} of {len(streamed)} inputs STALE")
+    lay = state.layout
+    if lay is not None:
+        subs = ", ".join(f"{s}@{loc}" for s, loc in zip(lay.msg.subject_ids, lay.msg.locations))
+        blocks.append(f"active layout {lay.msg.layout_id}: {subs}  (latched, {lay.age_s(now_wall_s):.1f} s old)")
+    blocks.append("")
+
+    # --- VI: measured (from the ratings) and predicted (the model, in the ranking)
+    rows = []
     v = state.vi
     if v is None:
-        lines.append(f"VI: waiting for {VI_TOPIC}")
+        rows.append(("measured", "-", "-", "-", "-", "waiting for hems/vi"))
     else:
-        lines.append(f"VI {v.vi:.6g} (m/s^2)^2  layout {v.layout_id}  cost {v.cost_id}  "
-                     f"data t={_stamp_s(v):.3f} s  ({_age(state.vi_wall_s, now_wall_s)}, {state.n_vi} received)")
-        for sid, aw, c in zip(v.subject_ids, v.aw, v.cost):
-            lines.append(f"    {sid:<12} aw {float(aw):9.4f} m/s^2  cost {float(c):g}")
-    lines.append("")
-    head = (f"{'subject':<12} {'role':<10} {'location':<9} {'W':<5} {'k':>4} {'exposure s':>10} "
-            f"{'aw m/s^2':>9} {'A(8)':>7} {'MTVV':>7} {'VDV':>7} {'CF':>5}  comfort")
-    lines.append(head)
-    lines.append("-" * len(head))
-    if not state.ratings:
-        lines.append("(no /hems/subjects/*/rating yet)")
-    for sid in sorted(state.ratings):
-        r = state.ratings[sid]
-        lines.append(f"{r.subject_id:<12} {r.role:<10} {r.location:<9} {r.weighting:<5} {r.k_factor:>4.2g} "
-                     f"{r.exposure_s:>10.1f} {r.aw:>9.4f} {r.a8:>7.3f} {r.mtvv:>7.3f} {r.vdv:>7.3f} "
-                     f"{r.crest_factor:>5.2f}  {r.comfort}")
-    lines.append("")
-    if state.diagnostics:
-        lines.append("diagnostics:")
-        for name in sorted(state.diagnostics):
-            s = state.diagnostics[name]
-            lines.append(f"  {LEVEL_NAMES.get(s.level, str(s.level)):<5} {name}: {s.message}")
-    else:
-        lines.append("diagnostics: (none yet)")
+        missing = list(getattr(v.msg, "missing_subject_ids", []) or [])
+        rows.append(("measured", _num(v.msg.vi, ".6g"), v.msg.layout_id, f"{_stamp_s(v.msg):.3f}",
+                     f"{v.age_s(now_wall_s):.1f}", _state(v, now_wall_s, fixed)
+                     + (f" missing {','.join(missing)}" if missing else "")))
     rk = state.ranking
+    active = lay.msg.layout_id if lay is not None else (v.msg.layout_id if v is not None else None)
+    score = None if rk is None else next((s for s in rk.msg.layouts if s.layout_id == active), None)
+    if score is None:
+        rows.append(("predicted", "-", active or "-", "-", "-",
+                     "waiting for hems/layout_ranking" if rk is None else "active layout not ranked"))
+    else:
+        rows.append(("predicted", _num(score.vi, ".6g"), score.layout_id, f"{_stamp_s(rk.msg):.3f}",
+                     f"{rk.age_s(now_wall_s):.1f}", "latched"))
+    cost = v.msg.cost_id if v is not None else (rk.msg.cost_id if rk is not None else "?")
+    blocks.append(Table(f"Vibration index (cost {cost})", (
+        Column("VI", "left"), Column("(m/s^2)^2"), Column("layout", "left"), Column("data t\ns"),
+        Column("age\ns"), Column("state", "left")), tuple(rows), keys=1,
+        caption="measured: from the subjects' ratings (hems/vi); predicted: the model for the latest "
+                "hub-force estimate (hems/layout_ranking)"))
+
+    # --- subjects, by role
+    rows = []
+    for sid, seen in sorted(state.ratings.items(), key=lambda kv: _role_key(kv[1].msg.role, kv[0])):
+        r = seen.msg
+        rows.append((r.subject_id, r.role, r.location, _state(seen, now_wall_s, fixed), f"{seen.age_s(now_wall_s):.1f}",
+                     _num(r.aw, ".4f"), _num(r.a8, ".3f"), f"{_num(r.exposure_s, '.1f')}", _num(r.mtvv, ".3f"),
+                     _num(r.vdv, ".3f"), _num(r.crest_factor, ".2f"), f"{r.weighting} k={float(r.k_factor):g}",
+                     r.comfort))
+    if not rows:
+        blocks.append("Subjects: no hems/subjects/*/rating yet")
+    else:
+        blocks.append(Table("Subjects (by role)", (
+            Column("subject", "left"), Column("role", "left"), Column("location", "left"), Column("state", "left"),
+            Column("age\ns"), Column("a_w\nm/s^2"), Column("A(8)\nm/s^2"), Column("exposure\ns"),
+            Column("MTVV\nm/s^2"), Column("VDV\nm/s^1.75"), Column("CF"), Column("weighting", "left"),
+            Column("comfort", "left")), tuple(rows), keys=1))
+
+    # --- diagnostics: text lines (messages are long; wrapped to the width)
+    if state.diagnostics:
+        blocks.append("Diagnostics (level, status, age, state):")
+        for name in sorted(state.diagnostics):
+            seen = state.diagnostics[name]
+            s: Status = seen.msg
+            blocks.append(f"  {LEVEL_NAMES.get(s.level, str(s.level)):<5} {name}: {s.message}  "
+                          f"[{seen.age_s(now_wall_s):.1f} s, {_state(seen, now_wall_s, fixed)}]")
+    else:
+        blocks.append("Diagnostics: none yet")
     if rk is not None:
-        lines.append("")
-        lines.append(f"layout ranking (plant {rk.plant_id}, cost {rk.cost_id}, baseline {rk.baseline_layout_id}, "
-                     f"data t={_stamp_s(rk):.3f} s):")
-        for i, sc in enumerate(rk.layouts[:max_ranking], 1):
-            lines.append(f"  {i:>2}. {sc.layout_id:<8} VI {sc.vi:10.5g}  normalized {sc.vi_normalized:7.4f}")
-    return "\n".join(lines)
+        blocks.append("")
+        rows = tuple((str(i), sc.layout_id, _num(sc.vi, ".5g"), _num(sc.vi_normalized, ".4f"))
+                     for i, sc in enumerate(rk.msg.layouts[:max_ranking], 1))
+        blocks.append(Table(
+            f"Layout ranking, predicted (plant {rk.msg.plant_id}, cost {rk.msg.cost_id}, baseline "
+            f"{rk.msg.baseline_layout_id}, data t={_stamp_s(rk.msg):.3f} s, {rk.age_s(now_wall_s):.1f} s old)",
+            (Column("rank"), Column("layout", "left"), Column("VI\n(m/s^2)^2"), Column("normalized")), rows, keys=2))
+    return render_tables(blocks, width, color)
 
 
 class Monitor:
     """Subscriptions of the monitor on ``node``; ``state`` is updated from its callbacks."""
 
-    def __init__(self, node: Node, discovery_period_s: float = 0.5) -> None:
+    def __init__(self, node: Any, discovery_period_s: float = 0.5, stale_after_s: float | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+        from hems_vibration.nodes import common
         from hems_vibration_msgs.msg import CabinLayout, LayoutRanking, VibrationIndex
 
+        live = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.node = node
-        self.state = MonitorState()
+        self.state = MonitorState(stale_after_s=stale_after_s, namespace=node.get_namespace())
         self._rating_subs: dict[str, Any] = {}
-        node.create_subscription(VibrationIndex, VI_TOPIC, self._on_vi, LIVE)
-        node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, LIVE)
-        node.create_subscription(LayoutRanking, RANKING_TOPIC, self._on_ranking, LATCHED)
-        node.create_subscription(CabinLayout, LAYOUT_TOPIC, self._on_layout, LATCHED)
+        # a rating topic of this namespace: the resolved name of a made-up subject, its id cut out
+        probe = node.resolve_topic_name(common.subject_rating_topic("ID"))
+        head, _id, tail = probe.rpartition("/ID/")
+        self._rating_topic = re.compile("^" + re.escape(head + "/") + r"([^/]+)" + re.escape("/" + tail) + "$")
+        node.create_subscription(VibrationIndex, common.VI, lambda m: self.state.on_vi(m, time.time()), live)
+        node.create_subscription(DiagnosticArray, common.DIAGNOSTICS, self._on_diagnostics, live)
+        node.create_subscription(LayoutRanking, common.RANKING, lambda m: self.state.on_ranking(m, time.time()),
+                                 latched)
+        node.create_subscription(CabinLayout, common.LAYOUT, lambda m: self.state.on_layout(m, time.time()), latched)
+        self._live = live
         self._discover()
         node.create_timer(discovery_period_s, self._discover)
 
@@ -128,29 +265,14 @@ class Monitor:
         from hems_vibration_msgs.msg import SubjectRating
 
         for topic, _types in self.node.get_topic_names_and_types():
-            if topic not in self._rating_subs and RATING_TOPIC.match(topic):
+            if topic not in self._rating_subs and self._rating_topic.match(topic):
                 self._rating_subs[topic] = self.node.create_subscription(
-                    SubjectRating, topic, self._on_rating, LIVE)
-
-    def _on_vi(self, msg: Any) -> None:
-        self.state.vi, self.state.vi_wall_s = msg, time.time()
-        self.state.n_vi += 1
-
-    def _on_rating(self, msg: Any) -> None:
-        self.state.ratings[msg.subject_id] = msg
-        self.state.rating_wall_s[msg.subject_id] = time.time()
-        self.state.n_ratings += 1
+                    SubjectRating, topic, lambda m: self.state.on_rating(m, time.time()), self._live)
 
     def _on_diagnostics(self, msg: Any) -> None:
+        now = time.time()
         for s in msg.status:
-            st = from_diagnostic_status(s)
-            self.state.diagnostics[st.name] = st
-
-    def _on_ranking(self, msg: Any) -> None:
-        self.state.ranking = msg
-
-    def _on_layout(self, msg: Any) -> None:
-        self.state.layout = msg
+            self.state.on_status(from_diagnostic_status(s), now)
 
     @property
     def rating_topics(self) -> list[str]:
