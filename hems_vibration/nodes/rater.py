@@ -2,7 +2,10 @@
 
 Subscribes the subject accel topics of the effective layout (re-wired on a
 layout change); publishes ``/hems/subjects/<id>/rating`` per subject per block,
-``/hems/vi`` per second of data (stamped with data time), ``/diagnostics``
+``/hems/vi`` per second of data (stamped with data time), the plottable series of
+each subject (``hems/subjects/<id>/plot/{accel,running_rms,aw}``, Vector3Stamped per
+point, :mod:`hems_vibration.plot_series`: the rating-point acceleration decimated to
+``plot_rate_hz``, the rater's own running rms and a_w at ``plot_metrics_rate_hz``), ``/diagnostics``
 (:mod:`hems_vibration.diagnostics`) and the acknowledgements on ``/hems/ack``.
 Blocks are rated in floor-block order across subjects (a block is rated once
 every subject has delivered it or a later one), so the numbers equal
@@ -250,8 +253,8 @@ class RaterNode(common.GraphNodeMixin, Node):
         if points and "running_rms" in pubs:
             stamps = [p.stamp_ns for p in points]
             pubs["running_rms"].publish(stamps, as_vectors(np.array([[p.running_rms] for p in points]), group),
-                                        sid)
-            pubs["aw"].publish(stamps, as_vectors(np.array([[p.aw] for p in points]), group), sid)
+                                        b.frame_id)
+            pubs["aw"].publish(stamps, as_vectors(np.array([[p.aw] for p in points]), group), b.frame_id)
         if "accel" in pubs:
             held = self._decim.get(sid)
             if held is None or held[0] is not sr:
@@ -259,7 +262,7 @@ class RaterNode(common.GraphNodeMixin, Node):
                     b.sample_rate_hz, self.p["plot_rate_hz"], "rater plot_rate_hz"), 1))
             idx, y = held[1].feed(b.first_sample_index, b.channel(sr.channel))
             pubs["accel"].publish([sample_time_ns(b.stream_start_ns, int(i), b.sample_rate_hz) for i in idx],
-                                  as_vectors(y, group), sid)
+                                  as_vectors(y, group), b.frame_id)
 
     def _finish(self, complete: bool = True) -> None:
         """Final ratings and VI; ``complete``: the stream ended at the source's end (nodes.flow)."""
