@@ -149,3 +149,44 @@ class MetricPoint:
     stamp_ns: int
     running_rms: float
     aw: float
+
+
+AXES = ("x", "y", "z")
+
+
+def axis_of(channel: str) -> tuple[str, int] | None:
+    """``(point, axis index 0/1/2)`` of a channel named ``<point>.<x|y|z>[:<kind>]``; None for any other.
+
+    ``1L.z:acc`` -> ``("1L", 2)``, ``seat.z:acc`` -> ``("seat", 2)``; a rotation or an
+    unnamed channel (``a``) is not an axis of a Vector3 point.
+    """
+    name = channel.split(":", 1)[0]
+    point, dot, axis = name.rpartition(".")
+    if not dot or not point or axis not in AXES:
+        return None
+    return point, AXES.index(axis)
+
+
+def vector_groups(channels: tuple[str, ...] | list[str]) -> dict[str, tuple[tuple[int, int], ...]]:
+    """point -> ((column, axis), ...) of the channels that are axes of a point, in channel order.
+
+    Two channels on the same axis of one point are an error (one Vector3 cannot hold both).
+    """
+    out: dict[str, list[tuple[int, int]]] = {}
+    for col, ch in enumerate(channels):
+        pa = axis_of(ch)
+        if pa is None:
+            continue
+        group = out.setdefault(pa[0], [])
+        if any(a == pa[1] for _c, a in group):
+            raise InputError(f"channels {list(channels)!r}: two channels on axis {AXES[pa[1]]} of point {pa[0]!r}")
+        group.append((col, pa[1]))
+    return {p: tuple(g) for p, g in out.items()}
+
+
+def as_vectors(values: np.ndarray, group: tuple[tuple[int, int], ...]) -> np.ndarray:
+    """``[points x 3]`` x/y/z of one point from ``values`` ``[points x channels]``; NaN on axes it lacks."""
+    out = np.full((len(values), 3), np.nan)
+    for col, axis in group:
+        out[:, axis] = values[:, col]
+    return out
