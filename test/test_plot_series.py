@@ -265,3 +265,17 @@ def test_graph_publishes_the_series_into_its_log(tmp_path: Path) -> None:
         ref = as_vectors(_decimated_reference(floor.data[:, [c for c, _a in group]], 10),
                          tuple((k, a) for k, (_c, a) in enumerate(group)))
         np.testing.assert_allclose(v, ref, rtol=0, atol=1e-12)
+
+
+def test_channels_to_vector_points() -> None:
+    from hems_vibration.plot_series import axis_of
+
+    assert axis_of("1L.z:acc") == ("1L", 2) and axis_of("seat.x") == ("seat", 0)
+    assert axis_of("a") is None and axis_of("1L.rx:acc") is None
+    groups = vector_groups(("1L.z:acc", "1L.x:acc", "2R.z:acc", "hub.f1"))
+    assert groups == {"1L": ((0, 2), (1, 0)), "2R": ((2, 2),)}
+    v = as_vectors(np.array([[1.0, 2.0, 3.0, 4.0]]), groups["1L"])
+    np.testing.assert_array_equal(v[:, [0, 2]], [[2.0, 1.0]])
+    assert np.isnan(v[0, 1])
+    with pytest.raises(InputError, match="two channels on axis z of point '1L'"):
+        vector_groups(("1L.z:acc", "1L.z:vel"))
