@@ -55,8 +55,11 @@ def test_rate_equals_library(csv_file, tmp_path, capsys):
     assert [c["channel"] for c in doc["channels"]] == ["3L.x", "3L.z", "eq.z"]
     for got, ref in zip(doc["channels"], lib):
         assert got["weighting"] == ref.weighting and got["k"] == ref.k
-        for key in ("aw", "mtvv", "vdv", "crest_factor", "msdv", "a8", "running_rms", "exposure_s"):
+        for key in ("aw", "mtvv", "vdv", "crest_factor", "running_rms", "exposure_s"):
             assert got[key] == pytest.approx(getattr(ref, key), rel=1e-12), key
+        # MSDV is the vertical axis's (ISO 2631-1 Annex D); A(8) is the day's (--exposure), not the record's
+        assert got["msdv"] == (pytest.approx(ref.msdv, rel=1e-12) if got["axis"] == "z" else None)
+        assert "a8" not in got
         assert tuple(got["comfort"]) == ref.comfort
         assert got["flags"]["crest_factor_above_9"] == ref.flags.crest_factor_above_9
         assert got["flags"]["basic_method_valid"] == ref.flags.basic_method_valid
@@ -129,7 +132,11 @@ def test_sample_rate_too_low(tmp_path, capsys):
     t, x = record(4.0, fs=200.0)
     path = write_csv(tmp_path / "slow.csv", "time,ax,az,ay", np.column_stack([t, x]))
     fmin = math.ceil(min_sample_rate("Wk"))
-    expect_error(capsys, ["rate", str(path)], "too low for weighting Wk", f"minimum sample rate {fmin} Hz")
+    expect_error(capsys, ["rate", str(path), "--weighting", "Wk"], "too low for weighting Wk",
+                 f"minimum sample rate {fmin} Hz")
+    # the seated posture's Wd on ax, ay needs its own minimum
+    expect_error(capsys, ["rate", str(path)], "too low for weighting Wd",
+                 f"minimum sample rate {math.ceil(min_sample_rate('Wd'))} Hz")
 
 
 def test_other_bad_inputs(csv_file, tmp_path, capsys):

@@ -6,7 +6,6 @@ the same readers as ``import``."""
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import sys
@@ -15,16 +14,19 @@ from pathlib import Path
 
 import numpy as np
 
-from hems_vibration.bands import BandSpectrum, third_octave_rms
+from hems_vibration import iso2631, wbv_figures, wbv_report
+from hems_vibration.bands import third_octave_rms
 from hems_vibration.commands.outputs import atomic_file, check_file_output, check_outputs, write_text
 from hems_vibration.errors import InputError
 from hems_vibration.rating_stream import ChannelRating, StreamingRater
 from hems_vibration.recordings.read import read_recording
 from hems_vibration.recordings.record import TIME_NAMES, TIME_NS_NAMES, ReadOptions, accel_si, gravity_warnings
+from hems_vibration.tables import print_blocks
 from hems_vibration.weighting import WEIGHTINGS, get_weighting
 
-HELP = ("rate recorded accelerations (CSV, HDF5, MATLAB .mat, bag) per ISO 2631-1: aw, MTVV, VDV, crest factor, "
-        "MSDV, A(8), comfort, 1/3-octave spectra")
+HELP = ("rate recorded accelerations (CSV, HDF5, MATLAB .mat, bag) per ISO 2631-1 for a posture: aw, MTVV, VDV, "
+        "crest factor, vector sum, MSDV (z), comfort, 1/3-octave spectra; daily A(8)/VDV and the EU 2002/44/EC "
+        "verdicts for --exposure; --report DIR writes a report page")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,10 +46,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--units", metavar="UNIT",
                         help="units of channels whose file declares none: m/s2 (default) or g; a unit the file "
                              "declares (units row, 'az [g]' header, units attribute) must agree")
+    parser.add_argument("--posture", choices=tuple(iso2631.ASSESSED_POSTURES),
+                        help="what is assessed; sets weighting and k per axis (ISO 2631-1): seated-health (x, y Wd "
+                             "k 1.4; z Wk k 1; dominant axis), seated-comfort, standing, recumbent (Wd, Wd, Wk, k 1; "
+                             f"vector sum). Default: {iso2631.DEFAULT_POSTURE}, said in a notice")
+    parser.add_argument("--axis", action="append", default=[], metavar="COL=x|y|z",
+                        help="axis of a column (default: from its name: ax, accel_x, seat_x, 3L.x ...); repeatable")
     parser.add_argument("--weighting", action="append", default=[], metavar="[COL=]W",
-                        help=f"weighting for all columns or one column ({', '.join(WEIGHTINGS)}; default Wk); repeatable")
+                        help=f"weighting for all columns or one column ({', '.join(WEIGHTINGS)}), overriding the "
+                             "posture's; repeatable")
     parser.add_argument("--k", action="append", default=[], metavar="[COL=]K",
-                        help="posture factor for all columns or one column (default 1); repeatable")
+                        help="multiplying factor k for all columns or one column, overriding the posture's; "
+                             "repeatable")
+    parser.add_argument("--exposure", action="append", default=[], metavar="[TASK=]DURATION",
+                        help="daily exposure to this vibration, e.g. 2h30m; one per task of the day (repeatable): "
+                             "the daily A(8), daily VDV, EU 2002/44/EC action/limit verdicts and time to reach them")
     parser.add_argument("--settle", type=float, default=0.0, metavar="S",
                         help="seconds at the start run through the filters but left out of the rating")
     parser.add_argument("--max-jitter", type=float, default=0.01, metavar="FRACTION",
@@ -63,6 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT", help="write per-channel results and band spectra as JSON "
                         "(its directory must exist; never onto FILE)")
     parser.add_argument("--png", metavar="OUT", help="draw the unweighted and weighted one-third-octave spectra")
+    parser.add_argument("--report", metavar="DIR",
+                        help="write a report into DIR (created): report.json, results.csv, bands.csv, spectra.png, "
+                             "running_rms.png and index.html, a page that opens offline")
 
 
 #: samples rated per chunk: bounded working memory however long the record
@@ -72,84 +88,79 @@ CHUNK_ROWS = 1 << 16
 MAX_SAMPLE_RATE_HZ = 1.0e6
 
 
-def _per_channel(specs: Sequence[str], channels: Sequence[str], default: str, what: str) -> list[str]:
-    """Resolve ``[COL=]VALUE`` options to one value per channel (a COL= entry wins over a bare one)."""
-    base = default
-    named: dict[str, str] = {}
+def _option_map(specs: Sequence[str], what: str) -> dict[str | None, str]:
+    """``[COL=]VALUE`` options as {COL or None (all columns): VALUE}; a later one wins."""
+    out: dict[str | None, str] = {}
     for spec in specs:
         col, sep, value = spec.rpartition("=")
-        if not sep:
-            base = value
-        elif col not in channels:
-            raise InputError(f"--{what} {spec!r}: column {col!r} is not rated; rated: {', '.join(channels)}")
+        if sep and not col:
+            raise InputError(f"--{what} {spec!r}: empty column name before '='")
+        out[col if sep else None] = value
+    return out
+
+
+def _plan(args: argparse.Namespace, channels: Sequence[str]) -> iso2631.AxisPlan:
+    """Weighting and k per channel from --posture, --axis, --weighting and --k (errors name the option)."""
+    axes = {}
+    for spec in args.axis:
+        col, sep, ax = spec.rpartition("=")
+        if not sep or not col:
+            raise InputError(f"--axis {spec!r}: give COL=x|y|z")
+        axes[col] = ax.strip().lower()
+    ks = {}
+    for col, text in _option_map(args.k, "k").items():
+        try:
+            ks[col] = float(text)
+        except ValueError:
+            raise InputError(f"--k {text!r}: not a number") from None
+    return iso2631.plan_axes(channels, args.posture, axes, _option_map(args.weighting, "weighting"), ks)
+
+
+def _f(v: float | None, fmt: str = ".4g") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def _hours(s: float | None) -> str:
+    return "-" if s is None else "never" if math.isinf(s) else f"{s / 3600.0:.4g} h"
+
+
+def format_report(doc: dict) -> list:
+    """The terminal view of the report document: tables (hems_vibration.tables) and lines."""
+    from hems_vibration.tables import Column, Table
+
+    blocks: list = [f"note: {n}" for n in doc["notices"]]
+    rows = tuple((c["channel"], c["axis"] or "-", c["weighting"], f"{c['k']:g}", _f(c["aw"]), _f(c["mtvv"]),
+                  _f(c["vdv"]), _f(c["crest_factor"], ".3g"), _f(c["mtvv_ratio"], ".3g"), _f(c["vdv_ratio"], ".3g"),
+                  _f(c["msdv"]), "ok" if c["flags"]["basic_method_valid"] else "NO")
+                 for c in doc["channels"])
+    cols = ("channel", "axis", "W", "k", "aw m/s2", "MTVV m/s2", "VDV m/s1.75", "CF", "MTVV/aw", "VDV/(aw T^1/4)",
+            "MSDV m/s1.5", "basic")
+    blocks.append(Table(f"ISO 2631-1 per axis ({doc['settings']['posture']})",
+                        tuple(Column(h, "left" if i < 3 else "right") for i, h in enumerate(cols)), rows, keys=1,
+                        caption="basic NO: crest factor > 9 or a ratio above 1.5 / 1.75 (ISO 2631-1 6.3.3): "
+                                "the rms may underestimate; assess with MTVV and VDV"
+                        if any(r[-1] == "NO" for r in rows) else ""))
+    a = doc["assessment"]
+    blocks.append(f"vector sum a_v {_f(a['vector_sum'])} m/s2; dominant axis {a['dominant_axis'] or '-'} "
+                  f"(k aw {_f(a['dominant_aw'])} m/s2); {a['kind']} value {_f(a['value'])} m/s2: "
+                  f"{'; '.join(a['comfort']) or '-'}; MSDV z {_f(a['msdv_z'])} m/s1.5")
+    blocks += [f"note: {n}" for n in a["notes"]]
+    x = doc["exposure"]
+    if x is not None:
+        tasks = " + ".join(f"{t['label']} {_hours(t['duration_s'])}" for t in x["tasks"])
+        if x["a8"] is None:
+            blocks.append(f"daily exposure ({tasks}): {x['verdict']}")
         else:
-            named[col] = value
-    return [named.get(c, base) for c in channels]
-
-
-def _json_safe(value):
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json_safe(value.tolist())
-    return value
-
-
-def _channel_json(r: ChannelRating, unweighted: BandSpectrum, weighted: BandSpectrum) -> dict:
-    d = dataclasses.asdict(r)
-    d.pop("gaps")
-    d.pop("gap_s")
-    d["comfort"] = list(r.comfort)
-    d["flags"] = {**dataclasses.asdict(r.flags), "basic_method_valid": r.flags.basic_method_valid}
-    d["bands"] = {"band_n": unweighted.band_n, "centre_hz": unweighted.centre_hz,
-                  "unweighted_rms": unweighted.rms, "weighted_rms": weighted.rms,
-                  "weighted_with": f"{r.weighting} k={r.k:g} (analog, FFT)"}
-    return d
-
-
-def _flag_text(r: ChannelRating) -> str:
-    f = r.flags
-    names = [n for n, on in (("CF>9", f.crest_factor_above_9), ("MTVV/aw>1.5", f.mtvv_ratio_above_1_5),
-                              ("VDV ratio>1.75", f.vdv_ratio_above_1_75)) if on]
-    return ",".join(names) if names else "ok"
-
-
-def format_table(ratings: Sequence[ChannelRating]) -> str:
-    head = ("channel", "W", "k", "aw m/s2", "MTVV", "VDV m/s1.75", "CF", "MSDV m/s1.5", "A(8) m/s2", "basic", "comfort")
-    rows = [head] + [
-        (r.channel, r.weighting, f"{r.k:g}", f"{r.aw:.4g}", f"{r.mtvv:.4g}", f"{r.vdv:.4g}",
-         f"{r.crest_factor:.3g}", f"{r.msdv:.4g}" if r.msdv is not None else "-", f"{r.a8:.4g}",
-         _flag_text(r), "; ".join(r.comfort))
-        for r in ratings]
-    widths = [max(len(row[i]) for row in rows) for i in range(len(head) - 1)]
-    return "\n".join("  ".join(c.ljust(w) for c, w in zip(row[:-1], widths)) + "  " + row[-1] for row in rows)
-
-
-def draw_spectra(path: str, ratings: Sequence[ChannelRating],
-                 spectra: Sequence[tuple[BandSpectrum, BandSpectrum]], title: str) -> None:
-    """One panel per channel: unweighted and weighted one-third-octave band rms (PNG, Agg)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    n = len(ratings)
-    fig = Figure(figsize=(9, 2.6 * n + 0.6), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(n, 1, squeeze=False)[:, 0]
-    for ax, r, (unw, wtd) in zip(axes, ratings, spectra):
-        x = np.arange(len(unw.centre_hz))
-        ax.bar(x - 0.2, np.nan_to_num(unw.rms), width=0.4, label="unweighted", color="0.6")
-        ax.bar(x + 0.2, np.nan_to_num(wtd.rms), width=0.4, label=f"weighted {r.weighting} k={r.k:g}", color="C0")
-        ax.set_xticks(x, [f"{c:.3g}" for c in unw.centre_hz], rotation=90, fontsize=7)
-        ax.set_ylabel("band rms (m/s$^2$)")
-        ax.set_title(f"{r.channel}: aw = {r.aw:.3g} m/s$^2$, VDV = {r.vdv:.3g} m/s$^{{1.75}}$", fontsize=9)
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1].set_xlabel("one-third-octave band centre (Hz)")
-    fig.suptitle(title, fontsize=9)
-    fig.savefig(path, dpi=110)
+            rows = (("A(8) m/s2", _f(x["a8"]), x["a8_axis"], f"{x['action_a8']:g}", f"{x['limit_a8']:g}",
+                     _hours(x["time_to_action_a8_s"]), _hours(x["time_to_limit_a8_s"])),
+                    ("VDV m/s1.75", _f(x["vdv"]), x["vdv_axis"], f"{x['action_vdv']:g}", f"{x['limit_vdv']:g}",
+                     _hours(x["time_to_action_vdv_s"]), _hours(x["time_to_limit_vdv_s"])))
+            cols = ("daily", "value", "axis", "action", "limit", "time to action", "time to limit")
+            blocks.append(Table(f"EU 2002/44/EC daily exposure, {tasks}: {x['verdict']}",
+                                tuple(Column(h, "left" if i == 0 else "right") for i, h in enumerate(cols)), rows,
+                                keys=1))
+        blocks += [f"note: {n}" for n in x["notes"]]
+    return blocks
 
 
 def _positive_rate(value: float, what: str) -> float:
@@ -188,7 +199,9 @@ def rate_chunked(data: np.ndarray, sample_rate_hz: float, channels: Sequence[str
 
 def run(args: argparse.Namespace) -> int:
     _check_options(args)
-    check_outputs({"FILE": args.file}, {"--json": args.json, "--png": args.png})
+    check_outputs({"FILE": args.file}, {"--json": args.json, "--png": args.png, "--report": args.report})
+    if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
+        raise InputError(f"--report {args.report}: exists and is not a directory")
     for opt in ("json", "png"):
         if getattr(args, opt):
             check_file_output(getattr(args, opt), f"--{opt}")
@@ -199,40 +212,42 @@ def run(args: argparse.Namespace) -> int:
         group=args.group, topic=args.topic)
     for spec in args.weighting:
         get_weighting(spec.rpartition("=")[2])  # an unknown name fails now, not after reading the file
+    tasks = [iso2631.parse_task(spec, i) for i, spec in enumerate(args.exposure)]
     rec = read_recording(args.file, opts)
     fs = _positive_rate(rec.sample_rate_hz, f"{rec.source}: the sample rate")
     data, units_used = accel_si(rec, args.units)
     for warning in gravity_warnings(rec, units_used):
         print(warning, file=sys.stderr)
-    chosen: dict[str, list] = {"weightings": _per_channel(args.weighting, rec.channels, "Wk", "weighting")}
-    k_text = _per_channel(args.k, rec.channels, "1", "k")
-    try:
-        chosen["k"] = [float(v) for v in k_text]
-    except ValueError:
-        raise InputError(f"--k: not a number in {k_text}") from None
+    plan = _plan(args, rec.channels)
     units_text = ", ".join(sorted(set(units_used)))
     n = rec.samples
     skip = int(round(args.settle * fs))
     if n - skip < 2:
         raise InputError(f"--settle {args.settle:g} s leaves {max(n - skip, 0)} of the {n} samples "
                          f"({n / fs:.6g} s) of {rec.source}; at least 2 must remain to rate")
-    ratings = rate_chunked(data, fs, rec.channels, chosen["weightings"], chosen["k"], args.settle)
+    ratings = rate_chunked(data, fs, rec.channels, [p.weighting for p in plan.settings], [p.k for p in plan.settings],
+                           args.settle)
     spectra = [(third_octave_rms(data[j, skip:], fs), third_octave_rms(data[j, skip:], fs, r.weighting, r.k))
                for j, r in enumerate(ratings)]
+    history = None
+    if args.report:
+        axes = iso2631.assess(plan, wbv_report.axis_values(plan, ratings)).axes
+        history = wbv_report.running_history(data, fs, ratings, axes, args.settle)
+    measurement = wbv_report.Measurement(rec.source, tuple(rec.channels), n, fs, units_text, args.settle)
+    doc = wbv_report.rating_document(measurement, plan, ratings, spectra, tasks, history)
     # every check passed: write the files, then print (no result on screen for a failed run)
     written = []
     if args.json:
-        doc = {"file": rec.source, "sample_rate_hz": fs, "samples": n, "units": units_text,
-               "settle_s": args.settle,
-               "channels": [_channel_json(r, u, w) for r, (u, w) in zip(ratings, spectra)]}
-        write_text(args.json, json.dumps(_json_safe(doc), indent=1, allow_nan=False) + "\n", "--json")
+        write_text(args.json, json.dumps(doc, indent=1, allow_nan=False) + "\n", "--json")
         written.append(args.json)
     if args.png:
         with atomic_file(args.png, "--png") as tmp:
-            draw_spectra(str(tmp), ratings, spectra, f"{Path(rec.source).name}: one-third-octave band rms")
+            wbv_figures.draw_spectra(tmp, doc, spectra)
         written.append(args.png)
+    if args.report:
+        written += [str(p) for p in wbv_report.write_report(args.report, doc, history, spectra)]
     print(f"{rec.source}: {n} samples at {fs:.6g} Hz ({n / fs:.6g} s), units {units_text}")
-    print(format_table(ratings))
+    print_blocks(format_report(doc))
     for w in written:
         print(f"wrote {w}")
     return 0
