@@ -279,3 +279,20 @@ def test_channels_to_vector_points() -> None:
     assert np.isnan(v[0, 1])
     with pytest.raises(InputError, match="two channels on axis z of point '1L'"):
         vector_groups(("1L.z:acc", "1L.z:vel"))
+
+
+@pytest.mark.parametrize("frame_id", ["", "a", "base_link", "abcdefgh"])
+def test_plot_points_serialize_as_rclpy_does(frame_id: str) -> None:
+    # the publisher writes CDR itself; rclpy's own deserializer must read it back, and the size is rclpy's
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from hems_vibration.nodes.plot_pub import vector3_stamped_cdr
+
+    raw = vector3_stamped_cdr(12 * 10**9 + 345, frame_id, 1.5, float("nan"), -2.25)
+    m = deserialize_message(raw, Vector3Stamped)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (12, 345, frame_id)
+    assert m.vector.x == 1.5 and np.isnan(m.vector.y) and m.vector.z == -2.25
+    ref = Vector3Stamped()
+    ref.header.frame_id = frame_id
+    assert len(raw) == len(serialize_message(ref))
