@@ -459,7 +459,7 @@ class Assessment:
     ``vector_sum``: ``a_v = sqrt(sum (k a_w)^2)`` over x, y, z (None unless all three are
     rated once); ``dominant_axis`` / ``dominant_aw``: the highest ``k a_w``; ``value``: what
     is assessed, ``a_v`` for comfort, the dominant ``k a_w`` for health; ``comfort``:
-    Annex C labels of ``value``; ``msdv_z``: motion sickness dose of the z axis (Wf) only.
+    Annex C labels of ``a_v`` (empty without it); ``msdv_z``: motion sickness dose of z (Wf) only.
     """
 
     posture: str
@@ -496,7 +496,7 @@ def assess(plan: AxisPlan, values: Sequence[AxisValues]) -> Assessment:
     value = av if plan.assessment == "comfort" else (dom.aw if dom is not None else None)
     return Assessment(plan.posture, plan.assessment, MappingProxyType({a: v.channel for a, v in one.items()}),
                       av, dom.axis if dom else None, dom.aw if dom else None, value,
-                      comfort_labels(value) if value is not None else (),
+                      comfort_labels(av) if av is not None else (),  # Annex C judges the vector sum
                       one["z"].msdv if "z" in one else None, tuple(notes))
 
 

@@ -379,7 +379,7 @@ def render_html(doc: Mapping[str, Any], figures: Sequence[tuple[str, str]] = FIG
                f'<td>{_num(doc, "assessment/dominant_aw")}</td></tr>')
     out.append(f'<tr><th scope="row">assessed value ({e(a["kind"])}) {_UNITS["ms2"]}</th>'
                f'<td>{_num(doc, "assessment/value")}</td></tr>')
-    out.append(f'<tr><th scope="row">comfort (ISO 2631-1 Annex C)</th><td class="t">'
+    out.append(f'<tr><th scope="row">comfort of a<sub>v</sub> (ISO 2631-1 Annex C)</th><td class="t">'
                f'{e("; ".join(a["comfort"]) or "none")}</td></tr>')
     out.append(f'<tr><th scope="row">MSDV<sub>z</sub> {_UNITS["ms15"]}</th><td>{_num(doc, "assessment/msdv_z")}</td>'
                "</tr></table>")

@@ -141,9 +141,13 @@ def format_report(doc: dict) -> list:
                                 "the rms may underestimate; assess with MTVV and VDV"
                         if any(r[-1] == "NO" for r in rows) else ""))
     a = doc["assessment"]
-    blocks.append(f"vector sum a_v {_f(a['vector_sum'])} m/s2; dominant axis {a['dominant_axis'] or '-'} "
-                  f"(k aw {_f(a['dominant_aw'])} m/s2); {a['kind']} value {_f(a['value'])} m/s2: "
-                  f"{'; '.join(a['comfort']) or '-'}; MSDV z {_f(a['msdv_z'])} m/s1.5")
+    parts = [f"{a['kind']} assessment: {_f(a['value'])} m/s2"
+             f" ({'vector sum a_v' if a['kind'] == 'comfort' else 'dominant axis ' + str(a['dominant_axis'])})"]
+    if a["vector_sum"] is not None:
+        parts.append(f"a_v {_f(a['vector_sum'])} m/s2: {'; '.join(a['comfort'])} (ISO 2631-1 Annex C)")
+    if a["msdv_z"] is not None:
+        parts.append(f"MSDV z {_f(a['msdv_z'])} m/s1.5")
+    blocks.append("; ".join(parts))
     blocks += [f"note: {n}" for n in a["notes"]]
     x = doc["exposure"]
     if x is not None:
