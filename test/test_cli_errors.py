@@ -188,9 +188,9 @@ def test_misspelt_params_key_names_key_file_and_closest(tmp_path, capsys, typo, 
 
 def test_misspelt_node_section_and_study_key(tmp_path, capsys):
     params = tmp_path / "params.yaml"
-    params.write_text(PARAMS.read_text().replace("\nrater:", "\nratr:"))
+    params.write_text(PARAMS.read_text().replace("\n/**/rater:", "\n/**/ratr:"))
     line = error_line(capsys, ["replay", str(strut_bag(tmp_path / "b.mcap")), "--config", str(params)])
-    assert str(params) in line and "'ratr'" in line and "did you mean 'rater'" in line
+    assert str(params) in line and "'/**/ratr'" in line and "did you mean '/**/rater'" in line
     study = tmp_path / "study.yaml"
     study.write_text(STUDY.read_text().replace("\nconditions:", "\nconditons:"))
     line = error_line(capsys, ["rank", "--config", str(study), "--executor", "serial", "--quiet"])

@@ -202,9 +202,9 @@ def check_params_file(path: str | Path) -> None:
     for key, params in params_file_sections(path).items():
         role = _role_of_section(key)
         if role is None:
-            names = [*GRAPH_NODES, *(f"/{n}" for n in GRAPH_NODES)]
+            names = [*GRAPH_NODES, *(f"/{n}" for n in GRAPH_NODES), *(f"/**/{n}" for n in GRAPH_NODES)]
             raise InputError(f"{path}: section {key!r} is not a node of the graph{did_you_mean(key, names)} "
-                             f"(nodes: /**, {', '.join(GRAPH_NODES)}, subject_<id>)")
+                             f"(nodes: /**, {', '.join(GRAPH_NODES)}, subject_<id>; /**/<node> in any namespace)")
         known = known_parameters(role)
         for name in params:
             if name not in known and not str(name).startswith("qos_overrides"):
