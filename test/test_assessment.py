@@ -153,3 +153,30 @@ def test_graph_a8_is_the_configured_day_and_absent_for_equipment():
     assert box.level == dg.OK and "no exposure verdict" in box.message and box.value("a8") == "none"
     person = dg.subject_status("pilot1", aw=1.2, a8=1.2, exposure_s=60.0)
     assert person.level == dg.ERROR and "EU limit value" in person.message
+
+
+@pytest.mark.parametrize("settle_s", [0.0, 0.5])
+def test_running_history_peaks_at_the_raters_mtvv(settle_s):
+    from scipy import signal
+
+    from hems_vibration.wbv_report import running_history
+    from hems_vibration.weighting import digital_sos
+
+    fs = 400.0
+    t = np.arange(int(12 * fs)) / fs
+    rng = np.random.default_rng(5)
+    data = np.vstack([9.81 + 0.3 * np.sin(2 * np.pi * 6 * t) + 0.05 * rng.standard_normal(len(t)),
+                      np.where((t > 5) & (t < 5.4), 1.0, 0.0) * np.sin(2 * np.pi * 3 * t)])
+    rs = rate_record(data.T, fs, ["seat_z", "seat_x"], ["Wk", "Wd"], [1.0, 1.4], settle_s=settle_s)
+    h = running_history(data, fs, rs, {}, settle_s)
+    for j, r in enumerate(rs):
+        mtvv, at = h.peak(r.channel)
+        assert mtvv == pytest.approx(r.mtvv, rel=1e-9)
+        # second path: filter from the lead-in mean's steady state, moving mean of squares by convolution
+        sos = digital_sos(r.weighting, fs)
+        zi = signal.sosfilt_zi(sos) * np.mean(data[j, :int(fs)])
+        y = r.k * signal.sosfilt(sos, data[j], zi=zi)[0][int(round(settle_s * fs)):]
+        ms = np.convolve(y * y, np.ones(int(fs)) / fs, mode="full")[:len(y)]
+        assert mtvv == pytest.approx(math.sqrt(ms.max()), rel=1e-9)
+        assert at == pytest.approx(h.time_s[int(np.argmax(ms))], abs=1 / fs)
+    assert h.vector_sum is None
