@@ -296,3 +296,13 @@ def test_plot_points_serialize_as_rclpy_does(frame_id: str) -> None:
     ref = Vector3Stamped()
     ref.header.frame_id = frame_id
     assert len(raw) == len(serialize_message(ref))
+
+
+def test_vehicle_refuses_a_plot_rate_that_does_not_divide_the_sample_rate() -> None:
+    models = f"models:={Path(__file__).parent / 'graph_models.py'}:small_models"
+    res = subprocess.run([str(BIN / "vehicle_node"), "--ros-args", "-p", models, "-p", "source:=model",
+                          "-p", "duration_s:=1.0", "-p", "plot_rate_hz:=300.0"], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "vehicle plot_rate_hz = 300 Hz does not divide the sample rate 1000 Hz" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr

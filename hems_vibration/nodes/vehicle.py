@@ -86,6 +86,8 @@ class VehicleNode(common.GraphNodeMixin, Node):
         self._next: Block | None = next(self._source, None)
         if self._next is None:
             raise InputError(f"{cfg.bag_path}: no data on {cfg.topic}")
+        if self.p["plot_rate_hz"]:  # a plot rate that does not divide the source's rate fails at start-up
+            decimation_factor(self._next.sample_rate_hz, self.p["plot_rate_hz"], "vehicle plot_rate_hz")
         self.published = -1
         self.acked = -1            # highest block the rater acknowledged
         self._given_up_to = -1     # highest block flow control stopped waiting for (ack timeout)
