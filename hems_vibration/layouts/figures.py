@@ -102,7 +102,7 @@ def vi_per_layout_figure(result: StudyResult, cost_index: int = 0, condition_ind
             lo, hi = rob.spread[:, 1], rob.spread[:, 3]
             mid = (lo + hi) / 2
             eb = ax.errorbar(xp, mid, yerr=[mid - lo, hi - mid], fmt="none", ecolor="k", elinewidth=1.1, capsize=3,
-                             label="p5-p95 over sampled phase sets" if p == 0 else None)
+                             label="p5-p95 over sampled phase sets" if p == n_p - 1 else None)
             eb.lines[2][0].set_gid(f"p5-p95:{plant.plant_id}")
             axes[1].bar(xp, rob.p_best, width, color=col, label=plant.label or plant.plant_id)
             for xi, v in zip(xp, rob.p_best):
@@ -172,7 +172,8 @@ def best_per_cost_figure(result: StudyResult, condition_index: int = 0):
     ax.set_xticks(x, [f"{c.cost_id}\n({c.label})" for c in st.costs], fontsize=8)
     ax.set_ylabel("best VI / VI(nominal baseline)")
     ax.set_title(f"Best layout per cost matrix — condition '{cond.condition_id}'", fontsize=10)
-    ax.legend(fontsize=8)
+    # below the axes: inside, the legend covers the labels of the tallest bars
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=n_p + 1, fontsize=8)
     return fig
 
 

@@ -14,7 +14,8 @@ from hems_vibration.layouts.robustness import SPREAD_PERCENTILES
 from hems_vibration.layouts.study import Ranking, StudyResult
 from hems_vibration.tables import DEFAULT_WIDTH, Column, Table, render
 
-__all__ = ["column_names", "result_to_dict", "write_json", "write_csv", "ranking_tables", "report_blocks", "format_report"]
+__all__ = ["column_names", "result_to_dict", "write_json", "write_csv", "ranking_tables", "report_blocks",
+           "format_report"]
 
 
 def column_names(result: StudyResult) -> list[str]:
