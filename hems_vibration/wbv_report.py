@@ -294,9 +294,10 @@ _UNITS = {"ms2": 'm/s<sup class="unit">2</sup>', "ms175": 'm/s<sup class="unit">
           "ms15": 'm/s<sup class="unit">1.5</sup>'}
 
 _CSS = """
-body{font-family:system-ui,sans-serif;margin:2em auto;max-width:60em;color:#222}
+body{font-family:system-ui,sans-serif;margin:2em auto;max-width:72em;padding:0 1em;color:#222}
 h1{font-size:1.4em;border-bottom:2px solid #333}h2{font-size:1.1em;margin-top:1.6em}
-table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #bbb;padding:.2em .6em;text-align:right}
+table{border-collapse:collapse;margin:.5em 0;font-size:.92em}
+td,th{border:1px solid #bbb;padding:.2em .5em;text-align:right}
 th{background:#eee}th[scope=row]{text-align:left;background:#f6f6f6}td.t{text-align:left}
 .verdict{font-weight:bold;padding:.4em .8em;display:inline-block;border-radius:.3em}
 .ok{background:#d8f0d8}.action{background:#ffe8a8}.limit{background:#f8c0c0}
