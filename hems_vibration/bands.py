@@ -60,19 +60,23 @@ def third_octave_rms(x: np.ndarray, sample_rate_hz: float, weighting: str | Weig
     fs = float(sample_rate_hz)
     spec = np.fft.rfft(x, axis=0)
     freqs = np.fft.rfftfreq(n, 1.0 / fs)
-    power = np.abs(spec) ** 2 / float(n) ** 2
-    # one-sided: every bin except DC (and Nyquist for even n) stands for two
-    power[1:(n + 1) // 2] *= 2.0
-    if weighting is not None:
-        gain = np.abs(k * frequency_response(weighting, freqs)) ** 2
-        power *= gain.reshape((-1,) + (1,) * (x.ndim - 1))
     nums = band_numbers(*bands)
     centre = 10.0 ** (nums / 10.0)
     lower, upper = centre / _HALF_BAND, centre * _HALF_BAND
     i_lo = np.searchsorted(freqs, lower, side="left")
     i_hi = np.searchsorted(freqs, upper, side="left")
+    # power and weighting only on the bins the bands cover (0.45-89 Hz of a 2 kHz record's
+    # 1000 Hz: a tenth of the work; the weighting's analog response is the costly part)
+    a0, b0 = int(i_lo[0]), int(i_hi[-1])
+    power = np.abs(spec[a0:b0]) ** 2 / float(n) ** 2
+    # one-sided: every bin except DC (and Nyquist for even n) stands for two
+    two = (np.arange(a0, b0) >= 1) & (np.arange(a0, b0) < (n + 1) // 2)
+    power[two] *= 2.0
+    if weighting is not None:
+        gain = np.abs(k * frequency_response(weighting, freqs[a0:b0])) ** 2
+        power *= gain.reshape((-1,) + (1,) * (x.ndim - 1))
     # a sum per band, not differences of a cumulative sum: the 1 g at DC would swamp small bands
-    rms = np.sqrt(np.stack([power[a:b].sum(axis=0) for a, b in zip(i_lo, i_hi)]))
+    rms = np.sqrt(np.stack([power[a - a0:b - a0].sum(axis=0) for a, b in zip(i_lo, i_hi)]))
     rms[(i_hi <= i_lo) | (upper > fs / 2.0)] = np.nan
     name = None if weighting is None else getattr(weighting, "name", weighting)
     return BandSpectrum(nums, centre, lower, upper, rms, name, float(k) if weighting is not None else 1.0)

@@ -32,7 +32,7 @@ from hems_vibration.recordings.record import (TIME_NS_NAMES, LineMap, RawChannel
 
 #: bytes parsed per chunk: large enough that numpy's parser, not Python, sets the pace;
 #: small enough that a few chunks in flight are little next to the stored channels
-CHUNK_BYTES = 1 << 22
+CHUNK_BYTES = 1 << 20
 #: chunks parsed at once (numpy's parser releases the GIL while it tokenizes)
 PARSE_THREADS = 2
 _HEAD_BYTES = 1 << 16
@@ -119,15 +119,51 @@ class _Head:
         return [ln for ln in self.lines if not _skip(ln[3], delimiter or "\x00")]
 
 
+try:
+    # numpy's C tokenizer reading a file-like in blocks, as np.loadtxt does for a *path*; for any
+    # other object np.loadtxt iterates lines in Python, ~30 % slower. Private, hence the fallback.
+    from numpy._core._multiarray_umath import _load_from_filelike
+except ImportError:  # pragma: no cover - another numpy
+    _load_from_filelike = None
+
+_FLOAT = np.dtype(float)
+
+
+class _Text:
+    """A file-like whose one ``read`` is the chunk's text (no copy into a StringIO buffer)."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+    def read(self, size: int = -1) -> str:
+        text, self.text = self.text, ""
+        return text
+
+
+def _loadtxt(text: str, delimiter: str) -> np.ndarray:
+    if _load_from_filelike is not None:
+        try:
+            return _load_from_filelike(_Text(text), delimiter=delimiter, comment="#", quote='"',
+                                       imaginary_unit="j", usecols=None, skiplines=0, max_rows=-1,
+                                       converters=None, dtype=_FLOAT, encoding=None, filelike=True,
+                                       byte_converters=False)
+        except TypeError:  # its signature changed: the public path
+            pass
+    return np.loadtxt(io.StringIO(text), delimiter=delimiter, comments="#", ndmin=2, dtype=float, quotechar='"')
+
+
 def _parse(text: str, delimiter: str, ncols: int) -> np.ndarray | None:
     """numpy's C parser on one chunk; None where it cannot (the slow path then names the cell)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # "input contained no data" for a chunk of comments
         try:
-            block = np.loadtxt(io.StringIO(text), delimiter=delimiter, comments="#", ndmin=2, dtype=float,
-                               quotechar='"')
+            block = _loadtxt(text, delimiter)
         except ValueError:
             return None
+    if block.ndim != 2:
+        block = block.reshape(len(block), -1) if block.size else block.reshape(0, ncols)
     if block.shape[0] and block.shape[1] != ncols:
         return None
     return block.reshape(-1, ncols)
@@ -167,13 +203,14 @@ class _Chunks:
                 continue
             piece, self.rest = buf[:cut], buf[cut:]
             first = self.next_line
-            self.next_line += piece.count(b"\n") + (0 if piece.endswith(b"\n") else 1)
+            nlines = piece.count(b"\n") + (0 if piece.endswith(b"\n") else 1)
+            self.next_line += nlines
             try:
                 text = piece.decode("utf-8")
             except UnicodeDecodeError as exc:
                 no = first + piece.count(b"\n", 0, exc.start)
                 raise RecordingError(f"{self.src}: line {no}: not UTF-8 text ({exc.reason})") from None
-            yield first, text
+            yield first, nlines, text
 
 
 def read_csv(path: str | Path, opts: ReadOptions = ReadOptions()) -> RawChannels:
@@ -237,24 +274,26 @@ def read_csv(path: str | Path, opts: ReadOptions = ReadOptions()) -> RawChannels
         t_scale = 1.0
         if time_col is not None and not t_ns and units[t_idx] is not None:
             t_scale = unit_factor(units[t_idx], "time", f"{src}: time column {time_col!r}")
+        size = fh.seek(0, 2)
         fh.seek(data_from)
-        store: list[list[np.ndarray]] = [[] for _ in channels]
+        # the channels go straight into one array sized from the file's length per line of the
+        # first chunk (grown if that was short): no list of pieces to join at the end
+        data = np.empty((len(channels), 0))
         t_acc = TimeAccumulator(time_col, ns=t_ns) if time_col is not None else None
         offsets: list[tuple[int, int]] = []
         n = 0
 
-        def parse(item: tuple[int, str]) -> tuple[int, str, np.ndarray | None]:
-            first, text = item
+        def parse(item: tuple[int, int, str]) -> tuple[int, int, str, np.ndarray | None]:
+            first, nlines, text = item
             if "\r" in text:
                 text = text.replace("\r", "")
             if decimal == ",":
                 text = text.replace(",", ".")
-            return first, text, _parse(text, delim, len(names))
+            return first, nlines, text, _parse(text, delim, len(names))
 
         chunks = _Chunks(fh, src, data_line)
         with ThreadPoolExecutor(PARSE_THREADS) as pool:
-            for first, text, block in _ordered(pool, parse, chunks, PARSE_THREADS):
-                nlines = text.count("\n") + (0 if text.endswith("\n") else 1)
+            for first, nlines, text, block in _ordered(pool, parse, chunks, PARSE_THREADS):
                 if block is not None and len(block) == nlines:
                     numbers = None  # every line a row: one offset for the chunk
                 else:
@@ -269,8 +308,13 @@ def read_csv(path: str | Path, opts: ReadOptions = ReadOptions()) -> RawChannels
                 for i, no in enumerate(numbers if numbers is not None else (first,)):
                     if not offsets or offsets[-1][1] != no - n - i:
                         offsets.append((n + i, no - n - i))
-                for s, j in zip(store, cols):
-                    s.append(block[:, j].copy())
+                if n + len(block) > data.shape[1]:
+                    est = int(1.02 * len(block) * (size - data_from) / max(len(text), 1)) + 16
+                    grown = np.empty((len(channels), max(est, int(1.5 * (n + len(block))))))
+                    grown[:, :n] = data[:, :n]
+                    data = grown
+                for k, j in enumerate(cols):
+                    data[k, n:n + len(block)] = block[:, j]
                 if t_acc is not None:
                     if t_ns:
                         t_acc.update(_int_column(text, delim, t_idx, block, src, numbers, first))
@@ -279,10 +323,8 @@ def read_csv(path: str | Path, opts: ReadOptions = ReadOptions()) -> RawChannels
                 n += len(block)
     if n == 0:
         raise RecordingError(f"{src}: needs a header row and at least one data row")
-    data = np.empty((len(channels), n))
-    for j in range(len(channels)):
-        np.concatenate(store[j], out=data[j])
-        store[j] = []  # free this channel's chunks before the next one is joined
+    # an estimate more than a few % long would keep its slack for the record's life
+    data = data[:, :n] if n >= 0.95 * data.shape[1] else data[:, :n].copy()
     units_kept = tuple(units[c] for c in cols)
     return RawChannels(src, channels, units_kept, data, t_acc.stats() if t_acc is not None else None,
                        LineMap(tuple(offsets)))
