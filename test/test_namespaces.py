@@ -145,10 +145,14 @@ def test_two_aircraft_in_one_domain_keep_their_data_apart(ros_procs, tmp_path: P
     assert final == max(stamps["heli1"]), (final, max(stamps["heli1"]))
 
 
-def test_namespace_option_is_checked() -> None:
+def test_namespace_and_sim_time_options_are_checked() -> None:
     res = subprocess.run([str(BIN / "hems-vibration"), "graph", "--namespace", "/heli 1", "--duration", "1"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "--namespace '/heli 1' is not a ROS namespace" in res.stderr, res.stderr
+    # no clock to follow: refused, not a graph whose clocks stand at 0
+    res = subprocess.run([str(BIN / "hems-vibration"), "graph", "--source", "model", "--duration", "1",
+                          "--use-sim-time"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "--use-sim-time: the model source publishes no clock" in res.stderr, res.stderr
 
 
 def test_every_parameter_is_read_only_and_set_parameters_is_refused(tmp_path: Path) -> None:

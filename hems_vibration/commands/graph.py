@@ -45,11 +45,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from hems_vibration import pipeline as pl
 
+    namespace = namespace_arg(args.namespace) if args.namespace is not None else None  # before any file is read
     cfg = config_from_args(args, args.bag)
     if args.duration is not None:
         cfg = pl.config_from_mapping({**{k: getattr(cfg, k) for k in pl.SCALAR_FIELDS}, "duration_s": args.duration})
     check_run_paths(args, cfg, args.bag, args.record_dir)
     pl.check_source(cfg)
+    if args.use_sim_time and cfg.source == "model":
+        from hems_vibration.errors import InputError
+
+        # only a replay has a clock to follow: the nodes' ROS clocks would stand at 0
+        raise InputError("--use-sim-time: the model source publishes no clock (only a bag replay does: "
+                         "source strut_bag or floor_bag)")
     models = pl.load_models(cfg.models)
     subject_ids: list[str] = []
     for lay in models.candidates or (cfg.initial_layout(models),):
@@ -58,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
                 subject_ids.append(s)
     path = args.config if args.config is not None else default_config()
     ros_args = ["--ros-args", "--log-level", args.log_level]
-    if args.namespace is not None:
-        ros_args += ["-r", f"__ns:={namespace_arg(args.namespace)}"]
+    if namespace is not None:
+        ros_args += ["-r", f"__ns:={namespace}"]
     if path is not None:
         ros_args += ["--params-file", str(path)]
 
