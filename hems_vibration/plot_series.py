@@ -91,6 +91,20 @@ def decimation_factor(sample_rate_hz: float, rate_hz: float, what: str = "plot_r
     return int(q)
 
 
+def sample_times_ns(stream_start_ns: int, indices: np.ndarray, sample_rate_hz: float) -> list[int]:
+    """:func:`~hems_vibration.signal_block.sample_time_ns` of many sample indices (same values).
+
+    A rate that divides 1e9 ns (1 kHz, 2 kHz, 500 Hz ...) is a whole number of ns per sample:
+    exact integer arithmetic, no Fraction per point (a point costs less than its publish).
+    """
+    from hems_vibration.signal_block import NS_PER_S, sample_time_ns
+
+    step = Fraction(NS_PER_S) / Fraction(sample_rate_hz)
+    if step.denominator == 1:
+        return [int(stream_start_ns) + int(i) * int(step) for i in np.asarray(indices).tolist()]
+    return [sample_time_ns(stream_start_ns, int(i), sample_rate_hz) for i in np.asarray(indices).tolist()]
+
+
 def instants(first_index: int, n: int, q: int) -> np.ndarray:
     """Absolute sample indices ``i`` in ``[first_index, first_index + n)`` with ``i % q == 0``."""
     off = (-int(first_index)) % q

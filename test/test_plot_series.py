@@ -306,3 +306,11 @@ def test_vehicle_refuses_a_plot_rate_that_does_not_divide_the_sample_rate() -> N
     assert res.returncode == 2, res.stdout + res.stderr
     assert "vehicle plot_rate_hz = 300 Hz does not divide the sample rate 1000 Hz" in res.stderr, res.stderr
     assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("fs", [1000.0, 2048.0, 999.0, 500.0])
+def test_sample_times_equal_sample_time_ns(fs: float) -> None:
+    from hems_vibration.plot_series import sample_times_ns
+
+    idx = np.arange(0, 10**8, 7777777)
+    assert sample_times_ns(17, idx, fs) == [sample_time_ns(17, int(i), fs) for i in idx]

@@ -40,8 +40,8 @@ from hems_vibration.errors import InputError
 from hems_vibration.block_gate import Rejection
 from hems_vibration.nodes import common, convert, flow, params
 from hems_vibration.nodes.plot_pub import PlotPublisher
-from hems_vibration.plot_series import Decimator, as_vectors, axis_of, decimation_factor
-from hems_vibration.signal_block import Block, sample_time_ns
+from hems_vibration.plot_series import Decimator, as_vectors, axis_of, decimation_factor, sample_times_ns
+from hems_vibration.signal_block import Block
 
 
 class RaterNode(common.GraphNodeMixin, Node):
@@ -261,8 +261,8 @@ class RaterNode(common.GraphNodeMixin, Node):
                 held = self._decim[sid] = (sr, Decimator(decimation_factor(
                     b.sample_rate_hz, self.p["plot_rate_hz"], "rater plot_rate_hz"), 1))
             idx, y = held[1].feed(b.first_sample_index, b.channel(sr.channel))
-            pubs["accel"].publish([sample_time_ns(b.stream_start_ns, int(i), b.sample_rate_hz) for i in idx],
-                                  as_vectors(y, group), b.frame_id)
+            pubs["accel"].publish(sample_times_ns(b.stream_start_ns, idx, b.sample_rate_hz), as_vectors(y, group),
+                                  b.frame_id)
 
     def _finish(self, complete: bool = True) -> None:
         """Final ratings and VI; ``complete``: the stream ended at the source's end (nodes.flow)."""

@@ -36,8 +36,8 @@ from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.nodes import common, convert, flow, params
 from hems_vibration.nodes.plot_pub import PlotPublisher
-from hems_vibration.plot_series import Decimator, as_vectors, decimation_factor, vector_groups
-from hems_vibration.signal_block import Block, sample_time_ns, to_msg
+from hems_vibration.plot_series import Decimator, as_vectors, decimation_factor, sample_times_ns, vector_groups
+from hems_vibration.signal_block import Block, to_msg
 
 
 class VehicleNode(common.GraphNodeMixin, Node):
@@ -66,7 +66,7 @@ class VehicleNode(common.GraphNodeMixin, Node):
         # plottable floor series per attachment point (hems_vibration.plot_series), created up front for
         # every point a candidate layout uses: matched with the MCAP log before the stream starts
         self.pub_floor_plot: dict[str, PlotPublisher] = {}
-        self._floor_decim: dict[tuple[str, tuple[int, ...]], Decimator] = {}  # (point, axes) ->
+        self._floor_decim: tuple[tuple[str, ...], Decimator, dict[str, Any]] | None = None  # channels ->
         if self.p["plot_rate_hz"] and self.cfg.source != "floor_bag":
             from hems_vibration.graph_core.models import used_dofs
 
@@ -352,16 +352,19 @@ class VehicleNode(common.GraphNodeMixin, Node):
         """The floor block's plot points, per attachment point (a burst per block)."""
         if not self.p["plot_rate_hz"]:
             return
-        q = decimation_factor(floor.sample_rate_hz, self.p["plot_rate_hz"], "vehicle plot_rate_hz")
-        for point, group in vector_groups(floor.channels).items():
-            cols, axes = [c for c, _a in group], tuple(a for _c, a in group)
-            dec = self._floor_decim.get((point, axes))
-            if dec is None:  # a point's filter carries on across layouts that keep its axes
-                dec = self._floor_decim[(point, axes)] = Decimator(q, len(cols))
-            idx, y = dec.feed(floor.first_sample_index, floor.data[:, cols])
-            stamps = [sample_time_ns(floor.stream_start_ns, int(i), floor.sample_rate_hz) for i in idx]
-            self._floor_plot_pub(point).publish(stamps, as_vectors(y, tuple((k, a) for k, (_c, a) in enumerate(group))),
-                                                floor.frame_id)
+        dec = self._floor_decim
+        if dec is None or dec[0] != floor.channels:
+            # one filter over every floor channel (one sosfilt per block); a layout that changes the
+            # channels starts it anew, in the steady state of the first sample
+            q = decimation_factor(floor.sample_rate_hz, self.p["plot_rate_hz"], "vehicle plot_rate_hz")
+            dec = self._floor_decim = (floor.channels, Decimator(q, len(floor.channels)),
+                                       vector_groups(floor.channels))
+        idx, y = dec[1].feed(floor.first_sample_index, floor.data)
+        if not len(idx):
+            return
+        stamps = sample_times_ns(floor.stream_start_ns, idx, floor.sample_rate_hz)
+        for point, group in dec[2].items():
+            self._floor_plot_pub(point).publish(stamps, as_vectors(y, group), floor.frame_id)
 
     def _finish(self) -> None:
         self.complete = self._foreign_end is None
