@@ -9,18 +9,33 @@
   <maintainer email="hems-vibration@example.invalid">hems_vibration developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Run-time dependencies: every third-party module hems_vibration/ and launch/ import
+       (test/test_colcon_install.py checks the list against the code). rosdep keys where
+       rosdep has one; a pip-only package rosdep has no key for is named in a comment. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>hems_vibration_msgs</exec_depend>
+  <!-- launch/hems_graph.launch.py -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-h5py</exec_depend>
+  <exec_depend>python3-rich</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- pip only, no rosdep key: distributed from dask[distributed] (rank executor dask) -->
+  <!-- pip only, no rosdep key: foxglove from foxglove-sdk (live view bridge) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <!-- pip only, no rosdep key (tests): mcap from mcap, mcap_ros2 from mcap-ros2-support -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -40,6 +40,7 @@ setup(
         *tree("config", ("*.yaml", "*.yml", "*.csv", "*.xml", "*.json")),  # *.xml: the DDS loopback profile; *.json: the Foxglove layout
         *tree("bags", ("*",)),
         *tree("msg_defs", ("*.msg",)),
+        *tree("launch", ("*.launch.py",)),  # ros2 launch hems_vibration hems_graph.launch.py
     ],
     install_requires=["setuptools"],
     zip_safe=True,

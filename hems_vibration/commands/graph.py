@@ -58,11 +58,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--use-sim-time: the model source publishes no clock (only a bag replay does: "
                          "source strut_bag or floor_bag)")
     models = pl.load_models(cfg.models)
-    subject_ids: list[str] = []
-    for lay in models.candidates or (cfg.initial_layout(models),):
-        for s in lay.subject_ids:
-            if s not in subject_ids:
-                subject_ids.append(s)
+    from hems_vibration.graph_core.config import graph_nodes
+
+    # the node set the launch file starts too (one definition)
+    subject_ids = [n.subject_id for n in graph_nodes(cfg, models) if n.role == "subject"]
     path = args.config if args.config is not None else default_config()
     ros_args = ["--ros-args", "--log-level", args.log_level]
     if namespace is not None:
@@ -146,7 +145,8 @@ def run(args: argparse.Namespace) -> int:
             now = a.get("measured_running_vi")
             print(f"active layout {a['active_layout']}: measured VI {a['measured_vi']:.6g} over the whole exposure, "
                   + (f"{now:.6g} at the end (running rms, tau 1 s)" if now is not None else "")
-                  + f"; predicted {a['predicted_vi']:.6g} for the latest Nb/rev hub-force estimate")
+                  + (f"; predicted {a['predicted_vi']:.6g} for the latest Nb/rev hub-force estimate"
+                     if a["predicted_vi"] is not None else "; no prediction (no hub-force estimate settled)"))
         if args.json is not None:
             write_json_atomic(args.json, {"final_vi": {k: fin[k] for k in ("layout_id", "cost_id", "vi",
                                                                           "subject_ids", "aw")},

@@ -199,3 +199,42 @@ def default_params_file() -> Path:
     except (FileNotFoundError, InputError) as exc:
         raise InputError(f"no --config given and the default params file {DEFAULT_PARAMS_FILE} was not found "
                          f"({exc}); pass --config FILE") from None
+
+
+# ---------------------------------------------------------------- the graph's node set
+#: executable (setup.py NODES, installed to lib/hems_vibration) of each node role
+ROLE_EXECUTABLES = {"vehicle": "vehicle_node", "subject": "subject_node", "rater": "rater_node",
+                    "layout_advisor": "layout_advisor_node"}
+
+
+@dataclass(frozen=True)
+class GraphNode:
+    """One node of the graph: ``role`` (a section of the params file), ROS node ``name``, ``executable``
+    (``ros2 run hems_vibration <executable>``) and, for a subject node, ``subject_id``."""
+
+    role: str
+    name: str
+    executable: str
+    subject_id: str = ""
+
+
+def graph_nodes(cfg: GraphConfig, models: Models | None = None) -> tuple[GraphNode, ...]:
+    """The nodes of the graph for ``cfg``: vehicle, one subject node per subject of any candidate layout
+    (of the initial layout when there are no candidates), rater, layout advisor.
+
+    The one definition of the node set: ``hems-vibration graph`` composes these in one
+    process and ``launch/hems_graph.launch.py`` starts them as processes. ``models``
+    defaults to ``load_models(cfg.models, vehicle=False)`` (the subjects only).
+    """
+    from hems_vibration.graph_core.models import load_models
+
+    m = models if models is not None else load_models(cfg.models, vehicle=False)
+    subject_ids: list[str] = []
+    for lay in m.candidates or (cfg.initial_layout(m),):
+        for s in lay.subject_ids:
+            if s not in subject_ids:
+                subject_ids.append(s)
+    return (GraphNode("vehicle", "vehicle", ROLE_EXECUTABLES["vehicle"]),
+            *(GraphNode("subject", f"subject_{s}", ROLE_EXECUTABLES["subject"], s) for s in subject_ids),
+            GraphNode("rater", "rater", ROLE_EXECUTABLES["rater"]),
+            GraphNode("layout_advisor", "layout_advisor", ROLE_EXECUTABLES["layout_advisor"]))
