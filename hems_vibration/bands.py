@@ -12,13 +12,14 @@ needs a record longer than about 4.3 / fc seconds), are NaN.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from hems_vibration.weighting import Weighting, frequency_response
 
-__all__ = ["DEFAULT_BANDS", "BandSpectrum", "band_centres", "band_numbers", "third_octave_rms"]
+__all__ = ["DEFAULT_BANDS", "BandSpectrum", "band_centres", "band_numbers", "third_octave_rms", "third_octave_spectra"]
 
 DEFAULT_BANDS = (-3, 19)  # 0.5 Hz .. 79.4 Hz
 _HALF_BAND = 10.0 ** (1.0 / 20.0)
@@ -53,12 +54,22 @@ def third_octave_rms(x: np.ndarray, sample_rate_hz: float, weighting: str | Weig
 
     ``weighting=None``: unweighted; otherwise the analog ``k W(f)`` is applied.
     """
+    return third_octave_spectra(x, sample_rate_hz, [(weighting, k)], bands)[0]
+
+
+def third_octave_spectra(x: np.ndarray, sample_rate_hz: float,
+                         weightings: Sequence[tuple[str | Weighting | None, float]],
+                         bands: tuple[int, int] = DEFAULT_BANDS) -> list[BandSpectrum]:
+    """:func:`third_octave_rms` of one record for several ``(weighting or None, k)``, from one FFT.
+
+    (The FFT of a long record costs more than everything else here: the unweighted and
+    the weighted spectra of a channel should share it.)
+    """
     x = np.asarray(x, dtype=float)
     n = x.shape[0]
     if n < 2:
         raise ValueError(f"need at least 2 samples, got {n}")
     fs = float(sample_rate_hz)
-    spec = np.fft.rfft(x, axis=0)
     freqs = np.fft.rfftfreq(n, 1.0 / fs)
     nums = band_numbers(*bands)
     centre = 10.0 ** (nums / 10.0)
@@ -68,15 +79,20 @@ def third_octave_rms(x: np.ndarray, sample_rate_hz: float, weighting: str | Weig
     # power and weighting only on the bins the bands cover (0.45-89 Hz of a 2 kHz record's
     # 1000 Hz: a tenth of the work; the weighting's analog response is the costly part)
     a0, b0 = int(i_lo[0]), int(i_hi[-1])
-    power = np.abs(spec[a0:b0]) ** 2 / float(n) ** 2
+    spec = np.fft.rfft(x, axis=0)[a0:b0]
+    power0 = np.abs(spec) ** 2 / float(n) ** 2
     # one-sided: every bin except DC (and Nyquist for even n) stands for two
     two = (np.arange(a0, b0) >= 1) & (np.arange(a0, b0) < (n + 1) // 2)
-    power[two] *= 2.0
-    if weighting is not None:
-        gain = np.abs(k * frequency_response(weighting, freqs[a0:b0])) ** 2
-        power *= gain.reshape((-1,) + (1,) * (x.ndim - 1))
-    # a sum per band, not differences of a cumulative sum: the 1 g at DC would swamp small bands
-    rms = np.sqrt(np.stack([power[a - a0:b - a0].sum(axis=0) for a, b in zip(i_lo, i_hi)]))
-    rms[(i_hi <= i_lo) | (upper > fs / 2.0)] = np.nan
-    name = None if weighting is None else getattr(weighting, "name", weighting)
-    return BandSpectrum(nums, centre, lower, upper, rms, name, float(k) if weighting is not None else 1.0)
+    power0[two] *= 2.0
+    out = []
+    for weighting, k in weightings:
+        power = power0
+        if weighting is not None:
+            gain = np.abs(k * frequency_response(weighting, freqs[a0:b0])) ** 2
+            power = power0 * gain.reshape((-1,) + (1,) * (x.ndim - 1))
+        # a sum per band, not differences of a cumulative sum: the 1 g at DC would swamp small bands
+        rms = np.sqrt(np.stack([power[a - a0:b - a0].sum(axis=0) for a, b in zip(i_lo, i_hi)]))
+        rms[(i_hi <= i_lo) | (upper > fs / 2.0)] = np.nan
+        name = None if weighting is None else getattr(weighting, "name", weighting)
+        out.append(BandSpectrum(nums, centre, lower, upper, rms, name, float(k) if weighting is not None else 1.0))
+    return out

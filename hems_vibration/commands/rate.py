@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from hems_vibration import iso2631, wbv_figures, wbv_report
-from hems_vibration.bands import third_octave_rms
+from hems_vibration.bands import third_octave_spectra
 from hems_vibration.commands.outputs import atomic_file, check_file_output, check_outputs, write_text
 from hems_vibration.errors import InputError
 from hems_vibration.rating_stream import ChannelRating, StreamingRater
@@ -231,7 +231,8 @@ def run(args: argparse.Namespace) -> int:
                          f"({n / fs:.6g} s) of {rec.source}; at least 2 must remain to rate")
     ratings = rate_chunked(data, fs, rec.channels, [p.weighting for p in plan.settings], [p.k for p in plan.settings],
                            args.settle)
-    spectra = [(third_octave_rms(data[j, skip:], fs), third_octave_rms(data[j, skip:], fs, r.weighting, r.k))
+    # one FFT per channel for both spectra: on a long record the FFT is most of their cost
+    spectra = [tuple(third_octave_spectra(data[j, skip:], fs, [(None, 1.0), (r.weighting, r.k)]))
                for j, r in enumerate(ratings)]
     history = None
     if args.report:
