@@ -137,12 +137,13 @@ def test_two_aircraft_in_one_domain_keep_their_data_apart(ros_procs, tmp_path: P
     # the second aircraft flew the same elongations x 1.5: VI x 2.25 (an independent reference)
     assert math.isclose(vi["heli2"], SCALE ** 2 * vi["heli1"], rel_tol=1e-6), vi
 
-    # the probe's ROS clock followed /heli1/clock: heli1's data times, never heli2's, up to the last block
+    # the probe's ROS clock followed /heli1/clock: heli1's block data times, never heli2's
     seen = [int(line.split()[1]) for line in probe.lines if line.startswith("clock ")]
     final = int(probe.wait_for(r"^final (\d+)").group(1))
     data = [t for t in seen if t != 0]  # 0: before the first clock message
     assert data and set(data) <= stamps["heli1"] and not set(data) & stamps["heli2"], (data[:5], len(data))
-    assert final == max(stamps["heli1"]), (final, max(stamps["heli1"]))
+    # forward in data time (the time source keeps only the latest message: best effort, depth 1)
+    assert data == sorted(data) and final in stamps["heli1"] and final >= data[-1], (data, final)
 
 
 def test_namespace_and_sim_time_options_are_checked() -> None:
