@@ -10,6 +10,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -229,11 +230,14 @@ def run(args: argparse.Namespace) -> int:
     if n - skip < 2:
         raise InputError(f"--settle {args.settle:g} s leaves {max(n - skip, 0)} of the {n} samples "
                          f"({n / fs:.6g} s) of {rec.source}; at least 2 must remain to rate")
-    ratings = rate_chunked(data, fs, rec.channels, [p.weighting for p in plan.settings], [p.k for p in plan.settings],
-                           args.settle)
-    # one FFT per channel for both spectra: on a long record the FFT is most of their cost
-    spectra = [tuple(third_octave_spectra(data[j, skip:], fs, [(None, 1.0), (r.weighting, r.k)]))
-               for j, r in enumerate(ratings)]
+    # the spectra (one FFT per channel for both: on a long record the FFT is most of their cost)
+    # are worked out while the rater filters: numpy's FFT and scipy's sosfilt release the GIL
+    with ThreadPoolExecutor(1) as pool:
+        futures = [pool.submit(third_octave_spectra, data[j, skip:], fs, [(None, 1.0), (p.weighting, p.k)])
+                   for j, p in enumerate(plan.settings)]
+        ratings = rate_chunked(data, fs, rec.channels, [p.weighting for p in plan.settings],
+                               [p.k for p in plan.settings], args.settle)
+        spectra = [tuple(f.result()) for f in futures]
     history = None
     if args.report:
         axes = iso2631.assess(plan, wbv_report.axis_values(plan, ratings)).axes
