@@ -59,13 +59,6 @@ class Table:
             raise ValueError(f"table {self.title!r}: keys={self.keys} for {n} columns")
 
 
-# rich has no ASCII box with only a rule under the header; this is SIMPLE_HEAD in ASCII
-def _ascii_head_box():
-    from rich.box import Box
-
-    return Box("    \n    \n -- \n    \n    \n    \n    \n    \n", ascii=True)
-
-
 def output_width(stream: IO[str] | None = None) -> int:
     """The terminal's width on a TTY; otherwise ``COLUMNS`` (if a positive
     integer) or :data:`DEFAULT_WIDTH`; never below :data:`MIN_WIDTH`."""
@@ -98,18 +91,39 @@ def _console(file, width: int, color: bool):
                    legacy_windows=False)
 
 
-def _rich_table(t: Table, color: bool):
-    from rich import box
-    from rich.table import Table as RichTable
+def _column_widths(t: Table) -> list[int]:
+    from rich.cells import cell_len
 
-    rt = RichTable(box=box.SIMPLE_HEAD if color else _ascii_head_box(), show_edge=False, pad_edge=False,
-                   header_style="bold" if color else "", collapse_padding=False, padding=(0, 1, 0, 0),
-                   safe_box=not color)
-    for c in t.columns:
-        rt.add_column(c.header, justify=c.align, no_wrap=True, overflow="fold")
+    return [max([cell_len(h) for h in c.header.split("\n")] + [cell_len(r[j]) for r in t.rows])
+            for j, c in enumerate(t.columns)]
+
+
+def _table_text(t: Table, color: bool):
+    """``t`` laid out by hand as one rich Text: headers bottom-aligned over a
+    rule, cells justified, two cells between columns. rich's own Table measures
+    and pads every cell as a renderable, which took seconds for the ranking
+    report's tables (about 1 ms a cell); the layout here is the same for a
+    fraction of that, and rich still does the colour and the output."""
+    from rich.text import Text
+
+    widths = _column_widths(t)
+    heads = [c.header.split("\n") for c in t.columns]
+    depth = max((len(h) for h in heads), default=0)
+
+    def line(cells: Sequence[str]) -> str:
+        out = [cell.ljust(w) if c.align == "left" else cell.rjust(w)
+               for cell, w, c in zip(cells, widths, t.columns)]
+        return "  ".join(out)
+
+    text = Text(no_wrap=True, overflow="ignore", end="")
+    for k in range(depth):
+        cells = [h[k - (depth - len(h))] if k >= depth - len(h) else "" for h in heads]
+        text.append(line(cells) + "\n", style="bold" if color else "")
+    text.append(("\u2500" if color else "-") * _table_width(t) + "\n")
     for r in t.rows:
-        rt.add_row(*r)
-    return rt
+        text.append(line(r) + "\n")
+    text.rstrip()
+    return text
 
 
 def _table_width(t: Table) -> int:
@@ -117,10 +131,10 @@ def _table_width(t: Table) -> int:
     per column, plus two cells between columns (the right padding and the rule
     box's blank divider; no outer edge, no outer padding). test_rank_output
     checks this against rich's rendering."""
-    from rich.cells import cell_len
+    return _span(_column_widths(t))
 
-    widths = [max([cell_len(h) for h in c.header.split("\n")] + [cell_len(r[j]) for r in t.rows])
-              for j, c in enumerate(t.columns)]
+
+def _span(widths: Sequence[int]) -> int:
     return sum(widths) + 2 * max(len(widths) - 1, 0)
 
 
@@ -133,13 +147,18 @@ def split_to_width(t: Table, width: int) -> list[Table]:
     with the key columns and as many of the others (in order) as fit; parts are
     titled ``title (1 of n)``. A single column wider than ``width`` is kept whole
     (never cut): the only case in which a part is wider than ``width``."""
-    if _table_width(t) <= width:
+    col_w = _column_widths(t)
+    if _span(col_w) <= width:
         return [t]
     keys = list(range(t.keys))
+
+    def fits(cols: list[int]) -> bool:
+        return _span([col_w[j] for j in cols]) <= width
+
     groups: list[list[int]] = []
     cur: list[int] = []
     for j in range(t.keys, len(t.columns)):
-        if cur and _table_width(_part(t, keys + cur + [j])) > width:
+        if cur and not fits(keys + cur + [j]):
             groups.append(cur)
             cur = []
         cur.append(j)
@@ -150,7 +169,7 @@ def split_to_width(t: Table, width: int) -> list[Table]:
     rest = list(range(t.keys, len(t.columns)))
     sizes = [len(rest) // n + (1 if k < len(rest) % n else 0) for k in range(n)]
     even = [rest[sum(sizes[:k]):sum(sizes[:k + 1])] for k in range(n)]
-    if all(_table_width(_part(t, keys + g)) <= width for g in even):
+    if all(fits(keys + g) for g in even):
         groups = even
     parts = []
     for i, g in enumerate(groups):
@@ -176,7 +195,7 @@ def render(blocks: Sequence[Table | str], width: int, color: bool = False) -> st
             con.print(Text(part.title, style="bold" if color else ""), overflow="fold")
             # a part that cannot fit (one column wider than the terminal) is printed whole, not folded
             wide = _table_width(part)
-            (con if wide <= width else _console(buf, wide, color)).print(_rich_table(part, color))
+            (con if wide <= width else _console(buf, wide, color)).print(_table_text(part, color), crop=False, no_wrap=True)
             if part.caption:
                 con.print(Text(part.caption, style="dim" if color else ""), overflow="fold")
             con.print()
