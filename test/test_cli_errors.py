@@ -460,3 +460,18 @@ def test_absurd_samples_in_a_bag_or_recording_are_named(tmp_path, capsys):
     line = error_line(capsys, ["import", str(src), "-o", str(tmp_path / "b2"), "--units", "m/s^2"])
     assert "rec.csv" in line and "line 11" in line and "-1e+200" in line
     assert not (tmp_path / "b2").exists()
+
+
+def test_a_reader_that_went_away_ends_the_command_quietly_with_sigpipe_status():
+    # `hems-vibration weightings | head -1`: the read end is closed before the table is written
+    import subprocess
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "hems_vibration.cli", "weightings"], stdout=w,
+                              stderr=subprocess.PIPE, text=True, timeout=300)
+    finally:
+        os.close(w)
+    assert proc.returncode == 141, proc.stderr
+    assert proc.stderr == ""
