@@ -60,6 +60,16 @@ DEFAULT_EPOCH_NS = 1_577_836_800 * 1_000_000_000
 #: absolute Unix time; below it, as time relative to the start of the recording
 ABSOLUTE_TIME_MIN_NS = 10**18
 
+
+
+def utc_text(t_ns: int) -> str:
+    """``t_ns`` (ns since the Unix epoch) as ISO 8601 UTC with ns, e.g. ``2020-01-01T00:00:00.000000000Z``."""
+    import datetime as dt
+
+    sec, ns = divmod(int(t_ns), 1_000_000_000)
+    return dt.datetime.fromtimestamp(sec, dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S") + f".{ns:09d}Z"
+
+
 #: RMW_DURATION_INFINITE as rosbag2 serialises it: what the RMW reports for a QoS duration a
 #: publisher left unset (no deadline, lifespan or lease), and so what ``ros2 bag record`` writes
 INFINITE_DURATION = (9223372036, 854775807)

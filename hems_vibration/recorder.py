@@ -166,7 +166,8 @@ class Recorder:
         self._counts: dict[str, int] = {}
         self._done: list[Path] = []
         self._latest_data_ns: int | None = None  # newest data time logged (log())
-        self._held: list[tuple[str, bytes, int]] = []  # unstamped messages before the first data time
+        self._absolute_time: bool | None = None  # log(): the data carry absolute time (None: not known yet)
+        self._held: list[tuple[str, bytes, int]] = []  # log(): messages before the time base is known
         self._closed = False
         self._part = 0
         self._bag: _Bag | None = None
@@ -230,12 +231,16 @@ class Recorder:
     def log(self, topic: str, raw: bytes | memoryview, received_ns: int) -> int | None:
         """Append a message with the log time of the bags' one time base (``docs/bags.md``).
 
-        Log time = the message's own data time (header stamp) when its type carries one
-        and it is set; else the latest data time logged so far (any topic), so unstamped
-        messages (acknowledgements, a stream's end) sit where they happened in the data;
-        before the first data time they are held and written at it. Held messages still
-        held at :meth:`close` (nothing ever carried a data time) are written at their
-        ``received_ns`` (the host's clock at reception). Returns the log time, None while held.
+        Log time = the message's own data time (header stamp) when its type carries one;
+        else the latest data time logged so far (any topic), so unstamped messages
+        (acknowledgements, a stream's end) sit where they happened in the data. A zero
+        stamp is ROS's "unset" when the data carry absolute time (a node that has seen no
+        data yet stamps 0) and time 0 when they are relative (a stream starting at 0):
+        which one is decided by the first non-zero stamp (from 2001 on: absolute); until
+        then zero-stamped and unstamped messages are held, then written at that first data
+        time (absolute) or at 0 (relative). Messages still held at :meth:`close` (nothing
+        carried a non-zero time) are written at their ``received_ns`` (the host's clock
+        at reception). Returns the log time, None while held.
         """
         with self._lock:
             self._check_open()
@@ -244,18 +249,24 @@ class Recorder:
                 raise RecorderError(f"recorder: topic {topic!r} was not added")
             stamp = cdr_leading_time_ns(raw) if t.stamped else None
             self._counts[topic] += 1
-            if stamp is None and self._latest_data_ns is None:
-                self._held.append((topic, bytes(raw), int(received_ns)))
-                return None
-            if stamp is not None:
-                self._latest_data_ns = stamp if self._latest_data_ns is None else max(self._latest_data_ns, stamp)
+            if self._absolute_time is None:  # time base not known yet
+                if not stamp:
+                    self._held.append((topic, bytes(raw), int(received_ns)))
+                    return None
+                self._absolute_time = stamp >= bagio.ABSOLUTE_TIME_MIN_NS
+                at = stamp if self._absolute_time else 0
                 for h_topic, h_raw, _r in self._held:
-                    self._write(h_topic, h_raw, stamp)
+                    self._write(h_topic, h_raw, at)
+                self._latest_data_ns = at if self._held else stamp
                 self._held.clear()
-                log_ns = stamp
-            else:
+            if stamp == 0 and self._absolute_time:
+                stamp = None
+            if stamp is None:
                 assert self._latest_data_ns is not None
                 log_ns = self._latest_data_ns
+            else:
+                log_ns = stamp
+                self._latest_data_ns = max(self._latest_data_ns or 0, stamp)
             self._write(topic, raw, log_ns)
             return log_ns
 

@@ -73,9 +73,11 @@ def test_csv_in_mm_gives_exact_values_units_and_stamps(tmp_path):
     assert blocks[0].units == ("m", "m", "m", "m", "rad/s")
     assert np.array_equal(data[:, :4], x * 1e-3)
     assert np.array_equal(data[:, 4], rpm * (2 * np.pi / 60))
-    assert check_stream(blocks, 12_500_000_000, rate) == n
-    for b in blocks:  # stamps equal the source's time column
-        assert b.stamp_ns == round(t[b.first_sample_index] * 1e9)
+    # a relative time column (12.5 s on) is placed at the documented epoch, not at 1970
+    assert res.start_from == "default epoch" and res.start_ns == bagio.DEFAULT_EPOCH_NS + 12_500_000_000
+    assert check_stream(blocks, bagio.DEFAULT_EPOCH_NS + 12_500_000_000, rate) == n
+    for b in blocks:  # stamps equal the source's time column, shifted by the epoch
+        assert b.stamp_ns == bagio.DEFAULT_EPOCH_NS + round(t[b.first_sample_index] * 1e9)
     assert [b.samples for b in blocks] == [200] * 7 + [100]
 
 
@@ -145,7 +147,7 @@ def test_hdf5_channels_with_unit_attributes(tmp_path):
     import_recording(p, tmp_path / "bag", group="flight1")
     blocks, data = read_all(tmp_path / "bag")
     assert np.array_equal(data, x * 1e-3)
-    assert check_stream(blocks, 0, rate) == n
+    assert check_stream(blocks, bagio.DEFAULT_EPOCH_NS, rate) == n
 
 
 # ----------------------------------------------------------------- named errors

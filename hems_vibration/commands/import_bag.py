@@ -30,7 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(with one, the two must agree)")
     parser.add_argument("--force-sample-rate", action="store_true",
                         help="use --sample-rate even where the file's time gives another rate")
-    parser.add_argument("--start-ns", type=int, help="time of the first sample in ns (default: from the file, else 0)")
+    parser.add_argument("--start-ns", type=int, help="data time of the first sample, ns since the Unix epoch "
+                        "(default: the file's absolute time -- a time column from 2001-09-09 on, or a start_ns "
+                        "attribute; a relative time or none is placed at 2020-01-01T00:00:00Z)")
     parser.add_argument("--group", help="HDF5 group holding the channel datasets")
     parser.add_argument("--block-s", type=float, default=0.1, help="block length in s (default 0.1)")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
@@ -45,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.force_sample_rate and args.sample_rate is None:
         raise InputError("--force-sample-rate needs --sample-rate HZ")
+    if args.start_ns is not None and args.start_ns < 0:
+        raise InputError(f"--start-ns must be >= 0 ns, got {args.start_ns}")
     check_outputs({"INPUT": args.input}, {"-o": args.output})
     parent = Path(args.output).parent
     if not parent.is_dir():
@@ -56,8 +60,14 @@ def run(args: argparse.Namespace) -> int:
         units=args.units, default_unit=args.default_unit, rotor_speed=args.rotor_speed,
         rotor_speed_unit=args.rotor_speed_unit, kind=args.kind, block_s=args.block_s, frame_id=args.frame_id)
     chans = ", ".join(f"{c} [{u}]" for c, u in zip(res.channels, res.units))
+    from hems_vibration.bagio import utc_text
+
     print(f"wrote {res.bag}: topic {res.topic}, {res.blocks} blocks, {res.samples} samples at "
-          f"{res.sample_rate_hz:g} Hz ({res.samples / res.sample_rate_hz:g} s), start {res.start_ns} ns")
+          f"{res.sample_rate_hz:g} Hz ({res.samples / res.sample_rate_hz:g} s), start {res.start_ns} ns "
+          f"= {utc_text(res.start_ns)} ({res.start_from})")
+    if res.start_from == "default epoch":
+        print(f"note: {args.input} has no absolute time; the stream starts at the documented default epoch "
+              "(give --start-ns for the recording's real time)")
     print(f"channels: {chans}")
     if res.ignored:
         print(f"not imported: {', '.join(res.ignored)}")

@@ -70,6 +70,8 @@ from hems_vibration.errors import InputError
 from hems_vibration.recorder import Recorder, RecorderError
 
 DEFAULT_EXCLUDE: tuple[str, ...] = ("/parameter_events",)
+#: wall seconds :meth:`GraphLogger.take_pending` spends at most taking queued messages on closing
+TAKE_PENDING_S = 2.0
 
 
 def default_bag_name(output_dir: Path) -> str:
@@ -101,15 +103,23 @@ def _duration_ns(d: Any) -> int | None:
 
 
 def topic_qos(profile: QoSProfile) -> TopicQos:
-    """An rclpy QoS profile as the bag records it (:class:`~hems_vibration.bagio.TopicQos`)."""
+    """An rclpy QoS profile as the bag records it (:class:`~hems_vibration.bagio.TopicQos`).
+
+    Liveliness ``system_default`` (rclpy's default) is recorded as what the RMW resolves it
+    to and reports for the publisher, ``automatic``.
+    """
     from rclpy.qos import LivelinessPolicy
+
+    liveliness = LivelinessPolicy(profile.liveliness)
+    if liveliness == LivelinessPolicy.SYSTEM_DEFAULT:
+        liveliness = LivelinessPolicy.AUTOMATIC
 
     return TopicQos(
         reliable=profile.reliability == ReliabilityPolicy.RELIABLE,
         transient_local=profile.durability == DurabilityPolicy.TRANSIENT_LOCAL,
         history=HistoryPolicy(profile.history).name.lower(), depth=int(profile.depth),
         deadline_ns=_duration_ns(profile.deadline), lifespan_ns=_duration_ns(profile.lifespan),
-        liveliness=LivelinessPolicy(profile.liveliness).name.lower(),
+        liveliness=liveliness.name.lower(),
         liveliness_lease_ns=_duration_ns(profile.liveliness_lease_duration),
         avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
@@ -293,8 +303,11 @@ class GraphLogger:
         topic lags behind the others: what has reached this process is taken before closing.
         """
         n = 0
+        # bounded: a publisher that keeps publishing faster than the log writes (a stream stopped
+        # midway, test_recorder) would otherwise keep the queue from ever running dry
+        deadline = time.monotonic() + TAKE_PENDING_S
         for topic, sub in list(self._subs.items()):
-            while not self._closed:
+            while not self._closed and time.monotonic() < deadline:
                 try:
                     with sub.handle:
                         got = sub.handle.take_message(sub.msg_type, sub.raw)

@@ -52,6 +52,9 @@ class ImportResult:
     units: tuple[str, ...]
     start_ns: int
     ignored: tuple[str, ...]
+    #: where start_ns comes from: "file" (an absolute time in the recording), "--start-ns"
+    #: (given), or "default epoch" (the file's time is relative or absent)
+    start_from: str = "file"
 
 
 # --------------------------------------------------------------------------- units and kinds
@@ -171,9 +174,17 @@ def import_recording(path: str | Path, out: str | Path, topic: str | None = None
 
     rec = read_recording(path, ReadOptions(time_column=time_column, sample_rate_hz=sample_rate_hz, start_ns=start_ns,
                                            group=group, force_sample_rate=force_sample_rate))
+    # the stream starts at the recording's own absolute time; a relative time column (or only a
+    # rate) is placed at the documented epoch, never at 1970 (docs/bags.md, "Time base")
+    start_from = "--start-ns" if start_ns is not None else "file"
+    if start_ns is None and rec.start_ns < bagio.ABSOLUTE_TIME_MIN_NS:
+        from dataclasses import replace
+
+        rec = replace(rec, start_ns=bagio.DEFAULT_EPOCH_NS + rec.start_ns)
+        start_from = "default epoch"
     blocks, kind, ignored = recording_blocks(rec, **kw)
     topic = topic or TOPICS[kind]
     n = bagio.write_blocks(out, topic, blocks, storage=storage)
     b0 = blocks[0]
     return ImportResult(str(out), topic, n, rec.samples, rec.sample_rate_hz, b0.channels, b0.units,
-                        rec.start_ns, ignored)
+                        rec.start_ns, ignored, start_from)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from hems_vibration import yamlio
+from hems_vibration.bagio import DEFAULT_EPOCH_NS
 from hems_vibration.errors import InputError
 from hems_vibration.signal_block import Block, split_record
 from hems_vibration.vehicle.flight_test import ROTOR_SPEED, TOPICS
@@ -232,9 +233,14 @@ def synthesize(profile: FlightProfile | None = None, sample_rate_hz: float = 100
 
 
 def flight_blocks(flight: SyntheticFlight, what: str = "elongation", block_s: float = 0.1,
-                  stream_start_ns: int = 0, include_rotor_speed: bool = True,
+                  stream_start_ns: int = DEFAULT_EPOCH_NS, include_rotor_speed: bool = True,
                   frame_id: str = "base_link") -> list[Block]:
-    """SignalBlocks of the strut elongations (+ ``rotor.speed``) or of the floor accelerations."""
+    """SignalBlocks of the strut elongations (+ ``rotor.speed``) or of the floor accelerations.
+
+    stream_start_ns: data time of sample 0 (ns since the Unix epoch); a synthetic flight
+    has no time of its own, so by default the documented epoch
+    :data:`~hems_vibration.bagio.DEFAULT_EPOCH_NS` (2020-01-01T00:00:00Z).
+    """
     nb = max(1, int(round(block_s * flight.sample_rate_hz)))
     if what == "elongation":
         data, chans, units = flight.struts_m, list(flight.strut_channels), ["m"] * len(flight.strut_channels)
@@ -251,7 +257,8 @@ def flight_blocks(flight: SyntheticFlight, what: str = "elongation", block_s: fl
 
 
 def write_flight_bags(flight: SyntheticFlight, strut_bag: str | Path | None, accel_bag: str | Path | None = None,
-                      block_s: float = 0.1, stream_start_ns: int = 0, storage: str = "mcap") -> dict[str, int]:
+                      block_s: float = 0.1, stream_start_ns: int = DEFAULT_EPOCH_NS,
+                      storage: str = "mcap") -> dict[str, int]:
     """Write the strut bag (topic ``/hems/strut_elongation``) and/or the floor-acceleration bag."""
     from hems_vibration import bagio
 
