@@ -227,3 +227,42 @@ def test_stopped_publisher_turns_its_row_stale_on_the_terminal(ros_procs) -> Non
     finally:
         assert term.stop() == 0
     assert "Traceback" not in term.text()
+
+
+class _FakeNode:
+    """Enough of an rclpy node for Monitor's wiring (no DDS)."""
+
+    def __init__(self, namespace: str) -> None:
+        self.ns = namespace
+        self.subs: dict[str, object] = {}
+
+    def get_namespace(self) -> str:
+        return self.ns
+
+    def resolve_topic_name(self, name: str) -> str:
+        return name if name.startswith("/") else self.ns.rstrip("/") + "/" + name
+
+    def create_subscription(self, _cls, topic, callback, _qos):
+        self.subs[self.resolve_topic_name(topic)] = callback
+
+    def create_timer(self, *_a):
+        return None
+
+    def get_topic_names_and_types(self):
+        return [("/heli1/hems/subjects/pilot1/rating", []), ("/heli2/hems/subjects/pilot1/rating", [])]
+
+
+def test_monitor_follows_its_namespace() -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    from hems_vibration.nodes.monitor import Monitor
+
+    node = _FakeNode("/heli1")
+    mon = Monitor(node)
+    assert {"/heli1/hems/vi", "/heli1/hems/layout_ranking", "/heli1/hems/active_layout", "/diagnostics"} <= set(
+        node.subs)
+    assert mon.rating_topics == ["/heli1/hems/subjects/pilot1/rating"]  # not the other aircraft's
+    node.subs["/diagnostics"](DiagnosticArray(status=[DiagnosticStatus(name="/heli1/rater: vi", message="a"),
+                                                      DiagnosticStatus(name="/heli2/rater: vi", message="b")]))
+    assert list(mon.state.diagnostics) == ["/heli1/rater: vi"]
+    assert "namespace /heli1" in render(mon.state, time.time())

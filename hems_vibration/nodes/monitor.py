@@ -9,7 +9,9 @@ Subscribed (relative names, in the monitor node's namespace):
 * ``hems/vi`` (VibrationIndex): the *measured* VI, from the subjects' ratings,
 * ``hems/subjects/<id>/rating`` (SubjectRating; topics discovered every
   ``discovery_period_s`` from the graph),
-* ``/diagnostics`` (DiagnosticArray; the latest status per name is kept),
+* ``/diagnostics`` (DiagnosticArray; the latest status per name is kept; under a
+  namespace only the statuses of its nodes, whose names start with their fully
+  qualified names),
 * ``hems/layout_ranking`` (LayoutRanking, transient local: a monitor started
   late still shows the last ranking): its VI of the active layout is the
   *predicted* one (the model at the latest hub-force estimate), and
@@ -271,8 +273,11 @@ class Monitor:
 
     def _on_diagnostics(self, msg: Any) -> None:
         now = time.time()
+        ns = self.state.namespace.rstrip("/") + "/"
         for s in msg.status:
-            self.state.on_status(from_diagnostic_status(s), now)
+            # /diagnostics is global; a status name starts with its node's fully qualified name
+            if ns == "/" or s.name.startswith(ns):
+                self.state.on_status(from_diagnostic_status(s), now)
 
     @property
     def rating_topics(self) -> list[str]:
