@@ -78,7 +78,10 @@ def streams(models: pl.Models) -> dict[str, Block]:
     rec = replace(floor, data=floor.data / pl.G0, channels=tuple(c[:-4] for c in floor.channels),
                   units=("g",) * len(floor.channels))
     return {"model": model,
-            "strut_bag": one_block(list(bagio.read_blocks(STRUTS, "/hems/strut_elongation")), SECONDS),
+            # re-based to a stream starting at 0 ns (the shipped bag starts at the 2020 epoch): the
+            # settle times and ranking stamps below are data times, checked against their values
+            "strut_bag": replace(one_block(list(bagio.read_blocks(STRUTS, "/hems/strut_elongation")), SECONDS),
+                                 stream_start_ns=0),
             "floor_bag": rec}
 
 
