@@ -14,6 +14,7 @@ and a fresh log of the composed graph.
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
 import subprocess
 import sys
@@ -268,9 +269,9 @@ def test_graph_log(tmp_path: Path) -> None:
     params.write_text("\n".join([
         "/**:", "  ros__parameters:", f"    models: {HERE / 'graph_models.py'}:small_models",
         "    advisor_window_s: 1.0", "    block_s: 0.5", '    source: "strut_bag"', f'    bag_path: "{bag}"']) + "\n")
-    rec = tmp_path / "rec"
-    res = subprocess.run([str(BIN / "hems-vibration"), "graph", "--config", str(params), "--record-dir", str(rec)],
-                         capture_output=True, text=True, timeout=180)
+    rec, graph_json = tmp_path / "rec", tmp_path / "graph.json"
+    res = subprocess.run([str(BIN / "hems-vibration"), "graph", "--config", str(params), "--record-dir", str(rec),
+                          "--json", str(graph_json)], capture_output=True, text=True, timeout=180)
     assert res.returncode == 0, res.stdout + res.stderr
     (log,) = [p for p in rec.iterdir() if (p / "metadata.yaml").exists()]
     found = check_mcap(next(log.glob("*.mcap")))
@@ -312,3 +313,13 @@ def test_graph_log(tmp_path: Path) -> None:
         assert all(start <= lt <= last for lt, st in zip(found["log"][topic], stamps) if st == 0), topic
     # a block in the log is the block published: the floor decoded by both readers is the replay's input
     assert [from_msg(m).sequence for m in found["decoded"]["/hems/floor_accel"]] == [b.sequence for b in floor]
+    # replay of the log (its floor topic, read in log-time order) gives the graph's own numbers
+    floor_params = tmp_path / "floor.yaml"
+    floor_params.write_text(params.read_text().replace('source: "strut_bag"', 'source: "floor_bag"'))
+    out = tmp_path / "replay.json"
+    assert main(["replay", str(log), "--topic", "/hems/floor_accel", "--config", str(floor_params),
+                 "--json", str(out), "--no-progress"]) == 0
+    got, ref = json.loads(out.read_text()), json.loads(graph_json.read_text())
+    assert math.isclose(got["final_vi"]["vi"], ref["final_vi"]["vi"], rel_tol=1e-12)
+    for a, b in zip(got["ratings"], ref["ratings"], strict=True):
+        assert a["subject_id"] == b["subject_id"] and math.isclose(a["aw"], b["aw"], rel_tol=1e-12)
