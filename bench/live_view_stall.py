@@ -1,14 +1,14 @@
 """Benchmark: what a Foxglove client of the live view costs the graph (issue 15).
 
 One run of the demo graph (each node its own process, model source paced in
-real time, 1 kHz, 50 ms blocks, endless) with ``live_view_node`` in a process of
+real time, 1 kHz, 200 ms blocks, endless) with ``live_view_node`` in a process of
 its own, measured in three consecutive phases of ``--phase`` s each:
 
 1. ``none``: the live view serves, no client is connected;
 2. ``reading``: a WebSocket client (test/foxglove_client.py, the Foxglove
    protocol) subscribes to every channel and reads all the time;
 3. ``stalled``: that client is gone; another one subscribes to every channel
-   with a 4 KiB receive buffer and then never reads again.
+   with a 4 KiB receive buffer and 536-byte segments, and then never reads again.
 
 Per phase: the latency from a floor block's publication to each SubjectRating
 computed from it (DDS source timestamps, p50/p99 over blocks x subjects, as
@@ -88,7 +88,7 @@ def _on_diagnostics(msg) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--phase", type=float, default=20.0, help="wall s per phase (20)")
-    ap.add_argument("--block-ms", type=float, default=50.0, help="block length, ms (50)")
+    ap.add_argument("--block-ms", type=float, default=200.0, help="block length, ms (200)")
     ap.add_argument("--client-backlog", type=int, default=1024, help="the live view's outbox per client (1024)")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs)")
     args = ap.parse_args()
@@ -139,7 +139,7 @@ def main() -> int:
                     reader.close()
                 from foxglove_client import FoxgloveClient
 
-                stalled = FoxgloveClient(port, rcvbuf=4096)
+                stalled = FoxgloveClient(port, rcvbuf=4096, maxseg=536)
                 stalled.pump(lambda c: len(c.topics) > 0 and c._sub_topic, 30)  # subscribed; never read again
             time.sleep(1.0)
             before = live_view_status()

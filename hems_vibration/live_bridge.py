@@ -17,6 +17,15 @@ a slow client's oldest messages there; it does not count them, it logs
 that record, counts it and names the client (:class:`BridgeStats`), so a
 stalled client shows up as "dropping" even though the number of messages it
 missed is not known. A topic nobody subscribes to costs a dictionary lookup.
+The SDK's control queue per client (advertisements, status) has the same size
+as its outbox and a client whose control queue overflows is disconnected: a
+``client_backlog`` below the number of channels advertised at once (a few
+dozen for the demo graph) disconnects clients when the graph comes up.
+
+Log times: a message that starts with a ``std_msgs/Header`` goes out with its
+header stamp (the graph stamps data time), one without with the latest log time
+sent (0 before any) -- what the MCAP log of a graph on ``use_sim_time`` records, so Foxglove
+plots a live connection and a log alike (its "receive time").
 
 Latched topics (the active layout, the ranking) keep their latest message; a
 client that subscribes to one gets it at once (the SDK does not replay: without
@@ -28,8 +37,8 @@ from __future__ import annotations
 import ipaddress
 import logging
 import re
+import struct
 import threading
-import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -86,6 +95,18 @@ def ros2msg_schema(msgtype: str) -> bytes:
     except Exception as exc:  # noqa: BLE001 - rosbags raises its own error types
         raise InputError(f"message type {msgtype!r}: no definition known ({exc})") from None
     return text.encode()
+
+
+def header_stamp_ns(cdr: bytes) -> int | None:
+    """``header.stamp`` (ns) of a CDR message whose first field is a ``std_msgs/Header``; None if unset.
+
+    The 4-byte encapsulation header says the byte order (second byte 1: little endian),
+    then come ``int32 sec`` and ``uint32 nanosec``.
+    """
+    if len(cdr) < 12:
+        return None
+    sec, nsec = struct.unpack_from("<iI" if cdr[1] & 1 else ">iI", cdr, 4)
+    return sec * 1_000_000_000 + nsec if (sec or nsec) else None
 
 
 def select_topics(graph: Iterable[tuple[str, Sequence[str]]], prefix: str, *, extra: Sequence[str] = (),
@@ -185,6 +206,8 @@ class FoxgloveBridge:
         self._channels: dict[str, Any] = {}
         self._channel_ids: dict[int, str] = {}
         self._latched: dict[str, _Item | None] = {}
+        self._stamped: set[str] = set()  # topics whose messages start with a std_msgs/Header
+        self._last_time_ns: int | None = None  # log time of the latest message
         self._queue: deque[_Item] = deque()
         self._cond = threading.Condition()  # queue, counters, channels
         self._events = threading.Lock()  # the SDK's client events (taken from the SDK's threads)
@@ -224,7 +247,10 @@ class FoxgloveBridge:
         return int(self._server.port) if self._server is not None else self.requested_port
 
     def close(self) -> None:
-        """Stop the sender thread and the server; idempotent."""
+        """Send what is queued, stop the sender thread and the server; idempotent.
+
+        Messages still in a client's outbox when the server stops are lost (the SDK has no flush).
+        """
         with self._cond:
             self._stop = True
             self._cond.notify_all()
@@ -251,21 +277,47 @@ class FoxgloveBridge:
     def topics(self) -> list[str]:
         return sorted(self._channels)
 
+    @property
+    def latest_time_ns(self) -> int | None:
+        """Log time of the latest message offered (data time on the graph's topics); None before any."""
+        return self._last_time_ns
+
+    def has_subscribers(self, topic: str) -> bool:
+        """Some client subscribes to ``topic``'s channel now."""
+        ch = self._channels.get(topic)
+        return ch is not None and ch.has_sinks()
+
     def add_topic(self, topic: str, msgtype: str, latched: bool = False) -> None:
         """Advertise ``topic`` (``pkg/msg/Type``) to every client; ``latched``: replay the latest on subscribe."""
         import foxglove
 
-        schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=ros2msg_schema(msgtype))
+        definition = ros2msg_schema(msgtype)
+        schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=definition)
         ch = foxglove.Channel(topic, schema=schema, message_encoding="cdr", context=self._ctx)
         with self._cond:
             self._channels[topic] = ch
             self._channel_ids[ch.id()] = topic
+            if definition.startswith(b"std_msgs/Header header\n"):
+                self._stamped.add(topic)
             if latched:
                 self._latched[topic] = None
 
     def offer(self, topic: str, data: bytes, log_time_ns: int | None = None) -> None:
-        """Queue one CDR message of ``topic`` for the clients; never blocks (see the module doc)."""
-        item = _Item(topic, bytes(data), time.time_ns() if log_time_ns is None else int(log_time_ns))
+        """Queue one CDR message of ``topic`` for the clients; never blocks (see the module doc).
+
+        ``log_time_ns`` None: the message's header stamp (the graph stamps data time), else the
+        latest log time sent (a message without a header), else 0. So Foxglove's
+        "receive time" of a live message is the time the MCAP log of a graph with
+        ``use_sim_time`` records it at, and one layout plots both alike.
+        """
+        data = bytes(data)
+        if log_time_ns is None:
+            log_time_ns = header_stamp_ns(data) if topic in self._stamped else None
+            if log_time_ns is None:
+                # never the wall clock: a live player whose time jumped to "now" would not come back
+                log_time_ns = self._last_time_ns if self._last_time_ns is not None else 0
+        self._last_time_ns = int(log_time_ns)
+        item = _Item(topic, data, int(log_time_ns))
         ch = self._channels.get(topic)
         # asked outside our lock: the SDK's threads take their own locks and then ours (_sdk_event)
         subscribed = ch is not None and ch.has_sinks()
@@ -296,8 +348,8 @@ class FoxgloveBridge:
             with self._cond:
                 while not self._queue and not self._stop:
                     self._cond.wait()
-                if self._stop:
-                    return
+                if self._stop and not self._queue:
+                    return  # stopping: what was queued went out first (at most queue_size messages)
                 batch = list(self._queue)
                 self._queue.clear()
             for it in batch:
@@ -341,8 +393,11 @@ class _Listener:
         return None
 
 
-def bridge_status(st: BridgeStats, url: str, topics: int) -> Status:
-    """``live view`` status: OK, or WARN once a message was dropped (queue or a client's outbox)."""
+def bridge_status(st: BridgeStats, url: str, topics: int, subscribed: int | None = None) -> Status:
+    """``live view`` status: OK, or WARN once a message was dropped (queue or a client's outbox).
+
+    topics: channels advertised; subscribed: ROS topics the bridge reads now (those a client wants).
+    """
     if st.dropping:
         msg = (f"dropped {st.dropped} message(s) from the bridge queue"
                + (f"; slow client(s) {', '.join(st.slow_clients)}: outbox full, oldest messages dropped"
@@ -350,6 +405,7 @@ def bridge_status(st: BridgeStats, url: str, topics: int) -> Status:
     else:
         msg = f"serving {topics} topic(s) to {st.clients} client(s)"
     values = (("url", url), ("clients", str(st.clients)), ("topics", str(topics)),
+              *((("ros_subscriptions", str(subscribed)),) if subscribed is not None else ()),
               ("received", str(st.received)), ("forwarded", str(st.forwarded)),
               ("dropped", str(st.dropped)), ("outbox_full_reports", str(st.outbox_full_reports)),
               ("slow_clients", ",".join(st.slow_clients)), ("queue_size", str(st.queue_size)),

@@ -30,11 +30,15 @@ SUBPROTOCOLS = (Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.
 
 
 class FoxgloveClient:
-    def __init__(self, port: int, host: str = "127.0.0.1", rcvbuf: int | None = None,
+    def __init__(self, port: int, host: str = "127.0.0.1", rcvbuf: int | None = None, maxseg: int | None = None,
                  subscribe: Callable[[str], bool] = lambda topic: True) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        if rcvbuf is not None:  # before connect: the TCP window is fixed at the handshake
+        # both before connect (fixed at the handshake): a small receive window, and a small segment
+        # size -- the server's send buffer grows with it (on loopback, 64 KiB segments: MBs of buffer)
+        if rcvbuf is not None:
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+        if maxseg is not None:
+            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_MAXSEG, maxseg)
         self.sock.connect((host, port))
         self.address = "%s:%d" % self.sock.getsockname()
         self.proto = ClientProtocol(parse_uri(f"ws://{host}:{port}"), subprotocols=list(SUBPROTOCOLS),

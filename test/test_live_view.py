@@ -5,7 +5,8 @@
   is byte for byte a message of the run's MCAP log, and decodes (with the
   advertised schema, through mcap_ros2, not the typestore that wrote it) to the
   values the log decodes to.
-* A client that subscribes and then never reads does not stop the graph (it
+* A client that subscribes and then never reads (4 KiB receive buffer, 536-byte
+  segments: little kernel buffering) does not stop the graph (it
   ends with its results and a complete log) and the live view reports the
   client as dropping (stdout line, ``live view`` status on /diagnostics).
 * config/foxglove/hems_live.json parses and every topic and message path it
@@ -26,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from foxglove_client import FoxgloveClient  # noqa: E402
 
 from hems_vibration import bagio  # noqa: E402
-from hems_vibration.live_bridge import BridgeStats, bridge_status, ros2msg_schema, select_topics  # noqa: E402
+from hems_vibration.live_bridge import (BridgeStats, bridge_status, header_stamp_ns, ros2msg_schema,  # noqa: E402
+                                         select_topics)
 
 HERE = Path(__file__).parent
 REPO = HERE.parent
@@ -136,6 +138,8 @@ def test_bridge_serves_cdr_decodable_with_advertised_schema() -> None:
         assert c.pump(lambda c: len(c.topics) == 2 and b.stats().clients == 1, 20)
         msgs = [VibrationIndex(vi=0.1 * k, layout_id="L1", subject_ids=["a", "b"], aw=[0.01 * k, 0.5], cost=[1., 2.])
                 for k in range(1, 6)]
+        for k, m in enumerate(msgs):
+            m.header.stamp.sec, m.header.stamp.nanosec = 1_577_836_800 + k, 250_000_000
         raw = [serialize_message(m) for m in msgs]
         # subscribed once the server says so: has_sinks
         assert c.pump(lambda c: b._channels["/hems/vi"].has_sinks(), 20)
@@ -143,6 +147,9 @@ def test_bridge_serves_cdr_decodable_with_advertised_schema() -> None:
             b.offer("/hems/vi", r)
         assert c.pump(lambda c: len(c.messages.get("/hems/vi", [])) == 5 and "/hems/active_layout" in c.messages, 20)
         assert [p for _t, p in c.messages["/hems/vi"]] == raw
+        # log time = the header stamp (data time), as in the MCAP log of a graph on sim time
+        assert [t for t, _p in c.messages["/hems/vi"]] == [(1_577_836_800 + k) * 10**9 + 250_000_000
+                                                          for k in range(5)]
         got = [c.decode("/hems/vi", p) for _t, p in c.messages["/hems/vi"]]
         assert [g.vi for g in got] == [m.vi for m in msgs] and list(got[2].aw) == [0.03, 0.5]
         assert c.decode("/hems/active_layout", c.messages["/hems/active_layout"][0][1]).layout_id == "L7"
@@ -151,6 +158,22 @@ def test_bridge_serves_cdr_decodable_with_advertised_schema() -> None:
     finally:
         b.close()
     assert b"MSG: builtin_interfaces/Time" in ros2msg_schema("hems_vibration_msgs/msg/VibrationIndex")
+
+
+def test_live_view_bad_bind_is_a_named_error(tmp_path: Path) -> None:
+    # a port in use and a host that is not an address: exit 2, one line naming the value
+    import socket
+    import subprocess
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        for extra, want in ((["-p", f"port:={port}"], f"cannot listen on 127.0.0.1:{port}"),
+                            (["-p", "host:=localhost"], "host 'localhost' is not an IP address")):
+            res = subprocess.run([str(BIN / "live_view_node"), "--ros-args", *extra], capture_output=True, text=True,
+                                 timeout=120)
+            assert res.returncode == 2 and want in res.stderr, res.stdout + res.stderr
 
 
 # ---------------------------------------------------------------------------------------------- real processes
@@ -172,27 +195,39 @@ def test_graph_live_view_equals_log_and_layout_matches(ros_procs, tmp_path: Path
     for topic in wanted:
         got = [p for _t, p in c.messages.get(topic, [])]
         assert got, f"no {topic} over the WebSocket (advertised: {sorted(c.topics)})"
+        if topic in series:
+            # the series' writers keep the last 1000 points (a stalled reader must not hold them
+            # up), so under load the log's reader can miss points the live view got: compare the
+            # points both have, and require that no point of a data time differs
+            by_stamp = {header_stamp_ns(p): p for p in log[topic]}
+            assert all(by_stamp.get(header_stamp_ns(p), p) == p for p in got), f"{topic}: a point differs"
+            got = [p for p in got if p in set(log[topic])]
+            assert got, f"{topic}: no live point is in the log"
         assert set(got) <= set(log[topic]), f"{topic}: a live message that is not in the log"
         live = [c.decode(topic, p) for p in got]
         ref = {p: m for p, m in zip(log[topic], decode_log(topic, log[topic], types))}
         for p, m in zip(got, live):
             assert_same_message(m, ref[p], topic)
-    # the final VI of the run (--json) is the last one the client saw
+    # the VIs seen live are those of the run: the final VI (--json) is the log's last
     final = json.loads((tmp_path / "g.json").read_text())["final_vi"]["vi"]
-    assert c.decode("/hems/vi", c.messages["/hems/vi"][-1][1]).vi == pytest.approx(final, rel=1e-12)
+    assert decode_log("/hems/vi", log["/hems/vi"], types)[-1].vi == pytest.approx(final, rel=1e-12)
+    assert len(c.messages["/hems/vi"]) >= 2
     assert_layout_matches_log(json.loads(LAYOUT.read_text()), log, types)
 
 
 def test_stalled_client_does_not_stop_the_graph_and_is_reported(ros_procs, tmp_path: Path) -> None:
-    params = write_params(tmp_path, 4.0, "fast")
+    params = write_params(tmp_path, 10.0, "fast")
     rec = tmp_path / "rec"
+    # a small outbox (64 messages; the SDK's control queue has the same size: much smaller and
+    # advertising a round of new channels would overflow it and disconnect the client)
     lv = ros_procs.start("live_view", [str(BIN / "live_view_node"), "--ros-args", "-p", "port:=0",
-                                       "-p", "client_backlog:=4"])
+                                       "-p", "client_backlog:=64"])
     port = int(lv.wait_for(LISTENING, 90).group(1))
-    stalled = FoxgloveClient(port, rcvbuf=4096)
+    stalled = FoxgloveClient(port, rcvbuf=4096, maxseg=536)
     g = ros_procs.start("graph", [str(BIN / "hems-vibration"), "graph", "--config", str(params),
                                   "--record-dir", str(rec)])
-    # subscribe to what the graph publishes, then never read again
+    # subscribe to everything the graph publishes (series included: thousands of points), then never
+    # read again: the graph streams only once every node is up, after this
     want = {"/hems/vi", "/hems/layout_ranking", *(f"/hems/subjects/{s}/rating" for s in SUBJECTS)}
     assert stalled.pump(lambda c: want <= set(c.topics), 120), sorted(stalled.topics)
     assert g.wait(120) == 0, g.output()

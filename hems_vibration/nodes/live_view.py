@@ -10,8 +10,10 @@ not plottable) and the flow-control acknowledgements, and forwards their CDR
 bytes untouched (raw subscriptions, ``ros2msg`` schemas): Foxglove decodes and
 plots them as it does the MCAP log.
 
-A slow or absent client costs the graph nothing: subscriptions are KEEP_LAST
-(the reader, never a writer, gives way), the callback only queues, the bridge's
+A slow or absent client costs the graph nothing: a topic is subscribed only while
+a client subscribes to its channel (the latched layout and ranking always), the
+subscriptions are KEEP_LAST (the reader, never a writer, gives way), the
+callback only queues, the bridge's
 queue (``queue_size``) and the SDK's per-client outbox (``client_backlog``)
 are bounded and drop their oldest messages. Drops are counted and shown: the
 ``<node>: live view`` status on ``/diagnostics`` every second (WARN once
@@ -42,7 +44,8 @@ LIVE_VIEW_PARAMS: tuple[params.ParamSpec, ...] = (
     params.ParamSpec("queue_size", 4096, "the bridge's queue between the ROS callbacks and the server, messages "
                      "(full: the oldest is dropped and counted)", 1, 10_000_000),
     params.ParamSpec("client_backlog", 1024, "the server's outbox per client, messages (full: the client's "
-                     "oldest messages are dropped)", 1, 10_000_000),
+                     "oldest messages are dropped; also the size of its control queue, whose overflow "
+                     "disconnects the client: keep it above the number of topics)", 1, 10_000_000),
     params.ParamSpec("discovery_period_s", 0.5, "look for new topics of the graph this often, wall s", 0.05, 60.0),
     params.ParamSpec("reader_depth", 100, "KEEP_LAST depth of each subscription, messages", 1, 100_000),
 )
@@ -65,7 +68,8 @@ class LiveViewNode(Node):
                                      client_backlog=self.p["client_backlog"], on_log=self._sdk_log)
         self.port = self.bridge.start()
         self.url = f"ws://{self.p['host']}:{self.port}"
-        self._subs: dict[str, Any] = {}
+        self._channels: dict[str, tuple[Any, QoSProfile, bool] | None] = {}  # None: type not servable
+        self._subs: dict[str, Any] = {}  # topic -> subscription, while a client wants it
         self._reported = (0, 0, ())
         self.pub_diag = self.create_publisher(_diagnostic_array(), common.DIAGNOSTICS, 10)
         self._discover()
@@ -82,10 +86,12 @@ class LiveViewNode(Node):
         found = select_topics(self.get_topic_names_and_types(), self.prefix, extra=(common.DIAGNOSTICS,),
                               exclude_topics=self.exclude, exclude_types=EXCLUDED_TYPES)
         for topic, msgtype in found.items():
-            if topic not in self._subs:
-                self._subscribe(topic, msgtype)
+            if topic not in self._channels:
+                self._advertise(topic, msgtype)
+        self._follow_clients()
 
-    def _subscribe(self, topic: str, msgtype: str) -> None:
+    def _advertise(self, topic: str, msgtype: str) -> None:
+        """A channel for ``topic``, with the QoS its publishers offer (subscribed when a client wants it)."""
         offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
         if not offered:
             return  # subscribers only so far: the next discovery looks again
@@ -95,7 +101,7 @@ class LiveViewNode(Node):
             self.bridge.add_topic(topic, msgtype, latched=latched)
         except Exception as exc:  # noqa: BLE001 - an unknown type is skipped, said once
             self.get_logger().warning(f"live view: not serving {topic} ({msgtype}): {exc}")
-            self._subs[topic] = None
+            self._channels[topic] = None
             return
         qos = QoSProfile(
             # KEEP_LAST: a reader that falls behind drops its own oldest samples; a KEEP_ALL reader
@@ -104,9 +110,28 @@ class LiveViewNode(Node):
             reliability=(ReliabilityPolicy.RELIABLE if all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
                          else ReliabilityPolicy.BEST_EFFORT),
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-        self._subs[topic] = self.create_subscription(
-            cls, topic, lambda raw, t=topic: self.bridge.offer(t, raw), qos, raw=True)
-        self.get_logger().debug(f"live view: serving {topic} ({msgtype})")
+        self._channels[topic] = (cls, qos, latched)
+        self.get_logger().debug(f"live view: advertising {topic} ({msgtype})")
+
+    def _follow_clients(self) -> None:
+        """Subscribe a topic while some client subscribes to its channel (latched ones always).
+
+        Without a client the live view is no reader of the graph's streams at all: an absent
+        client costs the graph's writers nothing (no DDS deliveries to this process). The
+        latched topics stay subscribed so a client gets the current ranking and layout at once.
+        """
+        for topic, spec in self._channels.items():
+            if spec is None:
+                continue
+            cls, qos, latched = spec
+            want = latched or self.bridge.has_subscribers(topic)
+            sub = self._subs.get(topic)
+            if want and sub is None:
+                self._subs[topic] = self.create_subscription(
+                    cls, topic, lambda raw, t=topic: self.bridge.offer(t, raw), qos, raw=True)
+            elif not want and sub is not None:
+                self.destroy_subscription(sub)
+                del self._subs[topic]
 
     @property
     def topics(self) -> list[str]:
@@ -128,9 +153,10 @@ class LiveViewNode(Node):
                 f"{st.outbox_full_reports} time(s)")
             print(f"hems_vibration live_view drops dropped={st.dropped} outbox_full={st.outbox_full_reports} "
                   f"slow_clients={','.join(st.slow_clients)}", flush=True)
-        self.pub_diag.publish(diagnostics.to_diagnostic_array([bridge_status(st, self.url, len(self.topics))],
-                                                              self.get_clock().now().nanoseconds,
-                                                              self.get_fully_qualified_name()))
+        # stamped with the latest data time served (0 before any), as the graph stamps its statuses
+        stamp = self.bridge.latest_time_ns or 0
+        status = bridge_status(st, self.url, len(self.topics), len(self._subs))
+        self.pub_diag.publish(diagnostics.to_diagnostic_array([status], stamp, self.get_fully_qualified_name()))
 
     def close(self) -> None:
         self.bridge.close()
