@@ -15,6 +15,7 @@ import scipy.io
 from matlab_files import write_mat73
 from hems_vibration import bagio
 from hems_vibration.cli import main
+from hems_vibration.errors import InputError
 from hems_vibration.rating_stream import rate_record
 from hems_vibration.recordings import csv_text
 from hems_vibration.recordings.read import file_format, read_recording
@@ -280,3 +281,24 @@ def test_rate_of_an_hdf5_file_as_a_subprocess(x, tmp_path):
     bad.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\x00" * 100)
     res = subprocess.run([str(EXE), "rate", str(bad)], capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "bad.h5" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_long_file_parsed_in_processes_equals_the_serial_read(x, tmp_path, monkeypatch):
+    """Parts of a long CSV are parsed in worker processes: same data, line map, time base and errors."""
+    p = text_file(tmp_path / "long.csv", x, delim=";", decimal=",", header=("time",) + NAMES,
+                  units_row=("s", "g", "g", "g"), comments=("# logger",))
+    serial = read_recording(p)
+    monkeypatch.setattr(csv_text, "PARALLEL_MIN_BYTES", 0)
+    monkeypatch.setattr(csv_text.os, "cpu_count", lambda: 3)
+    monkeypatch.setattr(csv_text, "CHUNK_BYTES", 10_000)
+    spans = csv_text._spans(p, 0, 1, p.stat().st_size)
+    assert len(spans) == 3 and spans[1][2] > 1000  # the second part starts past the mid-file comment
+    par = read_recording(p)
+    assert np.array_equal(par.data, serial.data) and par.lines == serial.lines
+    assert par.sample_rate_hz == serial.sample_rate_hz == FS and par.units == serial.units
+    lines = p.read_text().splitlines()
+    lines[2600] = lines[2600].rsplit(";", 1)[0] + ";x1"  # in the last part
+    lines[2700] = "1;2"
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r"long\.csv: line 2601, column 'seat_z': 'x1' is not a number"):
+        read_recording(p)

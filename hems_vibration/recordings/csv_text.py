@@ -12,16 +12,19 @@ The dialect is detected from the first lines, or set by options:
 
 Only the chosen channels are stored; the time column is summarised on the fly
 (:class:`~hems_vibration.recordings.record.TimeStats`). Errors name file, line,
-column and value. Memory: the stored channels plus a few chunks, whatever the file size.
+column and value. Memory: the stored channels plus a few chunks, whatever the file size
+(the time column too while a long file's parts are joined). A long file is parsed in
+parts, one per CPU, in worker processes: numpy's tokenizer holds the GIL.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import os
 import warnings
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +36,6 @@ from hems_vibration.recordings.record import (TIME_NS_NAMES, LineMap, RawChannel
 #: bytes parsed per chunk: large enough that numpy's parser, not Python, sets the pace;
 #: small enough that a few chunks in flight are little next to the stored channels
 CHUNK_BYTES = 1 << 20
-#: chunks parsed at once (numpy's parser releases the GIL while it tokenizes)
-PARSE_THREADS = 2
 _HEAD_BYTES = 1 << 16
 _DELIMITERS = ("\t", ";", ",")
 
@@ -186,13 +187,13 @@ def _bad_row(src: str, names: Sequence[str], delimiter: str, lines: Sequence[tup
 class _Chunks:
     """The data part of the file in pieces that end at a line end, with their first line numbers."""
 
-    def __init__(self, fh, src: str, first_line: int) -> None:
-        self.fh, self.src, self.next_line = fh, src, first_line
+    def __init__(self, fh, src: str, first_line: int, stop: int) -> None:
+        self.fh, self.src, self.next_line, self.stop = fh, src, first_line, stop
         self.rest = b""
 
     def __iter__(self):
         while True:
-            buf = self.fh.read(CHUNK_BYTES)
+            buf = self.fh.read(max(0, min(CHUNK_BYTES, self.stop - self.fh.tell())))
             eof = not buf
             buf = self.rest + buf
             if not buf:
@@ -275,59 +276,146 @@ def read_csv(path: str | Path, opts: ReadOptions = ReadOptions()) -> RawChannels
         if time_col is not None and not t_ns and units[t_idx] is not None:
             t_scale = unit_factor(units[t_idx], "time", f"{src}: time column {time_col!r}")
         size = fh.seek(0, 2)
-        fh.seek(data_from)
-        # the channels go straight into one array sized from the file's length per line of the
-        # first chunk (grown if that was short): no list of pieces to join at the end
-        data = np.empty((len(channels), 0))
-        t_acc = TimeAccumulator(time_col, ns=t_ns) if time_col is not None else None
-        offsets: list[tuple[int, int]] = []
-        n = 0
+    lay = _Layout(src, delim, decimal, tuple(names), tuple(cols), t_idx, t_ns, t_scale)
+    spans = _spans(p, data_from, data_line, size)
+    if len(spans) == 1:
+        parts = [_parse_span(p, lay, *spans[0])]
+    else:
+        # numpy's tokenizer holds the GIL: parts of a long file are parsed in processes
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
-        def parse(item: tuple[int, int, str]) -> tuple[int, int, str, np.ndarray | None]:
-            first, nlines, text = item
-            if "\r" in text:
-                text = text.replace("\r", "")
-            if decimal == ",":
-                text = text.replace(",", ".")
-            return first, nlines, text, _parse(text, delim, len(names))
-
-        chunks = _Chunks(fh, src, data_line)
-        with ThreadPoolExecutor(PARSE_THREADS) as pool:
-            for first, nlines, text, block in _ordered(pool, parse, chunks, PARSE_THREADS):
-                if block is not None and len(block) == nlines:
-                    numbers = None  # every line a row: one offset for the chunk
-                else:
-                    kept = [(first + k, ln) for k, ln in enumerate(text.split("\n")[:nlines]) if not _skip(ln, delim)]
-                    if block is None or len(block) != len(kept):
-                        block = _parse("\n".join(ln for _, ln in kept), delim, len(names)) if kept else None
-                        if kept and (block is None or len(block) != len(kept)):
-                            raise _bad_row(src, names, delim, kept)
-                        if not kept:
-                            continue
-                    numbers = [no for no, _ in kept]
-                for i, no in enumerate(numbers if numbers is not None else (first,)):
-                    if not offsets or offsets[-1][1] != no - n - i:
-                        offsets.append((n + i, no - n - i))
-                if n + len(block) > data.shape[1]:
-                    est = int(1.02 * len(block) * (size - data_from) / max(len(text), 1)) + 16
-                    grown = np.empty((len(channels), max(est, int(1.5 * (n + len(block))))))
-                    grown[:, :n] = data[:, :n]
-                    data = grown
-                for k, j in enumerate(cols):
-                    data[k, n:n + len(block)] = block[:, j]
-                if t_acc is not None:
-                    if t_ns:
-                        t_acc.update(_int_column(text, delim, t_idx, block, src, numbers, first))
-                    else:
-                        t_acc.update(block[:, t_idx] * t_scale if t_scale != 1.0 else block[:, t_idx])
-                n += len(block)
+        with ProcessPoolExecutor(len(spans), mp_context=multiprocessing.get_context("fork")) as pool:
+            futures = [pool.submit(_parse_span, p, lay, *span) for span in spans]
+            parts = [f.result() for f in futures]  # in file order: the first bad line is the one reported
+    n = sum(part.samples for part in parts)
     if n == 0:
         raise RecordingError(f"{src}: needs a header row and at least one data row")
-    # an estimate more than a few % long would keep its slack for the record's life
-    data = data[:, :n] if n >= 0.95 * data.shape[1] else data[:, :n].copy()
+    t_acc = TimeAccumulator(time_col, ns=t_ns) if time_col is not None else None
+    offsets: list[tuple[int, int]] = []
+    base = 0
+    for part in parts:
+        for first, off in part.offsets:  # line = sample + offset, samples counted from the file's first
+            if not offsets or offsets[-1][1] != off - base:
+                offsets.append((first + base, off - base))
+        if t_acc is not None:
+            t_acc.update(part.time)
+        base += part.samples
+    if len(parts) == 1:
+        data = parts[0].data
+    else:
+        data = np.empty((len(channels), n))
+        k = 0
+        for part in parts:
+            data[:, k:k + part.samples] = part.data
+            k += part.samples
+            part.data = None  # free each part once copied
     units_kept = tuple(units[c] for c in cols)
     return RawChannels(src, channels, units_kept, data, t_acc.stats() if t_acc is not None else None,
                        LineMap(tuple(offsets)))
+
+
+#: files with more data than this are parsed in several processes (one per CPU, at most 4)
+PARALLEL_MIN_BYTES = 48 << 20
+
+
+def _spans(p: Path, start: int, first_line: int, size: int) -> list[tuple[int, int, int]]:
+    """``(start byte, stop byte, first line number)`` of the parts to parse, cut at line ends."""
+    k = min(os.cpu_count() or 1, 4)
+    if size - start < PARALLEL_MIN_BYTES or k < 2:
+        return [(start, size, first_line)]
+    cuts = [start]
+    with p.open("rb") as fh:
+        for i in range(1, k):
+            fh.seek(start + (size - start) * i // k)
+            fh.readline()  # to the next line start
+            cuts.append(max(fh.tell(), cuts[-1]))
+        cuts.append(size)
+        spans, line = [], first_line
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            spans.append((a, b, line))
+            fh.seek(a)
+            left = b - a
+            while left > 0:  # line numbers of the next part: the newlines of this one
+                buf = fh.read(min(left, 1 << 24))
+                left -= len(buf)
+                line += buf.count(b"\n")
+    return spans
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """What parsing a part of the file needs to know of its header (picklable for the worker processes)."""
+
+    src: str
+    delim: str
+    decimal: str
+    names: tuple[str, ...]
+    cols: tuple[int, ...]
+    t_idx: int
+    t_ns: bool
+    t_scale: float
+
+
+@dataclass
+class _Part:
+    """One part of the file parsed: channels [cols x samples], the time column, line offsets (local samples)."""
+
+    data: np.ndarray | None
+    time: np.ndarray | None
+    offsets: list[tuple[int, int]]
+    samples: int
+
+
+def _parse_span(p: Path, lay: _Layout, start: int, stop: int, first_line: int) -> _Part:
+    """Parse bytes ``start:stop`` of the file (whole lines, the first numbered ``first_line``)."""
+    src, delim, names = lay.src, lay.delim, lay.names
+    # the channels go straight into one array sized from the part's length per line of the
+    # first chunk (grown if that was short): no list of pieces to join at the end
+    data = np.empty((len(lay.cols), 0))
+    times: list[np.ndarray] = []
+    offsets: list[tuple[int, int]] = []
+    n = 0
+    with p.open("rb") as fh:
+        fh.seek(start)
+        for first, nlines, text in _Chunks(fh, src, first_line, stop):
+            if "\r" in text:
+                text = text.replace("\r", "")
+            if lay.decimal == ",":
+                text = text.replace(",", ".")
+            block = _parse(text, delim, len(names))
+            if block is not None and len(block) == nlines:
+                numbers = None  # every line a row: one offset for the chunk
+            else:
+                kept = [(first + k, ln) for k, ln in enumerate(text.split("\n")[:nlines]) if not _skip(ln, delim)]
+                if block is None or len(block) != len(kept):
+                    block = _parse("\n".join(ln for _, ln in kept), delim, len(names)) if kept else None
+                    if kept and (block is None or len(block) != len(kept)):
+                        raise _bad_row(src, names, delim, kept)
+                    if not kept:
+                        continue
+                numbers = [no for no, _ in kept]
+            for i, no in enumerate(numbers if numbers is not None else (first,)):
+                if not offsets or offsets[-1][1] != no - n - i:
+                    offsets.append((n + i, no - n - i))
+            if n + len(block) > data.shape[1]:
+                est = int(1.02 * len(block) * (stop - start) / max(len(text), 1)) + 16
+                grown = np.empty((len(lay.cols), max(est, int(1.5 * (n + len(block))))))
+                grown[:, :n] = data[:, :n]
+                data = grown
+            for k, j in enumerate(lay.cols):
+                data[k, n:n + len(block)] = block[:, j]
+            if lay.t_idx >= 0:
+                if lay.t_ns:
+                    times.append(_int_column(text, delim, lay.t_idx, block, src, numbers, first))
+                else:
+                    t = block[:, lay.t_idx]
+                    times.append(t * lay.t_scale if lay.t_scale != 1.0 else t.copy())
+            n += len(block)
+    # an estimate more than a few % long would keep its slack for the record's life
+    data = data[:, :n] if n >= 0.95 * data.shape[1] else data[:, :n].copy()
+    time = (np.concatenate(times) if times else np.empty(0)) if lay.t_idx >= 0 else None
+    return _Part(data, time, offsets, n)
 
 
 def _int_column(text: str, delim: str, k: int, block: np.ndarray, src: str, numbers, first: int) -> np.ndarray:
@@ -345,16 +433,3 @@ def _int_column(text: str, delim: str, k: int, block: np.ndarray, src: str, numb
             no = numbers[i] if numbers is not None else first + i
             raise RecordingError(f"{src}: line {no}: time_ns {cell!r} is not an integer number of ns") from None
     return out
-
-
-def _ordered(pool: ThreadPoolExecutor, fn, items, ahead: int):
-    """``map(fn, items)`` in order with at most ``ahead`` + 1 items in flight (bounded memory)."""
-    pending = []
-    for item in items:
-        pending.append(pool.submit(fn, item))
-        if len(pending) > ahead:
-            yield pending.pop(0).result()
-    for f in pending:
-        yield f.result()
-
-
