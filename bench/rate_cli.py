@@ -23,6 +23,7 @@ import contextlib
 import importlib.util
 import io
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -59,6 +60,12 @@ def parsers() -> dict[str, str]:
     return out
 
 
+def cpu_s() -> float:
+    """CPU time of this process (all threads) and of its waited-for children (the parse workers)."""
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
+
+
 def timed(fn) -> float:
     t = time.perf_counter()
     fn()
@@ -88,14 +95,14 @@ def main() -> int:
 
         for _ in range(max(1, args.repeat)):
             for name, src in srcs.items():
-                c = time.process_time()
+                c = cpu_s()
                 keep(f"parse {name}", timed(lambda: eval(src, {"numpy": np, "P": str(csv)})))
-                keep(f"parse {name} CPU", time.process_time() - c)
+                keep(f"parse {name} CPU", cpu_s() - c)
             out = io.StringIO()
-            c = time.process_time()
+            c = cpu_s()
             with contextlib.redirect_stdout(out):
                 s = timed(lambda: cli_main(["rate", str(csv), "--json", str(d / "a.json")]))
-            keep("rate run() CPU (all threads)", time.process_time() - c)
+            keep("rate run() CPU (threads, workers)", cpu_s() - c)
             if "samples at" not in out.getvalue():
                 print(f"rate run() failed: {out.getvalue()[-500:]}")
                 return 1
@@ -122,8 +129,9 @@ def main() -> int:
         print(f"ratio rate CLI / parse, both child processes: {r_cli:.2f}  "
               f"(target <= 1.5: {'met' if r_cli <= 1.5 else 'NOT met'})")
         print(f"ratio rate CLI / in-process {fastest}: {r_cli_in:.2f}")
-        print(f"CPU ratio rate run() (all threads) / {fastest}: "
-              f"{best['rate run() CPU (all threads)'] / best[fastest + ' CPU']:.2f}  (what a busy machine can compare)")
+        print(f"CPU ratio rate run() (threads and parse workers) / {fastest}: "
+              f"{best['rate run() CPU (threads, workers)'] / best[fastest + ' CPU']:.2f}  (the total work; on a "
+              f"busy machine the wall times above are mostly waiting)")
         print(f"(load average at the end: {open('/proc/loadavg').read().split()[0]}; {os.cpu_count()} CPUs)")
     return 0
 
