@@ -151,6 +151,12 @@ def declared_qos(topic: str) -> QoSProfile | None:
                common.subject_accel_topic("*"), common.subject_rating_topic("*"))
     if any(_matches(topic, n) for n in streams):
         return common.block_qos()
+    from hems_vibration.nodes import plot_pub
+
+    plots = [common.subject_plot_topic("*", s) for s in common.PLOT_SERIES]
+    plots.append(common.floor_plot_topic("x")[:-1] + "*")  # the point names' pattern
+    if any(_matches(topic, n) for n in plots):
+        return plot_pub.plot_qos()
     return None
 
 
