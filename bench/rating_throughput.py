@@ -6,8 +6,10 @@ sections on the whole record plus a plain numpy rms (the least work that
 still weights and rates). The baseline is timed in both memory layouts,
 [samples x channels] along axis 0 (what the rater receives) and channel-major
 along the last axis (sosfilt's fast path), and the faster one is the
-reference. Targets: >= 1e7 channel-samples/s with 1 s blocks and within 3x
-of the baseline; >= 3e6 with 50 ms blocks.
+reference. Targets: within 2.5x of the baseline with 1 s blocks; >= 5e6
+channel-samples/s with 50 ms blocks. Times are CPU seconds of this process
+(time.process_time, best of --repeat), so other load on the machine changes
+them little; the ratio to the baseline is the figure to compare across machines.
 
 Usage: python bench/rating_throughput.py [--minutes M] [--channels C] [--repeat R]
 Last line: key=value pairs.
@@ -28,9 +30,9 @@ from hems_vibration.weighting import digital_sos
 def best_of(repeat: int, fn) -> float:
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return min(times)
 
 
@@ -74,12 +76,14 @@ def main() -> None:
     y, _ = signal.sosfilt(sos, x, axis=0, zi=signal.sosfilt_zi(sos)[:, :, None] * x0[None, None, :])
     assert np.allclose(aw, np.sqrt(np.mean(y * y, axis=0)), rtol=1e-12)
 
+    print("CPU seconds of this process, best of", args.repeat)
     print(f"record: {args.channels} channels x {args.minutes:g} min at {fs:g} Hz = {cs:.3g} channel-samples")
     print(f"baseline sosfilt+rms [samples x channels] axis 0: {cs / t_rows:.3g} ch-samples/s ({t_rows:.3f} s)")
     print(f"baseline sosfilt+rms channel-major axis -1:       {cs / t_cm:.3g} ch-samples/s ({t_cm:.3f} s)")
     print(f"StreamingRater, 1 s blocks:   {cs / t_1s:.3g} ch-samples/s ({t_1s:.3f} s), "
-          f"{t_1s / t_base:.2f}x the faster baseline (target >= 1e7, <= 3x)")
-    print(f"StreamingRater, 50 ms blocks: {cs / t_50:.3g} ch-samples/s ({t_50:.3f} s) (target >= 3e6)")
+          f"{t_1s / t_base:.2f}x the faster baseline (target <= 2.5x)")
+    print(f"StreamingRater, 50 ms blocks: {cs / t_50:.3g} ch-samples/s ({t_50:.3f} s), {t_50 / t_base:.2f}x the baseline "
+          f"(target >= 5e6)")
     print(f"channel_samples_per_s={cs / t_1s:.4g} channel_samples_per_s_50ms={cs / t_50:.4g} "
           f"slowdown_vs_baseline={t_1s / t_base:.3f} baseline_channel_samples_per_s={cs / t_base:.4g} "
           f"slowdown_vs_rows_baseline={t_1s / t_rows:.3f}")

@@ -43,12 +43,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from hems_vibration import iso2631
 from hems_vibration.errors import InputError
 from hems_vibration.weighting import (DEFAULT_MAX_ERROR, Weighting, check_sample_rate, digital_sos,
-                                      get_weighting, steady_state_zi)
+                                      get_weighting, sosfilt_rows, steady_state_zi)
 
 __all__ = ["LEAD_IN_S", "ChannelRating", "Gap", "StreamingRater", "rate_record"]
 
@@ -56,6 +55,12 @@ __all__ = ["LEAD_IN_S", "ChannelRating", "Gap", "StreamingRater", "rate_record"]
 # _EPOCH_WINDOWS windows (at fixed sample indices, so still block-independent):
 # this bounds the cancellation in S[i] - S[i-W] on day-long streams.
 _EPOCH_WINDOWS = 64
+
+# The cumulative sums live in a row buffer holding the last W sums and room for
+# _RING_WINDOWS more windows of new ones: a block appends in place and the last W
+# are moved back to the front only when the room is used up (every few seconds),
+# not re-concatenated every block.
+_RING_WINDOWS = 4
 
 # Default lead-in (s) whose mean starts the filters: one running-rms window, so the
 # first running rms (complete at tau = 1 s) is also the first settled one. It averages
@@ -171,24 +176,28 @@ class StreamingRater:
         self._W = iso2631.window_samples(fs, tau_s)
         self._epoch = _EPOCH_WINDOWS * self._W
         alpha = iso2631.exponential_coefficient(fs, tau_s)
-        self._exp_b = np.array([1.0 - alpha])
-        self._exp_a = np.array([1.0, -alpha])
+        # exponential running mean square e[i] = (1 - alpha) x2[i] + alpha e[i-1] as one
+        # biquad section: the same products and sums as lfilter([1 - alpha], [1, -alpha])
+        # (the zero coefficients add exact zeros), through the in-place cascade
+        self._exp_sos = np.array([[1.0 - alpha, 0.0, 0.0, 1.0, -alpha, 0.0]])
         # --- state ---
         # Internally channel-major [channels x samples]: filters and reductions then run
         # along contiguous rows (reductions over axis 0 of [samples x 12] are ~10x slower).
-        self._zi: list[np.ndarray] | None = None  # per group (n_sections, n_group, 2)
+        self._zi: list[np.ndarray] | None = None  # per group (n_group, n_sections, 2), see sosfilt_rows
         self._wf_zi: np.ndarray | None = None
         self._lead: list[np.ndarray] = []  # held-back lead-in blocks [channels x m] until the filters start
         self._lead_count = 0
         self._received = 0  # samples received (incl. settling and the held-back lead-in)
         self._filtered = 0  # samples run through the filters
         self._n = 0  # samples rated
-        self._hist = np.zeros((n_ch, self._W))  # S of the last W rated samples, oldest first
+        # S of rated samples, oldest first; the last W before column _ring_n are the window's history
+        self._ring = np.zeros((n_ch, (1 + _RING_WINDOWS) * self._W))
+        self._ring_n = self._W
         self._S = np.zeros(n_ch)  # cumulative sum of squares since the epoch start
         self._sumsq_epochs = np.zeros(n_ch)
         self._win_last = np.zeros(n_ch)
         self._win_max = np.zeros(n_ch)
-        self._exp_zi = np.zeros((n_ch, 1))
+        self._exp_zi = np.zeros((n_ch, 1, 2))
         self._exp_last = np.zeros(n_ch)
         self._exp_max = np.zeros(n_ch)
         self._sum4 = np.zeros(n_ch)
@@ -237,8 +246,10 @@ class StreamingRater:
         if x.ndim != 2 or x.shape[1] != n_ch:
             raise InputError(f"block shape {x.shape}: expected [samples x {n_ch} channels] "
                              f"({', '.join(self._channels)})")
-        finite = np.isfinite(x)
-        if not finite.all():
+        # one reduction: any NaN/Inf makes the sum non-finite (a finite sum proves every sample finite);
+        # only then look for the culprit, which a sum that merely overflowed does not have
+        finite = True if math.isfinite(np.add.reduce(x, axis=None)) else np.isfinite(x)
+        if finite is not True and not finite.all():
             i, j = np.argwhere(~finite)[0]
             raise InputError(
                 f"block rejected, rater state unchanged: channel {self._channels[j]!r} sample {i} of the block "
@@ -251,7 +262,8 @@ class StreamingRater:
         m = len(x)
         if m == 0:
             return
-        xt = np.ascontiguousarray(x.T)
+        # our own channel-major copy: the filters then run in place on it
+        xt = np.array(x.T, order="C")
         self._received += m
         if self._zi is not None:
             self._filter(xt)
@@ -276,16 +288,20 @@ class StreamingRater:
     def _filter(self, xt: np.ndarray) -> None:
         """Weight ``xt`` [channels x m] with the running filters and rate what is past the settling."""
         m = xt.shape[1]
+        skip = min(m, max(0, self._settle_n - self._filtered))
+        if self._wf_sos is not None:
+            ywf = xt.copy()
+            sosfilt_rows(self._wf_sos, ywf, self._wf_zi)
+            self._wf_sumsq += np.einsum("ij,ij->i", ywf[:, skip:], ywf[:, skip:])
         if len(self._groups) == 1 and len(self._groups[0].columns) == len(xt):
-            y, self._zi[0] = signal.sosfilt(self._groups[0].sos, xt, axis=-1, zi=self._zi[0])
+            sosfilt_rows(self._groups[0].sos, xt, self._zi[0])
+            y = xt
         else:
             y = np.empty_like(xt)
             for g_i, g in enumerate(self._groups):
-                y[g.columns], self._zi[g_i] = signal.sosfilt(g.sos, xt[g.columns], axis=-1, zi=self._zi[g_i])
-        skip = min(m, max(0, self._settle_n - self._filtered))
-        if self._wf_sos is not None:
-            ywf, self._wf_zi = signal.sosfilt(self._wf_sos, xt, axis=-1, zi=self._wf_zi)
-            self._wf_sumsq += np.einsum("ij,ij->i", ywf[:, skip:], ywf[:, skip:])
+                yg = xt[g.columns]  # a copy (fancy index), filtered in place
+                sosfilt_rows(g.sos, yg, self._zi[g_i])
+                y[g.columns] = yg
         self._filtered += m
         if skip < m:
             y = y[:, skip:]
@@ -305,41 +321,58 @@ class StreamingRater:
         """Filter states for input ``x0`` (one value per channel) held forever ("steady"), or rest ("zero")."""
         def zi(sos: np.ndarray, cols: np.ndarray | slice) -> np.ndarray:
             if self._initial == "steady":
-                return np.ascontiguousarray(steady_state_zi(sos, x0[cols]).transpose(0, 2, 1))
-            return np.zeros((len(sos), len(x0[cols]), 2))
+                return np.ascontiguousarray(steady_state_zi(sos, x0[cols]).transpose(2, 0, 1))
+            return np.zeros((len(x0[cols]), len(sos), 2))
 
         self._zi = [zi(g.sos, g.columns) for g in self._groups]
         if self._wf_sos is not None:
             self._wf_zi = zi(self._wf_sos, slice(None))
 
     def _rate(self, y: np.ndarray) -> None:
-        """Accumulate the metrics of rated weighted samples ``y`` [channels x m]."""
-        self._peak = np.maximum(self._peak, np.maximum(np.max(y, axis=1), -np.min(y, axis=1)))
-        x2 = y * y
+        """Accumulate the metrics of rated weighted samples ``y`` [channels x m] (overwritten)."""
+        # ufunc methods, not np.max/np.cumsum: the wrappers' argument handling is a large part of a 50 ms block
+        vmax, vmin = np.maximum.reduce, np.minimum.reduce
+        np.maximum(self._peak, np.maximum(vmax(y, axis=1), -vmin(y, axis=1)), out=self._peak)
+        x2 = np.multiply(y, y, out=y)
         self._sum4 += np.einsum("ij,ij->i", x2, x2)
-        e, self._exp_zi = signal.lfilter(self._exp_b, self._exp_a, x2, axis=-1, zi=self._exp_zi)
-        self._exp_max = np.maximum(self._exp_max, np.max(e, axis=1))
+        e = x2.copy()
+        sosfilt_rows(self._exp_sos, e, self._exp_zi)
+        np.maximum(self._exp_max, vmax(e, axis=1), out=self._exp_max)
         self._exp_last = e[:, -1].copy()
-        start, m = 0, x2.shape[1]
+        W, start, m = self._W, 0, x2.shape[1]
         while start < m:
             n_abs = self._n + start
             stop = min(m, start + self._epoch - n_abs % self._epoch)
             seg = x2[:, start:stop]
+            k = stop - start
+            self._make_room(k)
+            r = self._ring_n
             seg[:, 0] += self._S  # continue the sequential sum exactly where it stopped
-            np.cumsum(seg, axis=1, out=seg)
-            # window sums S[i] - S[i-W], the S before this segment from the history
-            joined = np.concatenate([self._hist, seg], axis=1)
-            win = seg - joined[:, :seg.shape[1]]
-            self._hist = joined[:, -self._W:].copy()  # a view would keep the whole block alive
-            self._win_max = np.maximum(self._win_max, np.max(win, axis=1))
+            S = np.add.accumulate(seg, axis=1, out=self._ring[:, r:r + k])  # = np.cumsum
+            # window sums S[i] - S[i-W]: the W sums before this segment sit just before it
+            win = S - self._ring[:, r - W:r - W + k]
+            self._ring_n = r + k
+            np.maximum(self._win_max, vmax(win, axis=1), out=self._win_max)
             self._win_last = win[:, -1].copy()
-            self._S = seg[:, -1].copy()
-            if (n_abs + seg.shape[1]) % self._epoch == 0:
-                self._hist = self._hist - self._S[:, None]
+            self._S = S[:, -1].copy()
+            if (n_abs + k) % self._epoch == 0:
+                self._ring[:, r + k - W:r + k] -= self._S[:, None]
                 self._sumsq_epochs += self._S
                 self._S[:] = 0.0
             start = stop
         self._n += m
+
+    def _make_room(self, k: int) -> None:
+        """Ensure ``k`` free columns after ``_ring_n``, keeping the last W sums just before them."""
+        W, r = self._W, self._ring_n
+        if r + k <= self._ring.shape[1]:
+            return
+        if W + k > self._ring.shape[1]:  # a block longer than the room: grow once to fit it
+            ring = np.empty((len(self._ring), W + max(k, _RING_WINDOWS * W)))
+        else:
+            ring = self._ring
+        ring[:, :W] = self._ring[:, r - W:r]  # numpy copies overlapping ranges safely
+        self._ring, self._ring_n = ring, W
 
     # --- output ---
     def result(self, channel: str) -> ChannelRating:

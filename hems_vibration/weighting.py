@@ -40,7 +40,7 @@ from hems_vibration.errors import InputError
 __all__ = [
     "DEFAULT_MAX_ERROR", "DESIGNS", "WEIGHTINGS", "Weighting", "apply_weighting_fft", "check_sample_rate",
     "digital_error", "digital_sos", "filter_digital", "frequency_response", "get_weighting", "min_sample_rate",
-    "steady_state_zi",
+    "sosfilt_rows", "steady_state_zi",
 ]
 
 DEFAULT_MAX_ERROR = 0.05
@@ -287,6 +287,29 @@ def check_sample_rate(weighting: str | Weighting, sample_rate_hz: float,
             f"{100 * err:.3g} % in {w.band_hz[0]:g}-{w.band_hz[1]:g} Hz exceeds {100 * max_error:g} %; "
             f"minimum sample rate {math.ceil(min_sample_rate(w, max_error, design)):d} Hz")
     return err
+
+
+try:  # the compiled cascade that signal.sosfilt runs after validating, copying and reshaping its inputs
+    from scipy.signal._sosfilt import _sosfilt as _sosfilt_in_place
+except ImportError:  # a scipy that moved it: the public function, same arithmetic, more overhead
+    _sosfilt_in_place = None
+
+
+def sosfilt_rows(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
+    """Filter every row of ``x`` [signals x samples] through ``sos`` in place, carrying ``zi`` in place.
+
+    ``zi`` is ``(signals, n_sections, 2)`` (this row-major layout, not sosfilt's);
+    all three float64 and C-contiguous. The arithmetic is scipy's ``sosfilt``
+    sample for sample; what is skipped is its per-call validation, copies and
+    axis moves, which cost more than the filtering itself on a 50-sample block
+    (a streaming rater calls this once per block).
+    """
+    if _sosfilt_in_place is not None:
+        _sosfilt_in_place(sos, x, zi)
+        return
+    y, zo = signal.sosfilt(sos, x, axis=-1, zi=zi.transpose(1, 0, 2))
+    x[...] = y
+    zi[...] = zo.transpose(1, 0, 2)
 
 
 def steady_state_zi(sos: np.ndarray, x0: np.ndarray) -> np.ndarray:

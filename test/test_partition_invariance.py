@@ -112,8 +112,9 @@ def run(models: pl.Models, source: str, blocks: list[Block]) -> dict[str, Any]:
     return {
         "hub": np.vstack([b.data for b in hub]) if hub else np.zeros((0, 4)),
         "floor": np.vstack([b.data for b in res.floor]),
-        "ratings": np.array([[r.stamp_ns] + [v for k, v in r.as_dict().items()
-                                             if isinstance(v, float)] for r in res.ratings]),
+        # a8 is None for subjects that are not people: 0 keeps every row the same length
+        "ratings": np.array([[r.stamp_ns] + [0.0 if v is None else v for k, v in r.as_dict().items()
+                                             if isinstance(v, float) or k == "a8"] for r in res.ratings]),
         "vi": np.array([[v.stamp_ns, v.vi] for v in res.vi]),
         "final_vi": np.array([res.final_vi.stamp_ns, res.final_vi.vi, *res.final_vi.aw]),
         "ranking_ids": [[s.layout_id for s in r.layouts] for r in res.rankings],
