@@ -183,6 +183,12 @@ def test_graph_live_view_equals_log_and_layout_matches(ros_procs, tmp_path: Path
     g = ros_procs.start("graph", [str(BIN / "hems-vibration"), "graph", "--record-dir", str(rec),
                                   "--live-view", "0", "--json", str(tmp_path / "g.json")])
     port = int(g.wait_for(LISTENING, 90).group(1))
+    # the WebSocket server listens on 127.0.0.1 only (the process's TCP sockets, from /proc)
+    from test_loopback_sockets import inet_sockets_by_inode, socket_inodes
+
+    table = inet_sockets_by_inode()
+    tcp = [table[i] for i in socket_inodes(g.popen.pid) if i in table and table[i][0].startswith("tcp")]
+    assert any(t[2] == port for t in tcp) and all(t[1] == "127.0.0.1" for t in tcp), tcp
     c = FoxgloveClient(port)
     c.pump(lambda c: c.closed or g.popen.poll() is not None, 120)
     assert g.wait(60) == 0, g.output()
