@@ -31,7 +31,7 @@ axial force input pushes its node along that vector.
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -265,6 +265,8 @@ class DemoHelicopter:
     flight_condition: Mapping[str, Any]
     config_path: str
     fe: DemoFE | None = None
+    #: FE shapes of the ROM's modes [n_dof x n_modes] (rigid, elastic, residual), with ``fe``
+    modal_basis: np.ndarray | None = None
 
     def point(self, label: str) -> AttachmentPoint:
         for p in self.points:
@@ -632,8 +634,15 @@ def _describe(dfe: DemoFE, phi: np.ndarray) -> str:
 
 
 def build_demo_helicopter(config: Mapping, src: str = "<config>", residual_vectors: bool | None = None,
-                          keep_fe: bool = True) -> DemoHelicopter:
-    """Build the demo helicopter from a parsed configuration (no caching)."""
+                          keep_fe: bool = True,
+                          select_elastic: Callable[[DemoFE], np.ndarray] | None = None) -> DemoHelicopter:
+    """Build the demo helicopter from a parsed configuration (no caching).
+
+    select_elastic: indices (into ``DemoFE.elastic_omega``) of the elastic
+    modes to keep, instead of those below ``rom.max_frequency_hz``: a family
+    of ROMs over flight conditions keeps the same physical modes at every
+    condition (:mod:`hems_vibration.vehicle.demo_family` tracks them).
+    """
     cfg = _Cfg(config, src)
     dfe, extra = build_fe(config, src)
     rom_cfg = cfg.sub("rom")
@@ -642,6 +651,8 @@ def build_demo_helicopter(config: Mapping, src: str = "<config>", residual_vecto
     zeta = dfe.damping_ratio
 
     sel = dfe.elastic_omega <= 2 * np.pi * f_max
+    if select_elastic is not None:
+        sel = np.asarray(select_elastic(dfe), dtype=int)
     kept_w, kept = dfe.elastic_omega[sel], dfe.elastic_shapes[:, sel]
     points: tuple[AttachmentPoint, ...] = extra["points"]
     struts: tuple[Strut, ...] = extra["struts"]
@@ -719,7 +730,7 @@ def build_demo_helicopter(config: Mapping, src: str = "<config>", residual_vecto
         rotor_speed_rpm=rpm, nb_rev_hz=n_blades * rpm / 60.0,
         gravity_m_s2=mb.num("gravity_m_s2", 9.80665, positive=True), modes=tuple(modes),
         flight_condition=dict(fc) if isinstance(fc, dict) else {}, config_path=src,
-        fe=dfe if keep_fe else None)
+        fe=dfe if keep_fe else None, modal_basis=Phi if keep_fe else None)
 
 
 @functools.lru_cache(maxsize=8)
