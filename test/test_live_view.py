@@ -160,6 +160,38 @@ def test_bridge_serves_cdr_decodable_with_advertised_schema() -> None:
     assert b"MSG: builtin_interfaces/Time" in ros2msg_schema("hems_vibration_msgs/msg/VibrationIndex")
 
 
+def test_bridge_queue_drops_oldest_and_counts() -> None:
+    # the sender held up (a slow SDK): offers never block, the oldest are dropped and counted
+    import threading
+
+    from rclpy.serialization import serialize_message
+
+    from hems_vibration.live_bridge import FoxgloveBridge
+    from hems_vibration_msgs.msg import VibrationIndex
+
+    release = threading.Event()
+    b = FoxgloveBridge(port=0, queue_size=2)
+    send_loop = b._send_loop
+    b._send_loop = lambda: (release.wait(), send_loop())  # type: ignore[method-assign]
+    port = b.start()
+    try:
+        b.add_topic("/hems/vi", "hems_vibration_msgs/msg/VibrationIndex")
+        c = FoxgloveClient(port)
+        assert c.pump(lambda c: b.has_subscribers("/hems/vi"), 20)
+        raw = [serialize_message(VibrationIndex(vi=float(k))) for k in range(5)]
+        for r in raw:
+            b.offer("/hems/vi", r)
+        st = b.stats()
+        assert (st.received, st.dropped, st.dropped_by_topic) == (5, 3, (("/hems/vi", 3),)) and st.dropping
+        release.set()
+        assert c.pump(lambda c: len(c.messages.get("/hems/vi", [])) == 2, 20)
+        assert [p for _t, p in c.messages["/hems/vi"]] == raw[3:]  # the newest two
+        c.close()
+    finally:
+        release.set()
+        b.close()
+
+
 def test_live_view_bad_bind_is_a_named_error(tmp_path: Path) -> None:
     # a port in use and a host that is not an address: exit 2, one line naming the value
     import socket
