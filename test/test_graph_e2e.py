@@ -119,8 +119,8 @@ def test_graph_on_shipped_bag_equals_replay_twice(ros_procs, tmp_path: Path) -> 
         # what came out on /hems/vi and the rating topics, not only what the rater printed
         last_vi = max(rec["vi"], key=lambda v: v["stamp"])
         assert math.isclose(last_vi["vi"], ref["final_vi"]["vi"], rel_tol=1e-6)
-        # VI once per second of data, stamped with data time (the bag starts at 0 ns)
-        assert [v["stamp"] for v in rec["vi"]][:3] == [k * 10 ** 9 for k in (1, 2, 3)]
+        # VI once per second of data, stamped with data time (the bag starts at the 2020 epoch)
+        assert [v["stamp"] for v in rec["vi"]][:3] == [bagio.DEFAULT_EPOCH_NS + k * 10 ** 9 for k in (1, 2, 3)]
         assert len(rec["vi"]) >= 30
         for s, r in zip(SUBJECTS, ref["ratings"]):
             assert math.isclose(rec["ratings"][s][-1]["aw"], r["aw"], rel_tol=1e-6)
