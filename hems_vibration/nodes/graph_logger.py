@@ -28,8 +28,14 @@ Public API (used by the layout_advisor node and runnable standalone)::
   A latched message is recorded once, in the part that was open when it
   arrived (later parts do not repeat it), so counts summed over the parts equal
   what was published.
-* Bag timestamps are the node clock at reception (ROS time: data time when the
-  node uses ``use_sim_time`` with a replay's ``/clock``), as ``ros2 bag record`` does.
+* Log times are data time (:meth:`hems_vibration.recorder.Recorder.log`, ``docs/bags.md``):
+  a message's header stamp, or for a message without one the latest data time logged;
+  the node clock only if nothing ever carried a time. So the log is in the data's order
+  whatever the pacing, and its times are the ones on ``/clock``.
+* Per topic the bag records the type hash (compared with what each publisher reports:
+  a foreign one is warned about) and one offered QoS profile per publisher, as
+  ``ros2 bag record`` does, with history and depth of the project's topics from
+  :func:`declared_qos` (discovery does not carry them).
 * Closing: the host node must call :meth:`GraphLogger.close` on the way out (a
   ``finally`` around spinning); the logger also closes itself on rclpy context
   shutdown. The node executables do this in
