@@ -289,10 +289,10 @@ def test_a_long_file_parsed_in_processes_equals_the_serial_read(x, tmp_path, mon
                   units_row=("s", "g", "g", "g"), comments=("# logger",))
     serial = read_recording(p)
     monkeypatch.setattr(csv_text, "PARALLEL_MIN_BYTES", 0)
-    monkeypatch.setattr(csv_text.os, "cpu_count", lambda: 3)
+    monkeypatch.setattr(csv_text.os, "cpu_count", lambda: 4)
     monkeypatch.setattr(csv_text, "CHUNK_BYTES", 10_000)
     spans = csv_text._spans(p, 0, 1, p.stat().st_size)
-    assert len(spans) == 3 and spans[1][2] > 1000  # the second part starts past the mid-file comment
+    assert len(spans) == 4 and spans[2][2] > 1500  # the third part starts past the mid-file comment
     par = read_recording(p)
     assert np.array_equal(par.data, serial.data) and par.lines == serial.lines
     assert par.sample_rate_hz == serial.sample_rate_hz == FS and par.units == serial.units

@@ -14,7 +14,8 @@ Only the chosen channels are stored; the time column is summarised on the fly
 (:class:`~hems_vibration.recordings.record.TimeStats`). Errors name file, line,
 column and value. Memory: the stored channels plus a few chunks, whatever the file size
 (the time column too while a long file's parts are joined). A long file is parsed in
-parts, one per CPU, in worker processes: numpy's tokenizer holds the GIL.
+parts, one per CPU, in worker processes where there are 4 CPUs or more: numpy's
+tokenizer holds the GIL.
 """
 
 from __future__ import annotations
@@ -315,14 +316,18 @@ def read_csv(path: str | Path, opts: ReadOptions = ReadOptions()) -> RawChannels
                        LineMap(tuple(offsets)))
 
 
-#: files with more data than this are parsed in several processes (one per CPU, at most 4)
+#: files with more data than this are parsed in several processes (one per CPU, at most 4) ...
 PARALLEL_MIN_BYTES = 48 << 20
+#: ... on machines with at least this many CPUs: on 2 CPUs busy with other work the parts cost
+#: 0.6 s more CPU (the line count, the transfer back) for no measurable gain in wall time
+PARALLEL_MIN_CPUS = 4
 
 
 def _spans(p: Path, start: int, first_line: int, size: int) -> list[tuple[int, int, int]]:
     """``(start byte, stop byte, first line number)`` of the parts to parse, cut at line ends."""
-    k = min(os.cpu_count() or 1, 4)
-    if size - start < PARALLEL_MIN_BYTES or k < 2:
+    cpus = os.cpu_count() or 1
+    k = min(cpus, 4)
+    if size - start < PARALLEL_MIN_BYTES or cpus < PARALLEL_MIN_CPUS:
         return [(start, size, first_line)]
     cuts = [start]
     with p.open("rb") as fh:
