@@ -19,6 +19,7 @@ A path written inside a params file or a study file is resolved by
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from pathlib import Path
@@ -30,6 +31,7 @@ PACKAGE = "hems_vibration"
 PACKAGE_SCHEME = "package://"
 
 
+@functools.lru_cache(maxsize=1)  # where this module lives does not change while it runs
 def source_root() -> Path | None:
     """The source tree this module was imported from, or None for an installed copy.
 

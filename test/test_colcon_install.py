@@ -30,7 +30,6 @@ from hems_vibration.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
 VENV = Path(sys.prefix)
-BIN = Path(sys.executable).parent
 
 
 def setup_nodes() -> dict[str, str]:
@@ -228,7 +227,9 @@ def test_installed_copy_runs_with_installed_data(ws):
     assert share == str(inst / "hems_vibration/share/hems_vibration")
 
 
-def test_installed_replay_rank_and_graph_equal_the_editable_install(ws):
+def test_installed_replay_rank_and_graph_equal_the_editable_install(ws, monkeypatch, capsys):
+    from hems_vibration import cli
+
     out = ws["outside"]
     # a short bag from the installed synth-flight (its default profile and vehicle from the share dir)
     res = installed(ws, '"$L/hems-vibration" synth-flight -o short.mcap --duration 4\n'
@@ -238,14 +239,12 @@ def test_installed_replay_rank_and_graph_equal_the_editable_install(ws):
                         '"$L/hems-vibration" graph --bag short.mcap --log-level warn --json inst_graph.json\n')
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     share = ws["root"] / "install/hems_vibration/share/hems_vibration"
-    # the editable install (source tree) on the same bag and study
-    env = {**os.environ}
+    # the editable install (this process: the source tree) on the same bag and study, from the same directory
+    monkeypatch.chdir(out)
     for argv in (["replay", "short.mcap", "--no-progress", "--json", "edit_replay.json"],
                  ["rank", "--plants", "nominal", "--costs", "equal", "--phase-samples", "0", "--executor",
                   "serial", "--quiet", "--json", "edit_rank.json"]):
-        r = subprocess.run([str(BIN / "hems-vibration"), *argv], cwd=out, env=env, capture_output=True, text=True,
-                           timeout=600)
-        assert r.returncode == 0, r.stderr
+        assert cli.main(argv) == 0, capsys.readouterr().err
     inst, edit = (json.loads((out / f"{w}_replay.json").read_text()) for w in ("inst", "edit"))
     graph = json.loads((out / "inst_graph.json").read_text())
     assert inst["final_vi"]["vi"] > 0 and len(inst["final_vi"]["aw"]) == 6
