@@ -225,6 +225,24 @@ def test_replay_marks_unsettled_and_advisor_ranks_only_when_settled(models: pl.M
     assert rm.hub_settled_s == 0.0 and rm.advisor_settled_s == 1.5
 
 
+def test_where_a_stream_starts_in_time_changes_no_number(models: pl.Models, streams: dict[str, Block]) -> None:
+    """The same samples stamped from 0 and from the 2020 epoch: ratings, VI, ranking and the settle
+    times (s from the stream's first sample) are identical; rankings move by the offset only."""
+    cfg = config("strut_bag")
+    res = {}
+    for start in (0, bagio.DEFAULT_EPOCH_NS):
+        pipe = pl.Pipeline(cfg, models)
+        src, state = strut_hub_blocks(cut(replace(streams["strut_bag"], stream_start_ns=start), [250]), cfg,
+                                      models, pipe.layout)
+        res[start] = pipe.run(src, converter=state)
+    a, b = res[0], res[bagio.DEFAULT_EPOCH_NS]
+    da, db = a.as_dict(), b.as_dict()
+    for key in ("hub_settled_s", "hub_unsettled_s", "advisor_settled_s", "vi", "vi_aw", "vi_history", "ratings"):
+        assert da[key] == db[key], key
+    assert a.advisor_settled_s == 2.5
+    assert [r.stamp_ns - bagio.DEFAULT_EPOCH_NS for r in b.rankings] == [r.stamp_ns for r in a.rankings]
+
+
 def test_advisor_estimate_is_exact_for_a_stationary_harmonic(models: pl.Models) -> None:
     """Hub-force blocks Re(F e^{j phi}): at every instant with a full window the advisor's phasors are F."""
     F = np.array([1000.0 * np.exp(0.5j), 300.0, 4000.0 * np.exp(-1j)])

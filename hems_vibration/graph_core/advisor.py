@@ -152,7 +152,8 @@ class PhasorEstimator:
 
     Samples before ``start_s`` of data are ignored (an upstream estimate still settling).
     An instant whose window is not full (stream start, after a gap) gives no estimate;
-    :attr:`settled_ns` is the data time of the first instant that did.
+    :attr:`settled_ns` is the data time of the first instant that did, :attr:`settled_s`
+    the same instant in s from the stream's first sample (like the hub estimate's settling).
     """
 
     def __init__(self, frequency_hz: float, window_s: float, blades: int = 5, period_s: float = 1.0,
@@ -164,6 +165,7 @@ class PhasorEstimator:
         self.channels: tuple[str, ...] = ()
         self.nominal = True
         self.settled_ns: int | None = None
+        self.settled_s: float | None = None
 
     def add(self, block: Block) -> list[PhasorEstimate]:
         """Add a block; the estimates of the instants it completes (full windows only), oldest first."""
@@ -185,7 +187,7 @@ class PhasorEstimator:
                 stamp = sample_time_ns(block.stream_start_ns, m, fs)
                 out.append(PhasorEstimate(m, stamp, chans, P, f))
                 if self.settled_ns is None:
-                    self.settled_ns = stamp
+                    self.settled_ns, self.settled_s = stamp, m / fs
         self.window.add(x[pos:], ph[pos:], first + pos, fs)
         return out
 
@@ -292,6 +294,11 @@ class Advisor:
     def settled_ns(self) -> int | None:
         """Data time of the first settled estimate (None: not settled yet)."""
         return self.estimator.settled_ns
+
+    @property
+    def settled_s(self) -> float | None:
+        """The first settled estimate's instant in s from the stream's first sample (None: not yet)."""
+        return self.estimator.settled_s
 
     def update(self, block: Block, layout: LayoutSpec) -> list[RankRequest]:
         """Add a hub-load block (``hub.f*``) or a floor block (``<dof>:acc``); the rankings decided, oldest first."""

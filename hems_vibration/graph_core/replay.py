@@ -124,8 +124,9 @@ class ReplayResult:
     when the data ended before; 0.0 for the model source, whose loads are exact; None for
     ``floor_bag``); hub forces, floor accelerations and ratings of the data before it rest
     on a partial window. ``hub_unsettled_s`` lists every such ``[start, end)`` span (the
-    estimate restarts after a gap). ``advisor_settled_s`` is the data time of the
-    advisor's first full window (it ranks only from then on; None: never settled).
+    estimate restarts after a gap). ``advisor_settled_s`` is the instant of the
+    advisor's first full window (it ranks only from then on; None: never settled). All three
+    are s from the stream's first sample, not absolute data times.
     """
 
     layout: LayoutSpec
@@ -220,10 +221,10 @@ class Pipeline:
             spans = tuple((a / f, b / f) for a, b in conv.unsettled)
             settled = conv.unsettled[0][1] if conv.unsettled else 0
             hub_settled = settled / f if settled < conv.tracker_next else None
-        adv = self.advisor.settled_ns
+        adv = self.advisor.settled_s
         return ReplayResult(self.layout, tuple(self.bank.final_ratings()), tuple(vis), self.bank.final_vi(),
                             self.advisor.ranking, self.advisor.ranked_for, tuple(floors), tuple(rankings),
-                            hub_settled, spans, None if adv is None else adv / 1e9)
+                            hub_settled, spans, adv)
 
 
 class Progress:

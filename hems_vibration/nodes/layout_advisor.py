@@ -258,7 +258,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             "active_layout": self.layout.layout_id, "complete": self.stream_complete,
             "measured_vi": self.measured,
             "measured_running_vi": self.measured_running_vi(), "predicted_vi": self.predicted,
-            "advisor_settled_s": None if self.advisor.settled_ns is None else self.advisor.settled_ns / 1e9,
+            "advisor_settled_s": self.advisor.settled_s,
             "rankings_made": self.advisor.stats.ranked, "rankings_dropped": self.advisor.stats.dropped,
             "hub_phasors_n": None if self.advisor.ranked_for is None else
             [[float(abs(z)), float(__import__("numpy").angle(z))] for z in self.advisor.ranked_for],
