@@ -220,6 +220,14 @@ def test_demo_reference_point_is_the_shipped_model(demo):
     assert np.all(mac[(freqs > 1.0) & (freqs < 28.0)] > 0.95)
 
 
+def test_demo_grid_points_equal_the_built_models(demo):
+    fam, _ = demo
+    f = np.linspace(5.0, 50.0, 46)
+    for w, built in zip(fam.config.grid_kg, fam.grid_roms):
+        got = fam.rom.model_at({"gross_weight_kg": w}).freqresp(f)
+        assert rel(got, built.freqresp(f)) < 1e-12, w
+
+
 def test_demo_between_grid_points_matches_direct_build(demo):
     """Interpolated (6000 kg, between 5900 and 6100) vs ROM and FE built at 6000 kg.
 
@@ -268,3 +276,29 @@ def test_demo_hub_load_schedule_shape_and_table5(demo):
         fam.at(81.0, 300.0, 6000.0)
     with pytest.raises(InputError, match=r"gross_weight_kg = 6600 kg is outside the grid range \[5700, 6500\] kg"):
         fam.at(20.0, 300.0, 6600.0)
+
+
+def test_demo_family_config_errors_name_file_and_field(tmp_path):
+    import yaml
+
+    from hems_vibration.vehicle.demo_family import build_demo_family, default_family_path, read_family_config
+
+    src = default_family_path()
+    data = yaml.safe_load(src.read_text())
+    data["base"] = str(src.with_name("demo_helicopter.yaml"))
+
+    def write(mod) -> str:
+        d = yaml.safe_load(yaml.safe_dump(data))
+        mod(d)
+        p = tmp_path / "fam.yaml"
+        p.write_text(yaml.safe_dump(d))
+        return str(p)
+
+    with pytest.raises(InputError, match=r"fam\.yaml: field 'airspeed\.schedule\[2\]\[1\]' = 1\.2 exceeds 1"):
+        read_family_config(write(lambda d: d["airspeed"]["schedule"][2].__setitem__(1, 1.2)))
+    with pytest.raises(InputError, match=r"'gross_weight\.grid_kg' must be strictly increasing"):
+        read_family_config(write(lambda d: d["gross_weight"].__setitem__("grid_kg", [6000.0, 5900.0])))
+    with pytest.raises(InputError, match=r"6600 kg exceeds the base tow_kg 6500 kg"):
+        build_demo_family(write(lambda d: d["gross_weight"].__setitem__("grid_kg", [6000.0, 6600.0])))
+    with pytest.raises(InputError, match=r"airspeeds must increase from 0 \(hover\) to vne_m_s"):
+        read_family_config(write(lambda d: d["airspeed"].__setitem__("vne_m_s", 90.0)))

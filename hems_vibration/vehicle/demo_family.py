@@ -237,6 +237,7 @@ class DemoFamily:
     max_gross_weight_kg: float
     gravity_m_s2: float
     mode_frequencies_hz: np.ndarray   # [grid x n_modes] aligned, for documentation/plots
+    grid_roms: tuple[StateSpace, ...] = ()   # the builder's ROM per grid point, as built (for checks)
 
     @functools.cached_property
     def _pchip(self) -> PchipInterpolator:
@@ -304,7 +305,8 @@ def build_demo_family(path: str | Path | None = None, min_mac: float | None = No
     r = cfg.rotor_range_percent / 100.0
     return DemoFamily(rom, cfg, rpm, ref_heli.n_blades, (rpm * (1 - r), rpm * (1 + r)),
                       tuple(v for v, _ in cfg.schedule), tuple(f for _, f in cfg.schedule), cfg.vne_m_s,
-                      cfg.grid_kg[-1], ref_heli.gravity_m_s2, freqs)
+                      cfg.grid_kg[-1], ref_heli.gravity_m_s2, freqs,
+                      tuple(helis[k].rom for k in range(len(cfg.grid_kg))))
 
 
 @functools.lru_cache(maxsize=4)

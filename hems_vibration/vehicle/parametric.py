@@ -562,7 +562,13 @@ def load_parametric(path: str | Path) -> ParametricModel:
                                  f"(grid {shape}, {nm} modes, {len(inputs)} inputs, {len(outputs)} outputs)")
     if np.any(arrays["omega2"] <= 0) or np.any(arrays["damping_rate"] <= 0):
         raise ModelFileError(f"{npz}: omega2 and damping_rate must be > 0 at every grid point (stable model)")
-    ref = tuple(int(i) for i in meta.get("reference_grid_index") or (0,) * len(shape))
+    try:
+        ref = tuple(int(i) for i in meta.get("reference_grid_index") or (0,) * len(shape))
+    except (TypeError, ValueError):
+        ref = ()
+    if len(ref) != len(shape) or any(not 0 <= r < n for r, n in zip(ref, shape)):
+        raise ModelFileError(f"{side}: field 'reference_grid_index' must be a grid index within {shape}, "
+                             f"got {meta.get('reference_grid_index')!r}")
     return ParametricModel(str(meta.get("name") or npz.stem), tuple(params), arrays["omega2"],
                            arrays["damping_rate"], arrays["input_shapes"], arrays["output_shapes"], tuple(ok),
                            tuple(inputs), tuple(iu), tuple(outputs), tuple(ou), ref, arrays["tracking_mac"],
