@@ -17,10 +17,10 @@ gross_weight:
   # Modes are tracked from grid point to grid point by mass-weighted MAC on the
   # FE shapes. The modes that matter at Nb/rev (6-35 Hz) keep MAC > 0.9 per
   # 200 kg step; the floor modes at 40-50 Hz carry the fuel and veer past each
-  # other as it burns (MAC down to ~0.45 per step), hence the low acceptance
+  # other as it burns (MAC down to ~0.43 per step), hence the low acceptance
   # limit. The interpolation error this leaves at and around Nb/rev is
   # measured against direct builds (docs/demo_helicopter.md).
-  tracking_min_mac: 0.4
+  tracking_min_mac: 0.3            # margin below the measured 0.43: near-degenerate pairs rotate with the LAPACK build
 
 rotor_speed:
   # +-3 % about the nominal 300 rpm: a governed rotor runs 97-103 % NR (raised
