@@ -44,10 +44,10 @@ File format (npz + YAML sidecar, like :mod:`hems_vibration.vehicle.model_files`)
     ``<stem>.npz``: ``axis_<k>`` (grid values of parameter k), ``omega2``
     ``[*grid, n_modes]``, ``damping_rate`` ``[*grid, n_modes]``,
     ``input_shapes`` ``[*grid, n_modes, n_inputs]``, ``output_shapes``
-    ``[*grid, n_outputs, n_modes]`` (float64, bit-exact round trip);
-    ``<stem>.yaml``: format, name, parameters (name, unit, values), ports
-    (name, unit, kind), the reference grid point, the tracking MAC per grid
-    point, provenance and the SHA-256 of the ``.npz``.
+    ``[*grid, n_outputs, n_modes]``, ``tracking_mac`` ``[*grid, n_modes]``
+    (float64, bit-exact round trip); ``<stem>.yaml``: format, name,
+    parameters (name, unit, values), ports (name, unit, kind), the reference
+    grid point, provenance and the SHA-256 of the ``.npz``.
 """
 
 from __future__ import annotations
