@@ -220,8 +220,8 @@ def test_stopped_publisher_turns_its_row_stale_on_the_terminal(ros_procs) -> Non
         stale = term.wait_screen(lambda s: "STALE" in (_subject_row(s, "crew1") or ""), 30)
         row = _subject_row(stale, "crew1").split()
         assert row[:4] == ["crew1", "crew", "3R", "STALE"]
-        # its age is past the stale time: 3 periods of 0.1 s are under the floor
-        assert float(row[4]) > MIN_STALE_S
+        # its age is past the stale time (3 periods of 0.1 s are under the floor); shown to 0.1 s
+        assert float(row[4]) >= MIN_STALE_S
         assert " OK " in _subject_row(stale, "pilot1")  # still receiving
         assert any(re.match(r"^1 of \d+ inputs STALE", line) for line in stale), stale
     finally:
