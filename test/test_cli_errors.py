@@ -197,6 +197,19 @@ def test_misspelt_node_section_and_study_key(tmp_path, capsys):
     assert str(study) in line and "'conditons'" in line and "did you mean 'conditions'" in line
 
 
+def test_live_view_section_of_a_params_file_is_checked_like_the_others(tmp_path):
+    from hems_vibration.nodes.params import check_params_file
+
+    good = tmp_path / "lv.yaml"
+    good.write_text("/**/live_view:\n  ros__parameters:\n    port: 0\n    queue_size: 100\n")
+    check_params_file(good)
+    bad = tmp_path / "lv_bad.yaml"
+    bad.write_text("/**/live_view:\n  ros__parameters:\n    prot: 0\n")
+    with pytest.raises(InputError, match=r"lv_bad.yaml: section '/\*\*/live_view': unknown parameter 'prot' "
+                                         r"\(did you mean 'port'\?\)"):
+        check_params_file(bad)
+
+
 def test_bom_is_not_part_of_the_time_column(tmp_path, capsys):
     plain, bom = csv_file(tmp_path / "plain.csv"), csv_file(tmp_path / "bom.csv", prefix=b"\xef\xbb\xbf")
     docs = []

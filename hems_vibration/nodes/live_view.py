@@ -38,18 +38,6 @@ from hems_vibration.live_bridge import FoxgloveBridge, bridge_status, select_top
 from hems_vibration.nodes import common, params
 from hems_vibration.nodes.graph_logger import message_class
 
-LIVE_VIEW_PARAMS: tuple[params.ParamSpec, ...] = (
-    params.ParamSpec("host", "127.0.0.1", "address the WebSocket server binds (loopback unless you mean otherwise)"),
-    params.ParamSpec("port", 8765, "TCP port of the WebSocket server (0 = any free one)", 0, 65535),
-    params.ParamSpec("queue_size", 4096, "the bridge's queue between the ROS callbacks and the server, messages "
-                     "(full: the oldest is dropped and counted)", 1, 10_000_000),
-    params.ParamSpec("client_backlog", 1024, "the server's outbox per client, messages (full: the client's "
-                     "oldest messages are dropped; also the size of its control queue, whose overflow "
-                     "disconnects the client: keep it above the number of topics)", 1, 10_000_000),
-    params.ParamSpec("discovery_period_s", 0.5, "look for new topics of the graph this often, wall s", 0.05, 60.0),
-    params.ParamSpec("reader_depth", 100, "KEEP_LAST depth of each subscription, messages", 1, 100_000),
-)
-
 #: not bridged: sample blocks (not plottable; a client would drain the graph's bandwidth)
 EXCLUDED_TYPES = ("hems_vibration_msgs/msg/SignalBlock",)
 
@@ -60,7 +48,7 @@ class LiveViewNode(Node):
 
     def __init__(self, name: str = "live_view", **kw: Any) -> None:
         super().__init__(name, **common.node_kwargs(kw))
-        self.p = params.declare(self, LIVE_VIEW_PARAMS)
+        self.p = params.declare(self, params.NODE_PARAMS["live_view"])
         # the graph of our namespace: /hems/... at the root, /heli1/hems/... under __ns:=/heli1
         self.prefix = self.resolve_topic_name("hems") + "/"
         self.exclude = (self.resolve_topic_name(common.ACK),)

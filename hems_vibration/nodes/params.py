@@ -104,6 +104,18 @@ NODE_PARAMS: dict[str, tuple[ParamSpec, ...]] = {
         ParamSpec("split_seconds", 0.0, "start a new MCAP file after this many seconds (0 = never)", 0.0, 1.0e7),
         ParamSpec("exit_on_end", True, "exit after the final ranking of a finite stream"),
     ),
+    # not part of the rating chain; here so that a params file may configure it like the others
+    "live_view": (
+        ParamSpec("host", "127.0.0.1", "address the WebSocket server binds (loopback unless you mean otherwise)"),
+        ParamSpec("port", 8765, "TCP port of the WebSocket server (0 = any free one)", 0, 65535),
+        ParamSpec("queue_size", 4096, "the bridge's queue between the ROS callbacks and the server, messages "
+                  "(full: the oldest is dropped and counted)", 1, 10_000_000),
+        ParamSpec("client_backlog", 1024, "the server's outbox per client, messages (full: the client's "
+                  "oldest messages are dropped; also the size of its control queue, whose overflow "
+                  "disconnects the client: keep it above the number of topics)", 1, 10_000_000),
+        ParamSpec("discovery_period_s", 0.5, "look for new topics of the graph this often, wall s", 0.05, 60.0),
+        ParamSpec("reader_depth", 100, "KEEP_LAST depth of each subscription, messages", 1, 100_000),
+    ),
 }
 
 
@@ -167,7 +179,7 @@ def _resolve_paths(node: Any, params: dict[str, Any]) -> dict[str, Any]:
 #: parameters rclpy declares on every node itself
 ROS_BUILTIN_PARAMS = frozenset({"use_sim_time", "start_type_description_service"})
 #: node names of the graph (subject nodes are ``subject`` or ``subject_<id>``)
-GRAPH_NODES = ("vehicle", "subject", "rater", "layout_advisor")
+GRAPH_NODES = ("vehicle", "subject", "rater", "layout_advisor", "live_view")
 
 
 def _role_of_section(key: str) -> str | None:
