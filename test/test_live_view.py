@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from foxglove_client import FoxgloveClient  # noqa: E402
 
 from hems_vibration import bagio  # noqa: E402
-from hems_vibration.live_bridge import (BridgeStats, bridge_status, header_stamp_ns, ros2msg_schema,  # noqa: E402
+from hems_vibration.live_bridge import (BridgeStats, bridge_status, ros2msg_schema,  # noqa: E402
                                          select_topics)
 
 HERE = Path(__file__).parent
@@ -228,19 +228,15 @@ def test_graph_live_view_equals_log_and_layout_matches(ros_procs, tmp_path: Path
     log, types = log_messages(rec), log_types(rec)
     wanted = ["/hems/vi", "/hems/subjects/patient/rating", "/hems/layout_ranking", "/hems/active_layout"]
     series = sorted(t for t in log if "/plot/" in t or "/floor_plot/" in t)
-    if series:  # the plottable series (when the graph publishes them)
-        wanted.append(next((t for t in series if t.endswith("/plot/aw")), series[0]))
+    # the log holds every point of every series: 30 s of data, 100 Hz waveforms, 10 Hz metrics
+    # (a log taking one message per wait once kept 125 of 3000)
+    assert len(series) == 6 * 3 + 8, series
+    for t in series:
+        assert len(log[t]) == (300 if t.endswith(("/plot/aw", "/plot/running_rms")) else 3000), (t, len(log[t]))
+    wanted.append(next(t for t in series if t.endswith("/plot/aw")))
     for topic in wanted:
         got = [p for _t, p in c.messages.get(topic, [])]
         assert got, f"no {topic} over the WebSocket (advertised: {sorted(c.topics)})"
-        if topic in series:
-            # the series' writers keep the last 1000 points (a stalled reader must not hold them
-            # up), so under load the log's reader can miss points the live view got: compare the
-            # points both have, and require that no point of a data time differs
-            by_stamp = {header_stamp_ns(p): p for p in log[topic]}
-            assert all(by_stamp.get(header_stamp_ns(p), p) == p for p in got), f"{topic}: a point differs"
-            got = [p for p in got if p in set(log[topic])]
-            assert got, f"{topic}: no live point is in the log"
         assert set(got) <= set(log[topic]), f"{topic}: a live message that is not in the log"
         live = [c.decode(topic, p) for p in got]
         ref = {p: m for p, m in zip(log[topic], decode_log(topic, log[topic], types))}

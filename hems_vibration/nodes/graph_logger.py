@@ -76,6 +76,8 @@ from hems_vibration.errors import InputError
 from hems_vibration.recorder import Recorder, RecorderError
 
 DEFAULT_EXCLUDE: tuple[str, ...] = ("/parameter_events",)
+#: messages one callback takes at most from a subscription's queue after the one it was given
+BURST_TAKE_MAX = 1000
 #: wall seconds :meth:`GraphLogger.take_pending` spends at most taking queued messages on closing
 TAKE_PENDING_S = 2.0
 
@@ -275,9 +277,30 @@ class GraphLogger:
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         self._subs[topic] = self.node.create_subscription(
-            cls, topic, lambda raw, t=topic: self._on_message(t, raw), profile,
+            cls, topic, lambda raw, t=topic: self._on_burst(t, raw), profile,
             callback_group=self.callback_group, raw=True)
         self.node.get_logger().debug(f"graph logger: recording {topic} ({msgtype}, offered {offered})")
+
+    def _on_burst(self, topic: str, raw: bytes) -> None:
+        """The message the executor took, then every one already queued behind it.
+
+        The executor takes one message per subscription per wait; a plot series publishes
+        a burst of points per block (tens per block for the demo's six subjects), so a log
+        taking one per wait fell behind until the writers' KEEP_LAST histories overwrote
+        points it had not taken yet (a 30 s demo graph logged 125 of 3000 points of a
+        series). Bounded, so one busy topic cannot starve the others for long.
+        """
+        self._on_message(topic, raw)
+        sub = self._subs.get(topic)
+        for _ in range(BURST_TAKE_MAX):
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # noqa: BLE001 - destroyed subscription / context: nothing to take
+                return
+            if got is None:
+                return
+            self._on_message(topic, got[0])
 
     def _on_message(self, topic: str, raw: bytes) -> None:
         # log time = the message's data time (Recorder.log); the node clock only for messages
