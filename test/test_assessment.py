@@ -180,3 +180,31 @@ def test_running_history_peaks_at_the_raters_mtvv(settle_s):
         assert mtvv == pytest.approx(math.sqrt(ms.max()), rel=1e-9)
         assert at == pytest.approx(h.time_s[int(np.argmax(ms))], abs=1 / fs)
     assert h.vector_sum is None
+
+
+def test_graph_daily_exposure_parameter_scales_a8_of_people_only():
+    """GraphConfig.daily_exposure_h (a graph parameter, live and offline alike): a person's
+    SubjectRating.a8 is a_w sqrt(T / 8 h); a subject that is not a person has none."""
+    from pathlib import Path
+
+    from hems_vibration import pipeline as pl
+
+    models = pl.load_models(str(Path(__file__).parent / "graph_models.py") + ":small_models")
+    out = {}
+    for hours in (8.0, 2.0):
+        cfg = pl.GraphConfig(source="model", duration_s=3.0, block_s=0.5, daily_exposure_h=hours)
+        blocks = pl.model_source(pl.table5_loads(), cfg.sample_rate_hz, cfg.duration_s, cfg.block_s)
+        out[hours] = {r.subject_id: r for r in pl.Pipeline(cfg, models).run(blocks).ratings}
+    people = 0
+    for sid, r8 in out[8.0].items():
+        r2 = out[2.0][sid]
+        assert r2.metrics.aw == r8.metrics.aw
+        if math.isnan(r8.a8):
+            assert math.isnan(r2.a8)
+        else:
+            people += 1
+            assert r8.a8 == pytest.approx(r8.metrics.aw, rel=1e-12)
+            assert r2.a8 == pytest.approx(r8.metrics.aw * 0.5, rel=1e-12)
+    assert people >= 1
+    with pytest.raises(InputError, match="daily_exposure_h"):
+        pl.GraphConfig(daily_exposure_h=25.0)

@@ -32,7 +32,9 @@ class GraphConfig:
     sliding window evaluated at every sample, settled after one window);
     advisor_window_s and rerank_threshold (relative change of the hub phasors) for the
     advisor, rank_period_s: its estimate instants (every rank_period_s of data, so it
-    ranks at most once per period); cost_id one of :data:`COSTS`.
+    ranks at most once per period); cost_id one of :data:`COSTS`; daily_exposure_h: the
+    working day each person's A(8) is of (``SubjectRating.a8`` = A(8) of that many hours at
+    the a_w so far; 8 h: A(8) = a_w).
     """
 
     models: str = "demo"
@@ -53,6 +55,7 @@ class GraphConfig:
     rerank_threshold: float = 0.05
     rank_period_s: float = 1.0
     cost_id: str = "equal"
+    daily_exposure_h: float = 8.0
     layout: LayoutSpec | None = None
 
     def __post_init__(self) -> None:
@@ -67,6 +70,9 @@ class GraphConfig:
                 raise InputError(f"{name} must be finite and > 0, got {v!r}")
         if self.cost_id not in COSTS:
             raise InputError(f"cost_id {self.cost_id!r} unknown (known: {', '.join(COSTS)})")
+        d = self.daily_exposure_h
+        if not (isinstance(d, (int, float)) and math.isfinite(d) and 0 < d <= 24):
+            raise InputError(f"daily_exposure_h must be more than 0 and at most 24 h, got {d!r}")
 
     @property
     def cost(self) -> dict[str, float]:

@@ -163,7 +163,7 @@ class Pipeline:
         self.layout = cfg.initial_layout(models)
         self.vehicle: VehicleStream | None = None
         self.filters: dict[str, SubjectFilter] = {}
-        self.bank = RaterBank(models, self.layout, cfg.cost, cfg.cost_id)
+        self.bank = RaterBank(models, self.layout, cfg.cost, cfg.cost_id, cfg.daily_exposure_h * 3600.0)
         self.advisor = Advisor.from_config(cfg, models, self.layout)
         self._set_filters()
 

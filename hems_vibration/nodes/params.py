@@ -58,6 +58,8 @@ GRAPH_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("rank_period_s", 1.0, "the advisor estimates (and at most ranks) once per this much data, s",
               0.01, 600.0),
     ParamSpec("cost_id", "equal", "cost matrix of the vibration index", choices=tuple(COSTS)),
+    ParamSpec("daily_exposure_h", 8.0, "the working day each person's A(8) is of (SubjectRating.a8), h",
+              0.01, 24.0),
 )
 assert tuple(p.name for p in GRAPH_PARAMS) == SCALAR_FIELDS, "GRAPH_PARAMS out of step with GraphConfig"
 

@@ -100,7 +100,8 @@ class RaterNode(common.GraphNodeMixin, Node):
         try:
             lay = convert.layout_from_msg(msg)
             if self.bank is None:
-                self.bank = pl.RaterBank(self.models, lay, self.cfg.cost, self.cfg.cost_id)
+                self.bank = pl.RaterBank(self.models, lay, self.cfg.cost, self.cfg.cost_id,
+                                         self.cfg.daily_exposure_h * 3600.0)
                 self.bank.plot_metrics_rate_hz = self.p["plot_metrics_rate_hz"] or None
             else:
                 # new subjects' exposure (and lost data) starts where the layout took effect

@@ -25,7 +25,8 @@ float64 mtvv
 float64 vdv
 # peak / rms of the weighted signal (dimensionless)
 float64 crest_factor
-# daily exposure A(8) projected for 8 h at this aw: aw * sqrt(T / 8 h) with T = 8 h, m/s^2
+# daily exposure A(8) of a day of T = daily_exposure_h (graph parameter, default 8 h) at this aw:
+# aw * sqrt(T / 8 h), m/s^2; NaN for a subject that is not a person (no exposure verdict)
 float64 a8
 # ISO 2631-1 Annex C comfort labels whose band holds aw, joined with "; "
 string comfort
