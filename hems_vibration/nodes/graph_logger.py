@@ -78,6 +78,8 @@ from hems_vibration.recorder import Recorder, RecorderError
 DEFAULT_EXCLUDE: tuple[str, ...] = ("/parameter_events",)
 #: messages one callback takes at most from a subscription's queue after the one it was given
 BURST_TAKE_MAX = 1000
+#: wall seconds one callback spends at most taking those
+BURST_TAKE_S = 0.05
 #: wall seconds :meth:`GraphLogger.take_pending` spends at most taking queued messages on closing
 TAKE_PENDING_S = 2.0
 
@@ -288,11 +290,15 @@ class GraphLogger:
         a burst of points per block (tens per block for the demo's six subjects), so a log
         taking one per wait fell behind until the writers' KEEP_LAST histories overwrote
         points it had not taken yet (a 30 s demo graph logged 125 of 3000 points of a
-        series). Bounded, so one busy topic cannot starve the others for long.
+        series). Bounded in count and in time (a log split costs tens of ms), so one busy
+        topic cannot starve the others, nor hold the executor from seeing a shutdown.
         """
         self._on_message(topic, raw)
         sub = self._subs.get(topic)
+        deadline = time.monotonic() + BURST_TAKE_S
         for _ in range(BURST_TAKE_MAX):
+            if self._closed or time.monotonic() > deadline:
+                return
             try:
                 with sub.handle:
                     got = sub.handle.take_message(sub.msg_type, sub.raw)
