@@ -294,19 +294,24 @@ class GraphLogger:
         topic cannot starve the others, nor hold the executor from seeing a shutdown.
         """
         self._on_message(topic, raw)
+        self._take_queued(topic, time.monotonic() + BURST_TAKE_S, BURST_TAKE_MAX)
+
+    def _take_queued(self, topic: str, deadline: float, most: int | None = None) -> int:
+        """Record what waits in ``topic``'s subscription queue, until it runs dry, the log
+        closes, the monotonic ``deadline`` passes or ``most`` were taken; returns how many."""
         sub = self._subs.get(topic)
-        deadline = time.monotonic() + BURST_TAKE_S
-        for _ in range(BURST_TAKE_MAX):
-            if self._closed or time.monotonic() > deadline:
-                return
+        n = 0
+        while sub is not None and not self._closed and time.monotonic() < deadline and (most is None or n < most):
             try:
                 with sub.handle:
                     got = sub.handle.take_message(sub.msg_type, sub.raw)
             except Exception:  # noqa: BLE001 - destroyed subscription / context: nothing to take
-                return
+                break
             if got is None:
-                return
+                break
             self._on_message(topic, got[0])
+            n += 1
+        return n
 
     def _on_message(self, topic: str, raw: bytes) -> None:
         # log time = the message's data time (Recorder.log); the node clock only for messages
@@ -343,22 +348,10 @@ class GraphLogger:
         series publishes ~100 points per block, :mod:`hems_vibration.plot_series`) such a
         topic lags behind the others: what has reached this process is taken before closing.
         """
-        n = 0
         # bounded: a publisher that keeps publishing faster than the log writes (a stream stopped
         # midway, test_recorder) would otherwise keep the queue from ever running dry
         deadline = time.monotonic() + TAKE_PENDING_S
-        for topic, sub in list(self._subs.items()):
-            while not self._closed and time.monotonic() < deadline:
-                try:
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, sub.raw)
-                except Exception:  # noqa: BLE001 - destroyed subscription / context: nothing to take
-                    break
-                if got is None:
-                    break
-                self._on_message(topic, got[0])
-                n += 1
-        return n
+        return sum(self._take_queued(topic, deadline) for topic in list(self._subs))
 
     def close(self) -> list[Path]:
         """Finish the bag(s) so they are complete and readable (what has arrived taken first); idempotent."""
