@@ -237,8 +237,11 @@ def test_rater_killed_and_restarted_realtime_pacing_rating_resumes(ros_procs, tm
 
 
 def test_spurious_end_of_stream_ends_the_graph_marked_incomplete(ros_procs, tmp_path: Path, bag: Path) -> None:
-    params = write_params(tmp_path, bag, 0.05)
-    # subscribers of /hems/floor_accel in the composed graph: 3 subjects + the vehicle's watch + our own
+    # readers of /hems/floor_accel besides the vehicle's own watch: 3 subjects + the rogue; the vehicle waits
+    # for all of them, so the rogue's reader is matched before block 60 goes out (with the default count,
+    # subjects only, it was not always: once on CI it never saw block 60). The rogue's writer is matched
+    # with 3 subjects + the watch + its own reader before it arms.
+    params = write_params(tmp_path, bag, 0.05, min_floor_subscribers=len(SUBJECTS) + 1)
     rogue = ros_procs.python("rogue", HERE / "procs" / "eos_pub.py", "60", "1", str(len(SUBJECTS) + 2),
                              ready="READY")
     out = tmp_path / "graph.json"

@@ -30,6 +30,9 @@ def main() -> int:
 
     def on_floor(m):
         b = from_msg(m)
+        if not st["armed"] and pub.get_subscription_count() >= min_matched:
+            st["armed"] = True  # matched since the last poll: a block must not slip by for want of a poll
+            print("ARMED", flush=True)
         if st["sent"] or not st["armed"] or b.end_of_stream or b.sequence != at_block:
             return
         rogue = replace(b, sequence=b.sequence + ahead, first_sample_index=b.first_sample_index + ahead * b.samples,
