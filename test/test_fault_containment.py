@@ -410,7 +410,9 @@ def test_rogue_publisher_and_a_subject_killed_and_restarted(ros_procs, tmp_path:
                           rater={"stale_s": 1.0}, source="model", duration_s=600.0)
     procs = start_nodes(ros_procs, params, tmp_path / "probe.json")
     ros_args = ["--ros-args", "--params-file", str(params), "-p", "subject_id:=crew1"]
-    rogue = ros_procs.python("rogue", HERE / "procs" / "rogue_pub.py", "3", "2", ready="READY", timeout=90)
+    # its writer's readers: the 3 subjects, the vehicle's end-of-stream watch and its own
+    rogue = ros_procs.python("rogue", HERE / "procs" / "rogue_pub.py", "3", "2", str(len(SUBJECTS) + 2),
+                             ready="READY", timeout=90)
     vehicle = ros_procs.start("vehicle", [str(BIN / "vehicle_node"), "--ros-args", "--params-file", str(params)])
     probe, rater = procs["probe"], procs["rater"]
     probe.wait_for("READY", 90)

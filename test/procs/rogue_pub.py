@@ -1,7 +1,9 @@
 """Test process: a rogue second publisher on /hems/floor_accel while the real stream runs.
 
-argv: n_foreign n_replayed. Waits until the rater acknowledged block 1 on
-/hems/ack (every subject follows the real stream by then), then publishes
+argv: n_foreign n_replayed min_matched. Waits until the rater acknowledged block 1 on
+/hems/ack (every subject follows the real stream by then) and its writer is matched
+with ``min_matched`` readers (a reader matched later would never see the blocks:
+volatile durability), then publishes
 ``n_foreign`` blocks of another stream (its own start time, indices from 0) and
 ``n_replayed`` blocks claiming the real stream's identity but starting at sample
 0 again -- random data shaped like the real floor blocks, never an
@@ -20,7 +22,7 @@ from std_msgs.msg import String
 
 
 def main() -> int:
-    n_foreign, n_replayed = int(sys.argv[1]), int(sys.argv[2])
+    n_foreign, n_replayed, min_matched = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
     rclpy.init()
     qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
     st = {"real": None, "acked": -1}
@@ -40,7 +42,7 @@ def main() -> int:
         node.create_subscription(SignalBlock, "/hems/floor_accel", on_floor, qos)
         node.create_subscription(String, "/hems/ack", on_ack, qos)
         print("READY", flush=True)
-        while st["acked"] < 1 or st["real"] is None:
+        while st["acked"] < 1 or st["real"] is None or pub.get_subscription_count() < min_matched:
             rclpy.spin_once(node, timeout_sec=0.02)
         real: Block = st["real"]
         rng = np.random.default_rng(11)
