@@ -41,7 +41,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
 BAG = ROOT / "bags" / "synthetic_flight_struts.mcap"
-CACHE_ENV = "HEMS_VIBRATION_CACHE_DIR"  # graph_core.models.CACHE_ENV (not imported: the bench stays light)
+CACHE_ENV = "HEMS_VIBRATION_CACHE_DIR"  # disk_cache.CACHE_ENV (not imported: the bench stays light)
 REPLAY_IMPORTS = "import hems_vibration.pipeline, hems_vibration.commands.replay"
 GRAPH_IMPORTS = ("import hems_vibration.pipeline, hems_vibration.commands.graph, rclpy, "
                  "hems_vibration.nodes.layout_advisor, hems_vibration.nodes.common")

@@ -35,6 +35,7 @@ from types import MappingProxyType
 import numpy as np
 from scipy import optimize, signal
 
+from hems_vibration import disk_cache
 from hems_vibration.errors import InputError
 
 __all__ = [
@@ -225,13 +226,26 @@ def _design(w: Weighting, fs: float, design: str) -> tuple[np.ndarray, float]:
     return sos, err
 
 
+@functools.lru_cache(maxsize=256)
+def _design_kept(w: Weighting, fs: float, design: str) -> tuple[np.ndarray, float]:
+    """:func:`_design`, the optimised one kept on disk: its Nelder-Mead search is a third of a
+    second per weighting and rate, the same every run (the bisection of :func:`_min_rate`
+    stays in memory: it would leave an entry per trial rate)."""
+    if design != "optimized":
+        return _design(w, fs, design)
+    key = disk_cache.content_key((__name__,), repr(w).encode(), fs.hex().encode(), design.encode())
+    return disk_cache.cached(f"weighting_{w.name}", key, disk_cache.cache_dir(), lambda: _design(w, fs, design),
+                             lambda got: (isinstance(got, tuple) and len(got) == 2
+                                          and isinstance(got[0], np.ndarray) and isinstance(got[1], float)))
+
+
 def _checked_design(weighting: str | Weighting, sample_rate_hz: float, design: str) -> tuple[np.ndarray, float]:
     if design not in DESIGNS:
         raise ValueError(f"design must be one of {DESIGNS}, got {design!r}")
     fs = float(sample_rate_hz)
     if not (math.isfinite(fs) and fs > 0.0):
         raise InputError(f"sample rate must be a positive number, got {sample_rate_hz!r}")
-    return _design(get_weighting(weighting), fs, design)
+    return _design_kept(get_weighting(weighting), fs, design)
 
 
 def digital_sos(weighting: str | Weighting, sample_rate_hz: float, design: str = "optimized") -> np.ndarray:

@@ -13,6 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from hems_vibration import disk_cache
 from hems_vibration import pipeline as pl
 from hems_vibration.graph_core import models as gm
 from hems_vibration.vehicle import demo_helicopter as dh
@@ -21,7 +22,7 @@ from hems_vibration.vehicle import demo_helicopter as dh
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     d = tmp_path / "cache"
-    monkeypatch.setenv(gm.CACHE_ENV, str(d))
+    monkeypatch.setenv(disk_cache.CACHE_ENV, str(d))
     gm._cached_heli.cache_clear()
     yield d
     gm._cached_heli.cache_clear()
@@ -84,9 +85,9 @@ def test_replay_numbers_equal_with_and_without_cache(cache, monkeypatch) -> None
         res = pl.replay(None, cfg, progress=False)
         return [r.as_dict() for r in res.ratings], res.final_vi.vi, list(res.final_vi.aw)
 
-    monkeypatch.setenv(gm.CACHE_ENV, "off")
+    monkeypatch.setenv(disk_cache.CACHE_ENV, "off")
     off = run()
-    monkeypatch.setenv(gm.CACHE_ENV, str(cache))
+    monkeypatch.setenv(disk_cache.CACHE_ENV, str(cache))
     gm.cached_demo_helicopter()  # builds and writes the entry
     assert list(cache.glob("*.pickle"))
     monkeypatch.setattr(dh, "load_demo_helicopter", lambda *a, **k: pytest.fail("rebuilt despite the cache"))

@@ -7,18 +7,15 @@ elements + a layout's subjects) every stage of the graph shares.
 from __future__ import annotations
 
 import functools
-import hashlib
 import importlib
 import importlib.util
-import os
-import pickle
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from hems_vibration import disk_cache
 from hems_vibration.errors import InputError
 from hems_vibration.graph_core.layout_spec import LayoutSpec, Placement
 from hems_vibration.layouts.evaluate import Plant
@@ -204,72 +201,30 @@ def used_dofs(models: Models, layout: LayoutSpec) -> tuple[str, ...]:
 # --- on-disk cache of the demo helicopter ---
 # Building it (frame FE assembly, eigensolution, residual vectors) is the same every run
 # and about a second of CPU, a fifth of a replay's start-up; unpickling takes milliseconds.
-CACHE_ENV = "HEMS_VIBRATION_CACHE_DIR"
 # what the built model is a function of, besides its YAML: the code that builds it
 _BUILD_MODULES = ("hems_vibration.vehicle.demo_helicopter", "hems_vibration.vehicle.frame_fe",
                   "hems_vibration.vehicle.modal", "hems_vibration.statespace", "hems_vibration.yamlio")
 
 
-def cache_dir() -> Path | None:
-    """Where model caches live: ``$HEMS_VIBRATION_CACHE_DIR`` (``off`` or empty: no cache),
-    else ``$XDG_CACHE_HOME/hems_vibration``, else ``~/.cache/hems_vibration``."""
-    v = os.environ.get(CACHE_ENV)
-    if v is not None:
-        return None if v.strip() in ("", "off") else Path(v)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "hems_vibration"
-
-
 def demo_helicopter_key(config_path: Path) -> str:
     """Content hash of everything the built demo helicopter depends on: the YAML's bytes, the
     source of the modules that build it, and the numpy / scipy / Python versions."""
-    import numpy
-    import scipy
-
-    h = hashlib.sha256()
-    h.update(config_path.read_bytes())
-    for name in _BUILD_MODULES:
-        spec = importlib.util.find_spec(name)
-        h.update(name.encode() + b"\0" + Path(spec.origin).read_bytes())  # type: ignore[arg-type, union-attr]
-    h.update(f"{numpy.__version__} {scipy.__version__} {sys.version} pickle{pickle.HIGHEST_PROTOCOL}".encode())
-    return h.hexdigest()
+    return disk_cache.content_key(_BUILD_MODULES, config_path.read_bytes())
 
 
 def cached_demo_helicopter(config_path: str | Path | None = None) -> Any:
     """:func:`~hems_vibration.vehicle.demo_helicopter.load_demo_helicopter`, kept on disk under
-    :func:`cache_dir` keyed by :func:`demo_helicopter_key` (a changed input is a new key, never a
-    stale model). An unreadable entry is rebuilt; an unwritable directory only costs the rebuild."""
+    :func:`hems_vibration.disk_cache.cache_dir` keyed by :func:`demo_helicopter_key` (a changed
+    input is a new key, never a stale model)."""
     from hems_vibration.vehicle.demo_helicopter import default_config_path
 
     path = (Path(config_path) if config_path is not None else default_config_path()).resolve()
-    return _cached_heli(str(path), demo_helicopter_key(path), cache_dir())
+    return _cached_heli(str(path), demo_helicopter_key(path), disk_cache.cache_dir())
 
 
 @functools.lru_cache(maxsize=8)
 def _cached_heli(path: str, key: str, where: Path | None) -> Any:
     from hems_vibration.vehicle.demo_helicopter import DemoHelicopter, load_demo_helicopter
 
-    f = None if where is None else where / f"demo_helicopter-{key[:32]}.pickle"
-    if f is not None and f.is_file():
-        try:
-            with f.open("rb") as fh:
-                heli = pickle.load(fh)
-            if isinstance(heli, DemoHelicopter):
-                return heli
-        except Exception:  # truncated / foreign file: rebuild and overwrite it
-            pass
-    heli = load_demo_helicopter(path)
-    if f is not None:
-        try:
-            f.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=f.parent, prefix=f.name, suffix=".tmp")
-            try:
-                with os.fdopen(fd, "wb") as fh:
-                    pickle.dump(heli, fh, protocol=pickle.HIGHEST_PROTOCOL)
-                os.replace(tmp, f)  # atomic: a concurrent reader sees the old file or the whole new one
-            except BaseException:
-                os.unlink(tmp)
-                raise
-        except OSError:
-            pass
-    return heli
+    return disk_cache.cached("demo_helicopter", key, where, lambda: load_demo_helicopter(path),
+                             lambda x: isinstance(x, DemoHelicopter))
