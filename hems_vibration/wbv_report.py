@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import signal
 
 from hems_vibration import iso2631
 from hems_vibration.bands import BandSpectrum
@@ -124,6 +123,8 @@ def running_history(data: np.ndarray, sample_rate_hz: float, ratings: Sequence[C
     n = data.shape[1]
     lead = min(n, max(1, int(round(lead_in_s * fs))))
     skip = int(round(settle_s * fs))
+    from scipy import signal  # imported on use: see weighting._sosfilt_in_place
+
     rms: dict[str, np.ndarray] = {}
     for j, r in enumerate(ratings):
         sos = digital_sos(r.weighting, fs)

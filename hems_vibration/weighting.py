@@ -28,12 +28,11 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
-from scipy import optimize, signal
 
 from hems_vibration import disk_cache
 from hems_vibration.errors import InputError
@@ -218,6 +217,8 @@ def _design(w: Weighting, fs: float, design: str) -> tuple[np.ndarray, float]:
         def objective(x: np.ndarray) -> float:
             return _max_error(_sos_from_warps(secs, fs, warps_of(x)), w, fs)
 
+        from scipy import optimize  # here: a cached design never pays for importing it
+
         res = optimize.minimize(objective, np.log(natural[free]), method="Nelder-Mead",
                                 options={"maxiter": 400, "xatol": 1e-3, "fatol": 1e-7})
         if res.fun < err:
@@ -303,10 +304,17 @@ def check_sample_rate(weighting: str | Weighting, sample_rate_hz: float,
     return err
 
 
-try:  # the compiled cascade that signal.sosfilt runs after validating, copying and reshaping its inputs
-    from scipy.signal._sosfilt import _sosfilt as _sosfilt_in_place
-except ImportError:  # a scipy that moved it: the public function, same arithmetic, more overhead
-    _sosfilt_in_place = None
+@functools.cache
+def _sosfilt_in_place() -> Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None:
+    """The compiled cascade that signal.sosfilt runs after validating, copying and reshaping its
+    inputs; None for a scipy that moved it (then the public function: same arithmetic, more
+    overhead). Looked up on first use: importing scipy.signal takes most of a second, which
+    ``rate`` spends while the file is being parsed."""
+    try:
+        from scipy.signal._sosfilt import _sosfilt
+    except ImportError:
+        return None
+    return _sosfilt
 
 
 def sosfilt_rows(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
@@ -318,9 +326,12 @@ def sosfilt_rows(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
     axis moves, which cost more than the filtering itself on a 50-sample block
     (a streaming rater calls this once per block).
     """
-    if _sosfilt_in_place is not None:
-        _sosfilt_in_place(sos, x, zi)
+    compiled = _sosfilt_in_place()
+    if compiled is not None:
+        compiled(sos, x, zi)
         return
+    from scipy import signal
+
     y, zo = signal.sosfilt(sos, x, axis=-1, zi=zi.transpose(1, 0, 2))
     x[...] = y
     zi[...] = zo.transpose(1, 0, 2)
@@ -328,6 +339,8 @@ def sosfilt_rows(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
 
 def steady_state_zi(sos: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """Filter state ``(n_sections, 2, n_channels)`` as if input ``x0`` (n_channels,) had been constant forever."""
+    from scipy import signal
+
     return signal.sosfilt_zi(sos)[:, :, None] * np.asarray(x0, dtype=float)[None, None, :]
 
 
@@ -347,6 +360,8 @@ def filter_digital(x: np.ndarray, sample_rate_hz: float, weighting: str | Weight
         zi = np.zeros((len(sos), 2, x2.shape[1]))
     else:
         raise ValueError(f"initial must be 'steady' or 'zero', got {initial!r}")
+    from scipy import signal
+
     y, _ = signal.sosfilt(sos, x2, axis=0, zi=zi)
     return y.reshape(x.shape)
 

@@ -168,3 +168,36 @@ def test_weightings_figure(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "Wk" in out and "min rate" in out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_long_csv_read_in_a_forked_process_gives_the_same_document_and_errors(csv_file, tmp_path, capsys,
+                                                                              monkeypatch):
+    # rate parses a long CSV in a forked process while it imports scipy (rate.ASIDE_MIN_BYTES);
+    # here every file is "long": the document must equal the one read in this process, byte for byte
+    import os
+
+    from hems_vibration.commands import rate as rate_cmd
+
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one CPU: rate reads in this process only")
+    docs = []
+    for aside in (False, True):
+        monkeypatch.setattr(rate_cmd, "ASIDE_MIN_BYTES", 0 if aside else 1 << 62)
+        out = tmp_path / f"r{aside}.json"
+        assert main(["rate", str(csv_file), "--posture", "seated-health", "--axis", "3L.x=x", "--axis", "eq.z=z",
+                     "--json", str(out), "--report", str(tmp_path / f"rep{aside}")]) == 0
+        docs.append(out.read_text())
+        capsys.readouterr()
+    assert docs[0] == docs[1]
+    # a bad cell: the same message from the forked reader, exit 2, and no child left behind
+    t, x = record(2.0)
+    path = write_csv(tmp_path / "bad.csv", "time,ax,az,ay", np.column_stack([t, x]))
+    lines = path.read_text().splitlines()
+    cells = lines[1500].split(",")
+    cells[1] = "0.5.1"
+    lines[1500] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    expect_error(capsys, ["rate", str(path)], "line 1501", "column 'ax'", "'0.5.1'")
+    import multiprocessing
+
+    assert not multiprocessing.active_children()

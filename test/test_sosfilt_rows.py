@@ -17,8 +17,8 @@ from hems_vibration import weighting as wt
 @pytest.mark.parametrize("direct", [True, False])
 def test_rows_in_place_equal_sosfilt_across_blocks(direct: bool, monkeypatch) -> None:
     if not direct:
-        monkeypatch.setattr(wt, "_sosfilt_in_place", None)
-    elif wt._sosfilt_in_place is None:
+        monkeypatch.setattr(wt, "_sosfilt_in_place", lambda: None)
+    elif wt._sosfilt_in_place() is None:
         pytest.skip("this scipy has no scipy.signal._sosfilt._sosfilt")
     sos = wt.digital_sos("Wk", 1000.0)
     x = np.random.default_rng(3).standard_normal((5, 3001)) + 9.81

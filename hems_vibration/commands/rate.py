@@ -6,11 +6,16 @@ the same readers as ``import``."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import mmap
+import multiprocessing
+import os
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from multiprocessing.connection import Connection
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +25,9 @@ from hems_vibration.bands import third_octave_spectra
 from hems_vibration.commands.outputs import atomic_file, check_file_output, check_outputs, write_text
 from hems_vibration.errors import InputError
 from hems_vibration.rating_stream import ChannelRating, StreamingRater
-from hems_vibration.recordings.read import read_recording
-from hems_vibration.recordings.record import TIME_NAMES, TIME_NS_NAMES, ReadOptions, accel_si, gravity_warnings
+from hems_vibration.recordings.read import file_format, read_recording
+from hems_vibration.recordings.record import (TIME_NAMES, TIME_NS_NAMES, ReadOptions, Recording, accel_si,
+                                              gravity_warnings)
 from hems_vibration.tables import print_blocks
 from hems_vibration.weighting import WEIGHTINGS, get_weighting
 
@@ -189,6 +195,81 @@ def _check_options(args: argparse.Namespace) -> None:
         raise InputError(f"--max-jitter must be a finite fraction >= 0, got {args.max_jitter!r}")
 
 
+#: a CSV this large is parsed in a forked process while this one imports what rating needs
+#: (numpy's tokenizer holds the GIL for the seconds a long file takes; importing scipy.signal
+#: takes most of a second; on 2 CPUs the two then overlap)
+ASIDE_MIN_BYTES = 8 << 20
+
+
+def _warm_up(args: argparse.Namespace) -> None:
+    """Import, while the file is parsed elsewhere, what the rating and the figures will."""
+    from hems_vibration.weighting import _sosfilt_in_place
+
+    _sosfilt_in_place()  # scipy.signal
+    if args.png or args.report:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+
+
+def _read_into(conn: Connection, shared: mmap.mmap, path: Path, opts: ReadOptions) -> None:
+    """The forked reader: the channels into ``shared``, the rest of the recording (or the error) to ``conn``."""
+    try:
+        rec = read_recording(path, opts)
+        np.frombuffer(shared, dtype=np.float64, count=rec.data.size).reshape(rec.data.shape)[...] = rec.data
+        conn.send(("shared", dataclasses.replace(rec, data=np.empty((rec.data.shape[0], 0))), rec.data.shape))
+    except BaseException as exc:  # noqa: BLE001 - every outcome goes back to the parent
+        try:
+            conn.send(("error", exc))
+        except Exception:  # an exception that does not pickle: its text
+            conn.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+    finally:
+        conn.close()
+
+
+def read_beside_imports(args: argparse.Namespace, opts: ReadOptions) -> Recording:
+    """:func:`read_recording` of ``args.file``; a long CSV read by a forked process while this one
+    runs :func:`_warm_up` (the same reader: the same numbers, the same errors). The channels come
+    back through a shared anonymous mapping made before the fork: a pipe took 0.25-0.4 s for
+    86 MB, the mapping none (pages the reader never writes are never allocated)."""
+    from hems_vibration.recordings import csv_text
+
+    p = Path(args.file)
+    cpus = os.cpu_count() or 1
+    size = p.stat().st_size if p.is_file() else 0
+    # at most one float64 per 2 bytes of text (a digit and a delimiter): 4 bytes per byte of file
+    bound = 4 * size
+    ram = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    aside = (cpus >= 2 and ASIDE_MIN_BYTES <= size and bound <= ram // 2 and file_format(p) == "csv"
+             and not (size >= csv_text.PARALLEL_MIN_BYTES and cpus >= csv_text.PARALLEL_MIN_CPUS))
+    if not aside:  # small, not text, huge, or read in parts by worker processes anyway
+        return read_recording(p, opts)
+    shared = mmap.mmap(-1, bound)
+    ctx = multiprocessing.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    reader = ctx.Process(target=_read_into, args=(send, shared, p, opts), name="rate-reader", daemon=True)
+    reader.start()
+    send.close()
+    try:
+        _warm_up(args)
+        try:
+            kind, *rest = recv.recv()
+        except EOFError:
+            reader.join(10)
+            raise RuntimeError(f"{p}: the reading process ended without a result (exit code "
+                               f"{reader.exitcode})") from None
+    finally:
+        recv.close()
+        reader.join(10)
+        if reader.is_alive():
+            reader.kill()
+            reader.join()
+    if kind == "error":
+        raise rest[0]
+    meta, shape = rest
+    count = int(np.prod(shape))
+    return dataclasses.replace(meta, data=np.frombuffer(shared, dtype=np.float64, count=count).reshape(shape))
+
+
 def rate_chunked(data: np.ndarray, sample_rate_hz: float, channels: Sequence[str], weightings: Sequence[str],
                  k: Sequence[float], settle_s: float = 0.0, chunk: int = CHUNK_ROWS) -> tuple[ChannelRating, ...]:
     """Rate ``data`` [channels x samples] (m/s^2) feeding the rater ``chunk`` samples at a time.
@@ -218,7 +299,7 @@ def run(args: argparse.Namespace) -> int:
     for spec in args.weighting:
         get_weighting(spec.rpartition("=")[2])  # an unknown name fails now, not after reading the file
     tasks = [iso2631.parse_task(spec, i) for i, spec in enumerate(args.exposure)]
-    rec = read_recording(args.file, opts)
+    rec = read_beside_imports(args, opts)
     fs = _positive_rate(rec.sample_rate_hz, f"{rec.source}: the sample rate")
     data, units_used = accel_si(rec, args.units)
     for warning in gravity_warnings(rec, units_used):
