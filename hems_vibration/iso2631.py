@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
-from scipy import signal
 
 from hems_vibration.errors import InputError
 from hems_vibration.weighting import Weighting, frequency_response
@@ -145,6 +144,8 @@ def running_rms(a: np.ndarray, sample_rate_hz: float, tau_s: float = TAU_S,
         win[n:] -= c[:-n]
         return np.sqrt(np.maximum(win, 0.0) / n)
     if method == "exponential":
+        from scipy import signal  # imported on use: see weighting._sosfilt_in_place
+
         alpha = exponential_coefficient(sample_rate_hz, tau_s)
         return np.sqrt(signal.lfilter([1.0 - alpha], [1.0, -alpha], a2, axis=0))
     raise ValueError(f"method must be 'linear' or 'exponential', got {method!r}")
