@@ -40,9 +40,10 @@ __all__ = [
     "EU_ACTION_A8", "EU_ACTION_VDV", "EU_AXIS_FACTORS", "EU_LIMIT_A8", "EU_LIMIT_VDV", "G_STANDARD",
     "MTVV_RATIO_LIMIT", "POSTURES", "TAU_S", "Task", "UNITS", "VDV_RATIO_LIMIT", "ValidityFlags", "a8", "assess",
     "comfort_labels", "crest_factor", "daily_exposure", "daily_exposure_eu", "eu_assessment", "eu_axis_values",
-    "eu_daily_a8", "exponential_coefficient", "harmonic_aw", "infer_axis", "msdv", "mtvv", "parse_duration",
-    "parse_task", "plan_axes", "posture_factors", "rms", "running_rms", "time_to_reach_a8", "time_to_reach_vdv",
-    "to_si", "validity_flags", "validity_ratios", "vdv", "vdv_daily", "vdv_total", "vector_sum", "window_samples",
+    "eu_daily_a8", "equivalent_aw", "exponential_coefficient", "harmonic_aw", "harmonic_vdv", "infer_axis", "msdv",
+    "mtvv", "parse_duration", "parse_task", "plan_axes", "posture_factors", "rms", "running_rms", "time_to_reach_a8",
+    "time_to_reach_vdv", "to_si", "validity_flags", "validity_ratios", "vdv", "vdv_daily", "vdv_total", "vector_sum",
+    "window_samples",
 ]
 
 G_STANDARD = 9.80665  # m/s^2 per g (ISO 80000-3)
@@ -183,24 +184,46 @@ def a8(aw: np.ndarray | float, exposure_s: np.ndarray | float) -> np.ndarray | f
     return np.asarray(aw, dtype=float) * np.sqrt(np.asarray(exposure_s, dtype=float) / EIGHT_HOURS_S)[()]
 
 
+def equivalent_aw(aws: np.ndarray | Sequence[float], exposures_s: np.ndarray | Sequence[float],
+                  reference_s: float | None = None) -> np.ndarray | float:
+    """Energy-equivalent a_w of consecutive exposures: ``sqrt(sum_i a_i^2 T_i / T_ref)`` (m/s^2).
+
+    ``aws`` [... x n] (m/s^2, the exposures along the last axis), ``exposures_s`` [n] (s);
+    ``reference_s`` None: the total ``sum_i T_i`` (the a_w of the whole, e.g. a mission);
+    8 h: the daily exposure A(8). Returns [...] (a float for one set of exposures).
+    """
+    aw = np.asarray(aws, dtype=float)
+    t = np.asarray(exposures_s, dtype=float)
+    if aw.shape[-1:] != t.shape or t.ndim != 1:
+        raise ValueError(f"aws {aw.shape} and exposures_s {t.shape}: need [... x n] and [n]")
+    ref = float(np.sum(t)) if reference_s is None else float(reference_s)
+    # time fractions first: one exposure over the reference time gives back its a_w exactly
+    return np.sqrt(np.sum(aw * aw * (t / ref), axis=-1))[()]
+
+
 def daily_exposure(aws: Sequence[float], exposures_s: Sequence[float]) -> float:
     """A(8) of several exposures of a day: ``sqrt(sum a_i^2 T_i / 8 h)`` (m/s^2)."""
     aw = np.asarray(aws, dtype=float)
     t = np.asarray(exposures_s, dtype=float)
     if aw.shape != t.shape:
         raise ValueError(f"aws {aw.shape} and exposures_s {t.shape} differ in shape")
-    return float(math.sqrt(float(np.sum(aw * aw * t)) / EIGHT_HOURS_S))
+    return float(equivalent_aw(aw, t, EIGHT_HOURS_S))
 
 
-def vdv_total(vdvs: Sequence[float]) -> float:
-    """VDV of consecutive periods: ``(sum VDV_i^4)^(1/4)`` (m/s^1.75)."""
+def vdv_total(vdvs: np.ndarray | Sequence[float], axis: int | None = None) -> np.ndarray | float:
+    """VDV of consecutive periods: ``(sum VDV_i^4)^(1/4)`` (m/s^1.75); ``axis``: the periods' axis
+    of an array (None: all values are periods of one exposure, a float)."""
     v = np.asarray(vdvs, dtype=float)
-    return float(np.sum(v**4) ** 0.25)
+    out = np.sum(v**4, axis=axis) ** 0.25
+    return float(out) if np.ndim(out) == 0 else out
 
 
-def vdv_daily(vdv_measured: float, measured_s: float, exposure_s: float) -> float:
-    """VDV of a day extrapolated from a representative measurement: ``VDV (T_exp/T_meas)^(1/4)``."""
-    return float(vdv_measured * (exposure_s / measured_s) ** 0.25)
+def vdv_daily(vdv_measured: np.ndarray | float, measured_s: float,
+              exposure_s: np.ndarray | float) -> np.ndarray | float:
+    """VDV of a day extrapolated from a representative measurement: ``VDV (T_exp/T_meas)^(1/4)``
+    (elementwise on arrays; a float for scalars)."""
+    out = np.asarray(vdv_measured, dtype=float) * (np.asarray(exposure_s, dtype=float) / measured_s) ** 0.25
+    return float(out) if out.ndim == 0 else out
 
 
 @dataclass(frozen=True)
@@ -309,6 +332,18 @@ def harmonic_aw(freqs_hz: np.ndarray, amplitudes: np.ndarray, weighting: str | W
     w = frequency_response(weighting, f)
     wa = (w if amp.ndim == 1 else w[:, None]) * amp * np.asarray(k, dtype=float)
     return np.sqrt(np.sum(np.abs(wa) ** 2, axis=0) / 2.0)[()]
+
+
+def harmonic_vdv(aw: np.ndarray | float, duration_s: float) -> np.ndarray | float:
+    """VDV (m/s^1.75) over ``duration_s`` of a steady single-frequency vibration of weighted rms ``aw``.
+
+    A sinusoid of rms ``a_w`` has mean fourth power ``3/2 a_w^4``, so ``VDV = (3/2 a_w^4 T)^(1/4)``
+    over whole periods (and for T much longer than one). Only for one frequency: the fourth
+    moment of several harmonics depends on their relative phases, not on a_w alone.
+    """
+    if not duration_s >= 0:
+        raise ValueError(f"duration_s must be >= 0, got {duration_s!r}")
+    return (np.asarray(aw, dtype=float) * (1.5 * duration_s) ** 0.25)[()]
 
 
 # --- postures of a measurement: axis roles, weighting and k per channel ------------------------

@@ -34,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"{DEFAULT_STUDY})")
     parser.add_argument("--plants", help="comma-separated plant ids (default: all)")
     parser.add_argument("--conditions", help="comma-separated flight condition ids (default: all)")
+    parser.add_argument("--missions", help="comma-separated mission ids, or 'none' (default: all the study's "
+                        "missions; each needs all its conditions)")
     parser.add_argument("--costs", help="comma-separated cost ids (default: all)")
     parser.add_argument("--baseline", help="normalising layout of the nominal plant, e.g. L3 (default: from the file)")
     parser.add_argument("--phase-samples", type=int, help="sampled hub-load phase sets (default: from the file)")
@@ -88,10 +90,20 @@ def run(args: argparse.Namespace) -> int:
     plants = _select(study.plants, args.plants, "plant_id", "plants")
     if args.plants and plants[0] is not study.plants[0]:
         plants = (study.plants[0],) + tuple(p for p in plants if p is not study.plants[0])
+    conditions = _select(study.conditions, args.conditions, "condition_id", "conditions")
+    missions = () if args.missions is not None and args.missions.strip() == "none" else _select(
+        study.missions, args.missions, "mission_id", "missions")
+    have = {c.condition_id for c in conditions}
+    for m in missions:
+        lost = [c for c in m.condition_ids if c not in have]
+        if lost:
+            raise InputError(f"--conditions: mission {m.mission_id!r} needs condition {lost[0]!r}; select it too, "
+                             "or pass --missions none")
     changes = {
         "plants": plants,
-        "conditions": _select(study.conditions, args.conditions, "condition_id", "conditions"),
+        "conditions": conditions,
         "costs": _select(study.costs, args.costs, "cost_id", "costs"),
+        "missions": missions,
     }
     if args.baseline:
         changes["baseline"] = study.layouts.index(int(args.baseline) if args.baseline.isdigit() else args.baseline)
@@ -121,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
     for p in written:
         print(f"wrote {p}", file=sys.stderr if args.quiet else sys.stdout)
     if not args.quiet:
+        missions = f" (+ {len(study.missions)} missions)" if study.missions else ""
         print(f"ranked {len(study.layouts)} layouts x {len(study.plants)} plants x {len(study.conditions)} "
-              f"conditions x {len(study.costs)} costs in {time.perf_counter() - t0:.1f} s")
+              f"conditions{missions} x {len(study.costs)} costs in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -9,6 +9,7 @@ Modules (numpy/scipy only, no rclpy):
 - :mod:`~hems_vibration.layouts.robustness`: limits, Pareto, phase sampling, sensitivity;
 - :mod:`~hems_vibration.layouts.executor`: chunked sweeps (serial, processes, Dask);
 - :mod:`~hems_vibration.layouts.study`: a study file -> :class:`StudyResult`;
+- :mod:`~hems_vibration.layouts.mission`: missions (conditions with durations) ranked on their exposure;
 - :mod:`~hems_vibration.layouts.report`, :mod:`~hems_vibration.layouts.figures`: output.
 
 See docs/layouts.md.

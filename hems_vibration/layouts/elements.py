@@ -14,7 +14,7 @@ import functools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from hems_vibration.layouts.cabin import Cabin, SubjectSpec
 from hems_vibration.layouts.evaluate import Plant
 from hems_vibration.statespace import StateSpace
 from hems_vibration.subjects.base import FeedbackElement
+
+if TYPE_CHECKING:
+    from hems_vibration.vehicle.demo_family import DemoFamily
 
 __all__ = [
     "VehicleSetup",
@@ -60,22 +63,30 @@ class VehicleSetup:
     tow_kg: float | None = None
     nb_rev_hz: float | None = None
     gravity: float = 9.80665
+    #: the vehicle across its flight envelope (``vehicle.family``), for flight conditions of missions
+    family: DemoFamily | None = None
 
 
 def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
     """The study's vehicle.
 
-    ``{model: demo, config: <yaml>}``: the demo helicopter (points, struts, TOW,
-    Nb/rev from it). ``{file: <.npz | .mat | modal data>, tow_kg: ..., nb_rev_hz: ...,
+    ``{model: demo, config: <yaml>, family: <demo family yaml>}``: the demo helicopter
+    (points, struts, TOW, Nb/rev from it), and optionally its family over the flight
+    envelope (:mod:`hems_vibration.vehicle.demo_family`; its base must be that helicopter),
+    which mission segments given as flight conditions need.
+    ``{file: <.npz | .mat | modal data>, tow_kg: ..., nb_rev_hz: ...,
     struts: [{name, gbx, af, stiffness_n_per_m}]}``: a user's model file
     (:func:`hems_vibration.vehicle.model_files.load_model`); the attachment
     positions then come from the cabin file.
     """
-    m = w.mapping(data, ("model", "config", "file", "tow_kg", "nb_rev_hz", "struts"))
+    m = w.mapping(data, ("model", "config", "file", "tow_kg", "nb_rev_hz", "struts", "family"))
     if ("model" in m) == ("file" in m):
         raise w.error("give exactly one of 'model: demo' or 'file: <vehicle model file>'")
     if "file" in m:
         from hems_vibration.vehicle.model_files import load_model
+
+        if "family" in m:
+            raise (w / "family").error("a vehicle family is available for 'model: demo' only")
 
         path = Path(resolve_reference((w / "file").string(m["file"]), base_dir, str(w / "file")))
         if not path.is_file():
@@ -109,6 +120,7 @@ def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
         if not cfg.is_file():
             raise (w / "config").error(f"vehicle config {str(cfg)!r} does not exist")
     h = load_demo_helicopter(cfg)
+    family = _demo_family(w / "family", m["family"], base_dir, Path(h.config_path)) if "family" in m else None
     struts = tuple(
         StrutInfo(s.name, f"{s.gbx_point}.axial", f"{s.af_point}.axial", float(s.stiffness_n_per_m))
         for s in h.struts
@@ -121,7 +133,25 @@ def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
         tow_kg=float(h.tow_kg),
         nb_rev_hz=float(h.nb_rev_hz),
         gravity=float(h.gravity_m_s2),
+        family=family,
     )
+
+
+def _demo_family(w: Where, value: Any, base_dir: Path, heli_config: Path) -> DemoFamily:
+    """The demo family of ``vehicle.family``; its base must be the study's demo helicopter."""
+    from hems_vibration.vehicle.demo_family import load_demo_family, read_family_config
+
+    path = Path(resolve_reference(w.string(value), base_dir, str(w)))
+    if not path.is_file():
+        raise w.error(f"vehicle family file {str(path)!r} does not exist")
+    try:
+        cfg = read_family_config(path)
+    except InputError as exc:
+        raise w.error(str(exc)) from None
+    if Path(cfg.base_path).resolve() != heli_config.resolve():
+        raise w.error(f"the family {str(path)!r} is built on {cfg.base_path!r}, not on the study's vehicle "
+                      f"{str(heli_config)!r}")
+    return load_demo_family(path)
 
 
 def check_positions(cabin: Cabin, positions: Mapping[str, Sequence[float]]) -> None:

@@ -15,13 +15,19 @@ to ``cabin``, the sections:
 - ``baseline``: the normalising layout (``first``, ``L3`` or placements);
 - ``limits``: per-subject or per-role a_w limits (constraints);
 - ``robustness``: ``{phase_samples: N, seed: S}`` sampled hub-load phases;
-- ``groups``: subject groups (roles) for the Pareto set and the sensitivity.
+- ``groups``: subject groups (roles) for the Pareto set and the sensitivity;
+- ``missions``: sequences of conditions with durations, ranked on their
+  exposure beside the conditions (:mod:`hems_vibration.layouts.mission`).
+
+``cabin`` may also name another study file whose ``cabin`` section is used
+(``cabin: demo_cabin.yaml``), so several studies share one cabin.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,6 +48,7 @@ from hems_vibration.layouts.evaluate import (
     subject_tables,
 )
 from hems_vibration.layouts.executor import DEFAULT_CHUNK, Progress, SweepTask, sweep
+from hems_vibration.layouts.mission import FlightPoint, Mission, MissionResult, exposure_arrays, parse_missions
 from hems_vibration.layouts.robustness import (
     Limit,
     PhaseRobustness,
@@ -65,12 +72,14 @@ __all__ = [
 
 DEFAULT_GROUPS = ("pilot", "crew", "patient", "equipment")
 _TOP_FIELDS = ("cabin", "vehicle", "plants", "conditions", "costs", "baseline", "limits", "robustness",
-               "groups", "description")
+               "groups", "description", "missions")
 
 
 @dataclass(frozen=True, eq=False)
 class Study:
-    """Everything a ranking needs; ``plants[0]`` is the nominal plant."""
+    """Everything a ranking needs; ``plants[0]`` is the nominal plant. ``missions``: their
+    segments are among ``conditions``; ``flight_points``: condition id -> its point of the
+    vehicle family (that condition's vehicle model in every plant)."""
 
     source: str
     cabin: Cabin
@@ -85,14 +94,21 @@ class Study:
     seed: int = 0
     groups: tuple[str, ...] = DEFAULT_GROUPS
     positions: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+    missions: tuple[Mission, ...] = ()
+    flight_points: Mapping[str, FlightPoint] = field(default_factory=dict)
+
+    def plant_at(self, plant: Plant, condition_id: str) -> Plant:
+        """``plant`` with the vehicle model of the condition (its flight point's ROM, else the plant's)."""
+        fp = self.flight_points.get(condition_id)
+        return plant if fp is None else dataclasses.replace(plant, vehicle=fp.model)
 
 
 @dataclass(frozen=True, eq=False)
 class Ranking:
-    """One plant x condition x cost: ``order`` (layout indices, best first,
-    feasible ones first), ``vi`` [L] (m^2/s^4), ``vi_norm`` [L] (by the nominal
-    plant's baseline layout, same condition and cost), ``best`` index,
-    robustness and sensitivity."""
+    """One plant x condition (or mission: ``condition_id`` is then the mission id) x cost:
+    ``order`` (layout indices, best first, feasible ones first), ``vi`` [L] (m^2/s^4),
+    ``vi_norm`` [L] (by the nominal plant's baseline layout, same condition and cost),
+    ``best`` index, robustness and sensitivity."""
 
     plant_id: str
     condition_id: str
@@ -112,7 +128,8 @@ class StudyResult:
     ``violations`` [n_plant x n_cond x n_case x L x n_limits]; ``pareto``
     [n_plant x n_cond x L]; ``rankings`` keyed (plant, condition, cost);
     ``free_floor_acc`` (plant, condition) -> [n_h x n_att] complex floor
-    acceleration with no cabin subject (nominal phases)."""
+    acceleration with no cabin subject (nominal phases); ``missions``: mission id ->
+    its exposure and rankings."""
 
     study: Study
     columns: tuple[RatingColumn, ...]
@@ -122,6 +139,7 @@ class StudyResult:
     pareto: np.ndarray
     rankings: Mapping[tuple[str, str, str], Ranking]
     free_floor_acc: Mapping[tuple[str, str], np.ndarray]
+    missions: Mapping[str, MissionResult] = field(default_factory=dict)
 
     def ranking(self, plant_id: str, condition_id: str, cost_id: str) -> Ranking:
         return self.rankings[(plant_id, condition_id, cost_id)]
@@ -219,15 +237,26 @@ def load_study(path: str | Path, builder: ElementBuilder | None = None,
     root = Where(str(p))
     top = root.mapping(doc, _TOP_FIELDS)
     base = p.parent
-    cabin = parse_cabin(root.required(top, "cabin"), source=str(p), base_dir=base, where=root / "cabin")
+    cabin = _cabin(root, root.required(top, "cabin"), p)
     layouts = enumerate_layouts(cabin)
     loader = vehicle_loader or _el.load_vehicle
     vehicle = loader(root / "vehicle", top.get("vehicle", {"model": "demo"}), base)
     _el.check_positions(cabin, vehicle.positions)
     build = builder or _el.default_builder
     plants = _el.build_plants(root / "plants", top.get("plants", [{"id": "nominal"}]), base, vehicle)
-    conditions = parse_conditions(root.required(top, "conditions"), root / "conditions",
-                                  vehicle.tow_kg, vehicle.nb_rev_hz, vehicle.gravity)
+    if "conditions" in top or "missions" not in top:
+        conditions = parse_conditions(root.required(top, "conditions"), root / "conditions",
+                                      vehicle.tow_kg, vehicle.nb_rev_hz, vehicle.gravity)
+    else:
+        conditions = ()
+    missions: tuple[Mission, ...] = ()
+    flight_points: dict[str, FlightPoint] = {}
+    if "missions" in top:
+        missions, extra, flight_points = parse_missions(top["missions"], root / "missions", conditions,
+                                                        vehicle.family, [s.role for s in cabin.subjects])
+        conditions = tuple(conditions) + extra
+        if not missions:
+            raise (root / "missions").error("needs at least one mission (or leave the section out)")
     roles = [s.role for s in cabin.subjects]
     costs_raw = top.get("costs", {"table6": ["equal", "patient", "two_crew", "equipment"]})
     if isinstance(costs_raw, str):
@@ -267,7 +296,26 @@ def load_study(path: str | Path, builder: ElementBuilder | None = None,
         seed=(root / "robustness" / "seed").integer(rob.get("seed", 0), minimum=0),
         groups=groups,
         positions=dict(vehicle.positions),
+        missions=missions,
+        flight_points=flight_points,
     )
+
+
+def _cabin(root: Where, value: Any, path: Path) -> Cabin:
+    """The ``cabin`` section, or the ``cabin`` section of the study file it names (paths in
+    it relative to that file, errors naming it)."""
+    if not isinstance(value, str):
+        return parse_cabin(value, source=str(path), base_dir=path.parent, where=root / "cabin")
+    from hems_vibration.resources import resolve_reference
+
+    ref = Path(resolve_reference(value, path.parent, str(root / "cabin")))
+    if not ref.is_file():
+        raise (root / "cabin").error(f"cabin file {str(ref)!r} does not exist")
+    if ref.resolve() == path.resolve():
+        raise (root / "cabin").error("names the study file itself")
+    rw = Where(str(ref))
+    doc = rw.mapping(load_yaml(ref, "cabin"))
+    return parse_cabin(rw.required(doc, "cabin"), source=str(ref), base_dir=ref.parent, where=rw / "cabin")
 
 
 # ---------------------------------------------------------------------------- running
@@ -282,7 +330,7 @@ def study_tasks(study: Study, phase_samples: int | None = None,
         exc = cond.with_sampled_phases(n_ph, study.seed + c) if n_ph else cond
         tables = subject_tables(study.layouts, exc.freqs_hz, study.builder)
         for p, plant in enumerate(study.plants):
-            tasks.append(SweepTask(plant_compliance(plant, dofs, exc), tables))
+            tasks.append(SweepTask(plant_compliance(study.plant_at(plant, cond.condition_id), dofs, exc), tables))
             keys.append((p, c))
             if tick is not None:
                 tick()
@@ -327,31 +375,10 @@ def run_study(
     rankings: dict[tuple[str, str, str], Ranking] = {}
     for k, cost in enumerate(study.costs):
         for c, cond in enumerate(study.conditions):
-            vi_all = vibration_index(y[:, c], cost.W)  # [P x case x L]
-            base = float(vi_all[0, 0, study.baseline])
-            if not base > 0:
-                raise InputError(
-                    f"cost {cost.cost_id!r}: the baseline layout {study.layouts.layout_id(study.baseline)} has "
-                    "VI = 0 on the nominal plant, so results cannot be normalised"
-                )
-            for p, plant in enumerate(study.plants):
-                vi = vi_all[p, 0]
-                rob = None
-                if vi_all.shape[1] > 1:
-                    rob = phase_robustness(vi_all[p, 1:], base, feas[p, c, 1:])
-                best, sens = weight_sensitivity(y[p, c, 0], cost.W, groups, feas[p, c, 0])
-                rankings[(plant.plant_id, cond.condition_id, cost.cost_id)] = Ranking(
-                    plant_id=plant.plant_id,
-                    condition_id=cond.condition_id,
-                    cost_id=cost.cost_id,
-                    order=rank_order(vi, feas[p, c, 0]),
-                    vi=vi,
-                    vi_norm=vi / base,
-                    baseline_vi=base,
-                    best=best,
-                    robustness=rob,
-                    sensitivity=tuple(sens),
-                )
+            for r in _rank(study, y[:, c], feas[:, c], cost, cond.condition_id, groups):
+                rankings[(r.plant_id, r.condition_id, r.cost_id)] = r
+    missions = {m.mission_id: _mission_result(study, m, aw, columns, primary, feas, roles, groups)
+                for m in study.missions}
     free = {
         (study.plants[p].plant_id, study.conditions[c].condition_id): task.compliance.free_floor_acc()[:, :, 0]
         for task, (p, c) in zip(tasks, keys)
@@ -365,4 +392,66 @@ def run_study(
         pareto=pareto,
         rankings=rankings,
         free_floor_acc=free,
+        missions=missions,
     )
+
+
+def _rank(study: Study, y: np.ndarray, feas: np.ndarray, cost: CostMatrix, condition_id: str,
+          groups: Mapping[str, Sequence[int]]) -> list[Ranking]:
+    """One ranking per plant of one condition (or mission) and cost: ``y`` [P x case x L x n_sub]
+    the VI's a_w (m/s^2), ``feas`` [P x case x L]; normalised by the nominal plant's baseline."""
+    vi_all = vibration_index(y, cost.W)  # [P x case x L]
+    base = float(vi_all[0, 0, study.baseline])
+    if not base > 0:
+        raise InputError(
+            f"cost {cost.cost_id!r}: the baseline layout {study.layouts.layout_id(study.baseline)} has "
+            f"VI = 0 on the nominal plant in {condition_id!r}, so results cannot be normalised"
+        )
+    out = []
+    for p, plant in enumerate(study.plants):
+        vi = vi_all[p, 0]
+        rob = None
+        if vi_all.shape[1] > 1:
+            rob = phase_robustness(vi_all[p, 1:], base, feas[p, 1:])
+        best, sens = weight_sensitivity(y[p, 0], cost.W, dict(groups), feas[p, 0])
+        out.append(Ranking(
+            plant_id=plant.plant_id,
+            condition_id=condition_id,
+            cost_id=cost.cost_id,
+            order=rank_order(vi, feas[p, 0]),
+            vi=vi,
+            vi_norm=vi / base,
+            baseline_vi=base,
+            best=best,
+            robustness=rob,
+            sensitivity=tuple(sens),
+        ))
+    return out
+
+
+def _mission_result(study: Study, mission: Mission, aw: np.ndarray, columns: Sequence[RatingColumn],
+                    primary: Sequence[int], feas: np.ndarray, roles: Sequence[str],
+                    groups: Mapping[str, Sequence[int]]) -> MissionResult:
+    """A mission's exposure from its conditions' a_w ``aw`` [P x C x case x L x n_cols], ranked per
+    plant and cost exactly as a condition is, on the subjects' energy-equivalent a_w."""
+    cidx = {c.condition_id: i for i, c in enumerate(study.conditions)}
+    missing = [c for c in mission.condition_ids if c not in cidx]
+    if missing:
+        raise InputError(f"mission {mission.mission_id!r} needs condition {missing[0]!r}, which is not evaluated")
+    idx = [cidx[c] for c in mission.condition_ids]
+    freqs = [float(study.conditions[i].freqs_hz[0]) for i in idx]
+    aw_eq, vdv, a8s, vdvs, notes = exposure_arrays(mission, aw[:, idx], columns, freqs, study.cabin.axis)
+    feas_m = np.all(feas[:, idx], axis=1)  # [P x case x L]: feasible in every condition
+    y = aw_eq[..., list(primary)]  # [P x case x L x n_sub]
+    y_seg = aw[:, idx, 0][..., list(primary)]  # [P x seg x L x n_sub]
+    pareto = np.zeros((len(study.plants), len(study.layouts)), dtype=bool)
+    for p in range(len(study.plants)):
+        obj = group_vi(y[p, 0], roles, list(groups))
+        pareto[p] = pareto_front(obj) & feas_m[p, 0] if feas_m[p, 0].any() else pareto_front(obj)
+    rankings: dict[tuple[str, str], Ranking] = {}
+    seg_vi: dict[tuple[str, str], np.ndarray] = {}
+    for cost in study.costs:
+        for p, r in enumerate(_rank(study, y, feas_m, cost, mission.mission_id, groups)):
+            rankings[(r.plant_id, cost.cost_id)] = r
+            seg_vi[(r.plant_id, cost.cost_id)] = vibration_index(y_seg[p], cost.W)  # [seg x L]
+    return MissionResult(mission, tuple(idx), aw_eq, feas_m, pareto, vdv, a8s, vdvs, rankings, seg_vi, notes)
