@@ -35,6 +35,12 @@ from pathlib import Path
 
 import pytest
 
+from hems_vibration.threads import limit_blas_threads
+
+# as the project's entry points do (hems_vibration.threads): one BLAS thread in the test
+# process and the processes it starts, before anything imports numpy
+limit_blas_threads()
+
 REPO = Path(__file__).resolve().parents[1]
 SHM_PATTERNS = ("/dev/shm/fastrtps_*", "/dev/shm/sem.fastrtps_*", "/dev/shm/fast_datasharing*")
 _domain_lock = None
