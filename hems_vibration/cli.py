@@ -19,6 +19,7 @@ import traceback
 from collections.abc import Sequence
 
 from hems_vibration.errors import InputError
+from hems_vibration.threads import limit_blas_threads
 
 # subcommand -> module under hems_vibration.commands
 SUBCOMMANDS: dict[str, str] = {
@@ -64,6 +65,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # before a command module imports numpy: one BLAS thread (hems_vibration.threads says why)
+    limit_blas_threads()
     argv = list(sys.argv[1:] if argv is None else argv)
     first = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(only=first if first in SUBCOMMANDS else None)
