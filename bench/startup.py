@@ -52,6 +52,8 @@ import json, sys, time
 cpu = time.process_time
 t = {"interpreter": cpu()}
 w0 = time.perf_counter()
+from hems_vibration.threads import limit_blas_threads
+limit_blas_threads()  # what hems-vibration's main() does first
 import hems_vibration.pipeline as pl
 from hems_vibration.commands import replay as rc
 from hems_vibration import simulate
@@ -167,18 +169,19 @@ def main() -> None:
     ap.add_argument("--no-graph", action="store_true", help="replay only")
     ap.add_argument("--top", type=int, default=8)
     ap.add_argument("--blas-threads", type=int, default=None,
-                    help="OPENBLAS/OMP threads of the children (default: inherited). On a loaded machine idle "
-                         "BLAS threads spin and count as CPU: 1 makes the CPU split reproducible")
+                    help="OPENBLAS/OMP threads of the children (default: what the project's entry points set, "
+                         "one, unless the environment says otherwise: hems_vibration.threads)")
     args = ap.parse_args()
     if args.blas_threads is not None:
-        for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # threads.BLAS_THREAD_VARS
             os.environ[v] = str(args.blas_threads)
     bag = str(args.bag.resolve())
 
     with tempfile.TemporaryDirectory() as cache:
         off = replay_split(bag, {**os.environ, CACHE_ENV: "off"})
         # fill the model cache in a child of its own, then the run that reads it
-        _o, e, _w, rc = run_child("from hems_vibration.graph_core.models import cached_demo_helicopter as c; c()",
+        _o, e, _w, rc = run_child("from hems_vibration.threads import limit_blas_threads; limit_blas_threads(); "
+                                  "from hems_vibration.graph_core.models import cached_demo_helicopter as c; c()",
                                   env={**os.environ, CACHE_ENV: cache})
         if rc:
             sys.exit(f"cache child failed:\n{e}")

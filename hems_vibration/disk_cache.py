@@ -2,7 +2,8 @@
 
 An entry is a pickle named ``<name>-<key>.pickle`` in :func:`cache_dir`, where the key is a
 content hash of everything the result depends on: the input bytes, the source of the modules
-that compute it and the numpy / scipy / Python versions (:func:`content_key`). A changed input
+that compute it, the numpy / scipy / Python versions and the BLAS thread settings
+(:func:`content_key`). A changed input
 is a new key, never a stale result. An unreadable entry is recomputed and overwritten; an
 unwritable directory only costs the recomputation. Pickle round trips floats exactly, so a
 cached result is bit-identical to a fresh one.
@@ -19,6 +20,8 @@ import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, TypeVar
+
+from hems_vibration.threads import BLAS_THREAD_VARS
 
 #: environment variable naming the cache directory; ``off`` or empty: no cache
 CACHE_ENV = "HEMS_VIBRATION_CACHE_DIR"
@@ -37,8 +40,8 @@ def cache_dir() -> Path | None:
 
 
 def content_key(modules: Iterable[str], *parts: bytes) -> str:
-    """SHA-256 (hex) of ``parts``, the source files of ``modules`` and the numpy / scipy /
-    Python / pickle versions: what a cached result is a function of."""
+    """SHA-256 (hex) of ``parts``, the source files of ``modules``, the numpy / scipy /
+    Python / pickle versions and the BLAS thread settings: what a cached result is a function of."""
     import numpy
     import scipy
 
@@ -49,6 +52,9 @@ def content_key(modules: Iterable[str], *parts: bytes) -> str:
         spec = importlib.util.find_spec(name)
         h.update(name.encode() + b"\0" + Path(spec.origin).read_bytes())  # type: ignore[arg-type, union-attr]
     h.update(f"{numpy.__version__} {scipy.__version__} {sys.version} pickle{pickle.HIGHEST_PROTOCOL}".encode())
+    # BLAS splits its sums differently by thread count: an eigensolution computed with 2 threads
+    # differs from one with 1 in the last bits (a final VI by 8e-11), so they are different keys
+    h.update(" ".join(f"{v}={os.environ.get(v)}" for v in BLAS_THREAD_VARS).encode())
     return h.hexdigest()
 
 
