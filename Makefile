@@ -30,7 +30,7 @@ PYTEST_ARGS ?=
 .PHONY: setup test-setup test demo bench clean distclean
 .DEFAULT_GOAL := test
 
-setup: $(STAMPS)/package
+setup: $(STAMPS)/package $(STAMPS)/nastran
 
 $(STAMPS)/venv:
 	@tools/check_prereqs.sh $(PYTHON)
@@ -58,6 +58,19 @@ $(STAMPS)/msgs: $(STAMPS)/deps $(MSG_SRC)
 
 $(STAMPS)/package: $(STAMPS)/msgs setup.py setup.cfg package.xml
 	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@touch $@
+
+# The NASTRAN tool venv: pyNastran (OP2/BDF) needs numpy < 2, the project numpy 2,
+# so it gets an interpreter of its own; hems_vibration.vehicle.nastran runs its
+# adapter there as a subprocess. Every package pinned, no other dependency pulled.
+# The venv has no pip of its own: the main venv's pip installs into it (--python),
+# which saves the seconds ensurepip takes.
+$(STAMPS)/nastran: $(STAMPS)/venv tools/nastran-requirements.txt
+	rm -rf $(VENV)/nastran
+	$(PYTHON) -m venv --without-pip $(VENV)/nastran
+	$(VPY) -m pip --python $(VENV)/nastran/bin/python install --quiet --disable-pip-version-check \
+	  --no-deps -r tools/nastran-requirements.txt
+	$(VENV)/nastran/bin/python -c "import pyNastran, pyNastran.op2.op2, pyNastran.bdf.bdf; assert pyNastran.__version__ == '1.4.1'"
 	@touch $@
 
 # What only the tests need beyond setup: a headless browser for the report

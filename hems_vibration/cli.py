@@ -26,6 +26,7 @@ SUBCOMMANDS: dict[str, str] = {
     "rate": "rate",
     "weightings": "weightings",
     "import": "import_bag",
+    "import-model": "import_model",
     "synth-flight": "synth_flight",
     "rank": "rank",
     "replay": "replay",

@@ -477,9 +477,16 @@ def load_model(path: str | Path, **kwargs: Any) -> VehicleModelFile:
 
     ``.npz`` with a state-space sidecar -> :func:`load_npz_model`; ``.npz`` with
     modal arrays, ``.yaml`` modal data -> :func:`load_modal_data`; ``.mat`` ->
-    :func:`load_mat_model`.
+    :func:`load_mat_model`; ``.op2`` (NASTRAN SOL 103, with its points map) ->
+    :func:`hems_vibration.vehicle.nastran.load_op2_model`.
     """
     p = Path(path)
+    if p.suffix.lower() == ".op2":
+        from hems_vibration.vehicle.nastran import load_op2_model  # reads through the NASTRAN tool venv
+
+        if not p.is_file():
+            raise ModelFileError(f"{p}: no such model file")
+        return load_op2_model(p, **kwargs)
     if p.suffix in (".mat", ".npz", ".yaml", ".yml") and not p.is_file():
         raise ModelFileError(f"{p}: no such model file")
     if p.suffix == ".mat":
@@ -496,4 +503,4 @@ def load_model(path: str | Path, **kwargs: Any) -> VehicleModelFile:
         if isinstance(head, dict) and head.get("format") == FORMAT:
             return load_npz_model(p)
         return load_modal_data(p, **kwargs)
-    raise ModelFileError(f"{p}: unknown model file type {p.suffix!r} (use .npz, .yaml or .mat)")
+    raise ModelFileError(f"{p}: unknown model file type {p.suffix!r} (use .npz, .yaml, .mat or .op2)")
