@@ -100,18 +100,22 @@ def test_missing_file(tmp_path, capsys):
     expect_error(capsys, ["rate", str(tmp_path / "nope.csv")], "nope.csv", "no such file")
 
 
-def test_non_numeric_value_names_line_column_value(tmp_path, capsys):
+def bad_cell_csv(tmp_path: Path, line: int, column: int, text: str) -> Path:
+    """A 2 s ``time,ax,az,ay`` CSV whose cell (file line ``line``, 1-based; column index) reads ``text``."""
     t, x = record(2.0)
     path = write_csv(tmp_path / "bad.csv", "time,ax,az,ay", np.column_stack([t, x]))
     lines = path.read_text().splitlines()
-    cells = lines[101].split(",")
-    cells[2] = "12.3x"
-    lines[101] = ",".join(cells)
+    cells = lines[line - 1].split(",")
+    cells[column] = text
+    lines[line - 1] = ",".join(cells)
     path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_non_numeric_value_names_line_column_value(tmp_path, capsys):
+    path = bad_cell_csv(tmp_path, 102, 2, "12.3x")
     expect_error(capsys, ["rate", str(path)], "line 102", "column 'az'", "'12.3x'")
-    cells[2] = "nan"
-    lines[101] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
+    path = bad_cell_csv(tmp_path, 102, 2, "nan")
     expect_error(capsys, ["rate", str(path)], "line 102", "column 'az'", "'nan'")
 
 
@@ -190,13 +194,7 @@ def test_a_long_csv_read_in_a_forked_process_gives_the_same_document_and_errors(
         capsys.readouterr()
     assert docs[0] == docs[1]
     # a bad cell: the same message from the forked reader, exit 2, and no child left behind
-    t, x = record(2.0)
-    path = write_csv(tmp_path / "bad.csv", "time,ax,az,ay", np.column_stack([t, x]))
-    lines = path.read_text().splitlines()
-    cells = lines[1500].split(",")
-    cells[1] = "0.5.1"
-    lines[1500] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
+    path = bad_cell_csv(tmp_path, 1501, 1, "0.5.1")
     expect_error(capsys, ["rate", str(path)], "line 1501", "column 'ax'", "'0.5.1'")
     import multiprocessing
 
