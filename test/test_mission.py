@@ -271,3 +271,22 @@ def test_a_family_point_at_vne_and_full_weight_is_the_table5_condition(tmp_path)
 def test_conditions_option_needs_the_missions_conditions(capsys):
     assert main(["rank", "--config", str(MISSION), "--conditions", "cruise", "--quiet", "--executor", "serial"]) == 2
     assert "mission 'hems' needs condition 'startup'" in capsys.readouterr().err
+
+
+def test_the_family_is_kept_on_disk_and_read_back_bit_for_bit(tmp_path, monkeypatch):
+    from hems_vibration import disk_cache
+    from hems_vibration.graph_core import models as gm
+    from hems_vibration.vehicle import demo_family as df
+
+    monkeypatch.setenv(disk_cache.CACHE_ENV, str(tmp_path))
+    gm._cached_family.cache_clear()
+    built = gm.cached_demo_family()
+    assert len(list(tmp_path.glob("demo_family-*.pickle"))) == 1
+    gm._cached_family.cache_clear()
+    monkeypatch.setattr(df, "load_demo_family", lambda *a, **k: pytest.fail("rebuilt despite the cache"))
+    read = gm.cached_demo_family()
+    gm._cached_family.cache_clear()
+    assert read is not built
+    for a in ("omega2", "damping_rate", "input_shapes", "output_shapes"):
+        np.testing.assert_array_equal(getattr(read.rom, a), getattr(built.rom, a))
+    assert read.schedule_fraction == built.schedule_fraction

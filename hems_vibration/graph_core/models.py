@@ -228,3 +228,29 @@ def _cached_heli(path: str, key: str, where: Path | None) -> Any:
 
     return disk_cache.cached("demo_helicopter", key, where, lambda: load_demo_helicopter(path),
                              lambda x: isinstance(x, DemoHelicopter))
+
+
+# --- on-disk cache of the demo helicopter family (five builds of the demo helicopter) ---
+#: what the built family is a function of besides its YAML and its base helicopter's YAML
+_FAMILY_MODULES = _BUILD_MODULES + ("hems_vibration.vehicle.demo_family", "hems_vibration.vehicle.parametric",
+                                    "hems_vibration.vehicle.sources")
+
+
+def cached_demo_family(path: str | Path | None = None) -> Any:
+    """:func:`~hems_vibration.vehicle.demo_family.load_demo_family`, kept on disk like
+    :func:`cached_demo_helicopter`, keyed by the family's YAML, its base helicopter's YAML and
+    the source of the modules that build it (a build is five FE builds, about 2 s of CPU)."""
+    from hems_vibration.vehicle.demo_family import default_family_path, read_family_config
+
+    p = (Path(path) if path is not None else default_family_path()).resolve()
+    base = Path(read_family_config(p).base_path)
+    key = disk_cache.content_key(_FAMILY_MODULES, p.read_bytes(), base.read_bytes())
+    return _cached_family(str(p), key, disk_cache.cache_dir())
+
+
+@functools.lru_cache(maxsize=4)
+def _cached_family(path: str, key: str, where: Path | None) -> Any:
+    from hems_vibration.vehicle.demo_family import DemoFamily, load_demo_family
+
+    return disk_cache.cached("demo_family", key, where, lambda: load_demo_family(path),
+                             lambda x: isinstance(x, DemoFamily))

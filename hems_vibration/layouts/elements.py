@@ -112,14 +112,15 @@ def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
     kind = (w / "model").string(m["model"])
     if kind != "demo":
         raise (w / "model").error(f"unknown vehicle model {kind!r} (supported: demo; or give 'file')")
-    from hems_vibration.vehicle.demo_helicopter import load_demo_helicopter
+    # the built helicopter is kept on disk (graph_core.models): building it is ~1 s of CPU each run
+    from hems_vibration.graph_core.models import cached_demo_helicopter
 
     cfg = None
     if "config" in m:
         cfg = Path(resolve_reference((w / "config").string(m["config"]), base_dir, str(w / "config")))
         if not cfg.is_file():
             raise (w / "config").error(f"vehicle config {str(cfg)!r} does not exist")
-    h = load_demo_helicopter(cfg)
+    h = cached_demo_helicopter(cfg)
     family = _demo_family(w / "family", m["family"], base_dir, Path(h.config_path)) if "family" in m else None
     struts = tuple(
         StrutInfo(s.name, f"{s.gbx_point}.axial", f"{s.af_point}.axial", float(s.stiffness_n_per_m))
@@ -139,7 +140,8 @@ def load_vehicle(w: Where, data: Any, base_dir: Path) -> VehicleSetup:
 
 def _demo_family(w: Where, value: Any, base_dir: Path, heli_config: Path) -> DemoFamily:
     """The demo family of ``vehicle.family``; its base must be the study's demo helicopter."""
-    from hems_vibration.vehicle.demo_family import load_demo_family, read_family_config
+    from hems_vibration.graph_core.models import cached_demo_family
+    from hems_vibration.vehicle.demo_family import read_family_config
 
     path = Path(resolve_reference(w.string(value), base_dir, str(w)))
     if not path.is_file():
@@ -151,7 +153,7 @@ def _demo_family(w: Where, value: Any, base_dir: Path, heli_config: Path) -> Dem
     if Path(cfg.base_path).resolve() != heli_config.resolve():
         raise w.error(f"the family {str(path)!r} is built on {cfg.base_path!r}, not on the study's vehicle "
                       f"{str(heli_config)!r}")
-    return load_demo_family(path)
+    return cached_demo_family(path)
 
 
 def check_positions(cabin: Cabin, positions: Mapping[str, Sequence[float]]) -> None:
