@@ -43,7 +43,6 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
-from scipy import signal
 
 from hems_vibration.errors import InputError
 
@@ -60,6 +59,10 @@ def antialias_sos(q: int) -> np.ndarray:
     """SOS of the anti-aliasing low-pass for decimation by ``q`` (as ``scipy.signal.decimate``'s IIR)."""
     if q < 1:
         raise ValueError(f"decimation factor must be >= 1, got {q}")
+    # imported on use: a subject node, which decimates nothing, then never loads scipy.signal
+    # (most of a second of its start-up)
+    from scipy import signal
+
     return signal.cheby1(ORDER, RIPPLE_DB, CUTOFF / q, output="sos")
 
 
@@ -68,6 +71,8 @@ def group_delay_s(q: int, sample_rate_hz: float) -> float:
     if q == 1:
         return 0.0
     # -dphase/domega near 0 from the sections themselves (sos2tf of an 8th-order filter is ill-conditioned)
+    from scipy import signal
+
     w = np.array([1e-5, 2e-5])  # rad/sample
     _w, h = signal.sosfreqz(antialias_sos(q), worN=w)
     phase = np.unwrap(np.angle(h))
@@ -122,7 +127,10 @@ class Decimator:
     def __init__(self, q: int, n_channels: int) -> None:
         self.q = int(q)
         self.n_channels = int(n_channels)
+        from scipy import signal
+
         self.sos = antialias_sos(self.q)
+        self._sosfilt = signal.sosfilt
         self._zi_unit = signal.sosfilt_zi(self.sos)  # steady state of a unit input, (sections, 2)
         self._zi: np.ndarray | None = None
         self.next_index: int | None = None
@@ -144,7 +152,7 @@ class Decimator:
         if self.q == 1:
             y = x
         else:
-            y, self._zi = signal.sosfilt(self.sos, x, axis=0, zi=self._zi)
+            y, self._zi = self._sosfilt(self.sos, x, axis=0, zi=self._zi)
         self.next_index = int(first_index) + m
         idx = instants(first_index, m, self.q)
         return idx, y[idx - int(first_index)]

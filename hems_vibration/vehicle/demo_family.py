@@ -32,10 +32,9 @@ import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
-from scipy.optimize import linear_sum_assignment
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -44,6 +43,9 @@ from hems_vibration.vehicle.demo_helicopter import (DemoFE, DemoHelicopter, buil
                                                     default_config_path, read_config)
 from hems_vibration.vehicle.parametric import Parameter, ParametricModel, mac_matrix
 from hems_vibration.vehicle.sources import HubLoads, table5_hub_loads
+
+if TYPE_CHECKING:  # imported on use (scipy.interpolate is a tenth of a second to import)
+    from scipy.interpolate import PchipInterpolator
 
 __all__ = [
     "SCHEMA",
@@ -192,6 +194,8 @@ def track_elastic(previous: np.ndarray, where: str, min_mac: float = 0.8) -> Cal
         n = previous.shape[1]
         pool = dfe.elastic_shapes[:, :min(dfe.elastic_shapes.shape[1], n + 12)]
         mac = mac_matrix(previous, pool, dfe.frame.M)
+        from scipy.optimize import linear_sum_assignment  # on use, as in parametric.py
+
         rows, cols = linear_sum_assignment(-mac)
         idx = cols[np.argsort(rows)]
         got = mac[np.arange(n), idx]
@@ -241,6 +245,8 @@ class DemoFamily:
 
     @functools.cached_property
     def _pchip(self) -> PchipInterpolator:
+        from scipy.interpolate import PchipInterpolator
+
         return PchipInterpolator(np.asarray(self.schedule_m_s), np.asarray(self.schedule_fraction))
 
     def hub_load_fraction(self, airspeed_m_s: float | np.ndarray) -> np.ndarray:

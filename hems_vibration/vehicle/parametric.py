@@ -61,7 +61,6 @@ from typing import Any
 
 import numpy as np
 import yaml
-from scipy.optimize import linear_sum_assignment
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -291,6 +290,8 @@ def align_family(models: Mapping[tuple[int, ...], ModalROM] | np.ndarray, shape:
             continue
         va, vb = aligned_vec[_neighbour_towards(g, ref)], vectors(g)
         mac = mac_matrix(va, vb, weight)
+        from scipy.optimize import linear_sum_assignment  # on use: scipy.optimize is 0.15 s to import
+
         rows, cols = linear_sum_assignment(-mac)
         order = cols[np.argsort(rows)]
         matched = mac[np.arange(base.n_modes), order]
