@@ -581,10 +581,14 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
         d = probe.snapshot()
     finally:
         graph.stop()
+    startup_wall = float("nan")
     if timing == "probe":
         data_s = d.floor_samples / float(probe_rate(d, args.rate))
         graph_wall = d.vi_last_wall - d.floor_first_wall
         total_wall = d.vi_last_wall - t_start
+        # launch of the graph's processes -> the first floor block here (issue 17 item 2: launch ->
+        # first rated block; a subject rates a block within milliseconds of its arrival)
+        startup_wall = d.floor_first_wall - t_start
     else:
         from hems_vibration import pipeline as pl
 
@@ -630,7 +634,9 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
           f"{len(d.vi)} VI messages")
     print(f"  hems-vibration replay subprocess (no DDS, incl. start-up): {offline_wall:.2f} s "
           f"({off_cold:.1f}x real time)")
-    return {"replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
+    print(f"  start-up of the graph ({'composed' if args.composed else 'one process per node'}): launch to the "
+          f"first floor block {startup_wall:.2f} s wall (target: first rated block <= 3 s)")
+    return {"graph_startup_s": startup_wall, "replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
             "offline_replay_cold_realtime_factor": off_cold, "graph_replay_with_startup_realtime_factor":
             data_s / total_wall, "replay_data_s": data_s}
 
