@@ -230,6 +230,8 @@ def test_modes_shapes_and_response_match_the_source(cases, source):
     for k in range(FREQS.size):
         assert rel(Gd[k], H[k]) <= 1e-9, (FREQS[k], rel(Gd[k], H[k]))
         assert rel(Ga[k], -(2 * np.pi * FREQS[k]) ** 2 * H[k]) <= 1e-9
+    print(f"shapes {rel(m.shapes, Phi_ref):.2g}, receptance {max(rel(Gd[k], H[k]) for k in range(FREQS.size)):.2g} "
+          "against the source as stored")
     # against the float64 FE model itself (direct solve, same damping): float32 storage accuracy
     frame = source["frame"]
     M, K = frame.M, frame.K
@@ -250,6 +252,7 @@ def test_modes_shapes_and_response_match_the_source(cases, source):
         w = 2 * np.pi * fr
         Hfe = Rw @ np.linalg.solve(Kt - w**2 * M + 1j * w * Ct, Rw.T)
         worst = max(worst, rel(Gd[k], Hfe))
+    print(f"receptance vs FE direct solve {worst:.2g}")
     assert worst <= 1e-6, worst  # measured 2.6e-8 (float32 storage)
     # positions and the rigid-body mass the modes carry (the units / normalisation check)
     assert np.allclose(m.positions_m["root"], case["xyz_m"][IDS.index(109)], atol=1e-9)
@@ -301,6 +304,46 @@ def test_an_op2_without_eigenvalue_table(cases, source):
     assert np.max(np.abs(imp.modes.frequencies_hz - f_ref)) <= 1e-9 * f_ref.max()
     with pytest.raises(ModelFileError, match=r"no eigenvalue table \(LAMA\).*mass_normalisation is 'require'"):
         import_op2(case["op2"], points_map(tmp_path, fname="req.yaml", mass_normalisation="require"))
+
+
+PER_AXIS = {"surge": 0.03, "sway": 0.1, "heave": 0.7, "roll": 2.5, "pitch": 0.8, "yaw": 0.4}
+
+
+def test_per_axis_rigid_body_damping_as_the_demo(cases, source):
+    """Rigid modes as the demo builds them (CG translations, principal rotations) with per-axis damping."""
+    case = cases("si")
+    imp = import_op2(case["op2"], points_map(case["dir"], fname="axes.yaml",
+                                             rigid_body={"damping_per_s": PER_AXIS}))
+    assert any("principal rigid motions" in n for n in imp.notes)
+    frame = source["frame"]
+    M, K, lam, V = frame.M, frame.K, source["lam"], source["vec"]
+    mass, cg, J = fe.mass_properties(frame)
+    evals, evecs = fe.principal_axes(J)
+    assert np.allclose(imp.provenance["rigid_body_principal_moments_kgm2"], evals, rtol=1e-6)
+    R = fe.rigid_body_modes(frame, cg)
+    Phr = np.column_stack([R[:, :3] / np.sqrt(mass), (R[:, 3:] @ evecs) / np.sqrt(evals)])
+    rig = np.sqrt(np.maximum(lam, 0)) / (2 * np.pi) < 0.1
+    Mr, Me = M @ Phr, M @ V[:, ~rig]
+    we = np.sqrt(lam[~rig])
+    Kt = K + Mr @ Mr.T * (2 * np.pi * SK_HZ) ** 2
+    Ct = Mr @ np.diag([PER_AXIS[k] for k in fe.RIGID_LABELS]) @ Mr.T + Me @ np.diag(2 * ZETA * we) @ Me.T
+    nm = source["names"]
+    rows = [frame.dof_row(nm[101], a) for a in "xyz"] + [frame.dof_row(nm[105], a) for a in fe.AXES]
+    names = [f"tip.{a}" for a in "xyz"] + [f"mid.{a}" for a in fe.AXES]
+    Rw = np.vstack(rows)
+    Gd, _ = model_receptance(imp.model, names, FREQS)
+    worst = 0.0
+    for k, fr in enumerate(FREQS):
+        w = 2 * np.pi * fr
+        worst = max(worst, rel(Gd[k], Rw @ np.linalg.solve(Kt - w**2 * M + 1j * w * Ct, Rw.T)))
+    print(f"per-axis rigid damping: receptance vs FE direct solve {worst:.2g}")
+    # measured 6.8e-7: the beam's two bending inertias are 1 % apart, so the principal axes found
+    # from float32 shapes carry the storage error amplified ~10x
+    assert worst <= 5e-6, worst
+    # per-axis damping needs the mass properties: not without the BDF's coordinates
+    with pytest.raises(ModelFileError, match=r"damping_per_s per axis needs the rigid-body mass properties.*BDF"):
+        import_op2(case["op2"], points_map(case["dir"], fname="axes_nobdf.yaml", bdf=None,
+                                           rigid_body={"damping_per_s": PER_AXIS}))
 
 
 def test_damping_curve_per_mode_and_truncation(cases):
@@ -412,8 +455,6 @@ def test_a_study_file_ranks_on_an_op2_of_the_demo_airframe(tmp_path, capsys):
     heli = load_demo_helicopter()
     frame = heli.fe.frame
     lam, vec = scipy.linalg.eigh(frame.K, frame.M)
-    keep = np.sqrt(np.maximum(lam, 0)) / (2 * np.pi) <= 80.0
-    lam, vec = lam[keep], vec[:, keep]
     nodes = [p.node for p in heli.points] + ["hub"]
     ids = [1001 + k for k in range(len(nodes))]
     data = np.stack([np.stack([frame.node_rows(n) @ vec[:, k] for n in nodes]) for k in range(lam.size)])
@@ -421,12 +462,34 @@ def test_a_study_file_ranks_on_an_op2_of_the_demo_airframe(tmp_path, capsys):
     run_writer(tmp_path / "heli", "modes", ids, xyz, np.zeros(len(ids), int), [], data, lam, np.ones(lam.size))
     pts: dict = {p.label: ids[k] for k, p in enumerate(heli.points)}
     pts["hub"] = {"grid": ids[-1], "axes": ["x", "y", "z", "rx", "ry", "rz"]}
+    cfg = yaml.safe_load(Path(heli.config_path).read_text())["rom"]
     (tmp_path / "heli.points.yaml").write_text(yaml.safe_dump({
-        "units": {"length": "m", "mass": "kg"}, "bdf": "heli.bdf", "points": pts, "damping": {"ratio": 0.015},
+        "units": {"length": "m", "mass": "kg"}, "bdf": "heli.bdf", "points": pts,
+        "damping": {"ratio": cfg["modal_damping_ratio"]}, "modes": {"max_frequency_hz": cfg["max_frequency_hz"]},
+        "rigid_body": {"station_keeping_hz": cfg["station_keeping_hz"],
+                       "damping_per_s": cfg["rigid_body_damping_per_s"]},
         "checks": {"mass_kg": float(heli.fe.mass_kg), "mass_tolerance": 1e-4}}))
     vm = load_model(tmp_path / "heli.op2")
-    assert vm.provenance["rigid_body_mass_kg"] == pytest.approx(heli.fe.mass_kg, rel=1e-5)
-    assert {"hub.fz", "3L.z:force"} <= set(vm.model.inputs) and "5L.z:acc" in vm.model.outputs
+    assert vm.provenance["rigid_body_mass_kg"] == pytest.approx(heli.fe.mass_kg, rel=1e-6)
+    assert np.allclose(vm.provenance["rigid_body_cg_m"], heli.fe.cg_m, atol=1e-6)
+    G = vm.model
+    assert {"hub.fz", "3L.z:force"} <= set(G.inputs) and "5L.z:acc" in G.outputs
+    # the demo's own ROM without residual vectors (same modes, damping, rigid-body treatment): float32 accuracy
+    demo = load_demo_helicopter(residual_vectors=False).rom
+    ins = [n for n in G.inputs if n in demo.inputs]
+    outs = [n for n in G.outputs if n in demo.outputs]
+    assert len(ins) == 36 and len(outs) == 99
+    f = np.array([0.02, 1.0, 6.6, 20.0, 25.0, 40.0])
+    A = G.freqresp(f)[:, G.output_index(outs)][:, :, G.input_index(ins)]
+    B = demo.freqresp(f)[:, demo.output_index(outs)][:, :, demo.input_index(ins)]
+    kinds = np.array([o.rsplit(":", 1)[1] for o in outs])
+    worst = 0.0
+    for kind in ("disp", "vel", "acc"):
+        k = kinds == kind
+        for j in range(f.size):
+            worst = max(worst, rel(A[j][k], B[j][k]))
+    print(f"demo airframe OP2 vs the demo's ROM without residual vectors: {worst:.2g}")
+    assert worst <= 1e-5, worst
     root = Path(__file__).resolve().parents[1]
     demo = root / "config" / "cabin" / "demo_cabin.yaml"
     doc = yaml.safe_load(demo.read_text())

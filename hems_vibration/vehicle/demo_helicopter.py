@@ -66,7 +66,7 @@ AXES3 = ("x", "y", "z")
 QUANTITY_UNITS = {"disp": "m", "vel": "m/s", "acc": "m/s^2"}
 HUB_INPUTS = (("hub.fx", "x", "N"), ("hub.fy", "y", "N"), ("hub.fz", "z", "N"),
               ("hub.mx", "rx", "N m"), ("hub.my", "ry", "N m"), ("hub.mz", "rz", "N m"))
-RIGID_LABELS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+RIGID_LABELS = fe.RIGID_LABELS
 CONFIG_RELATIVE = Path("vehicle") / "demo_helicopter.yaml"
 
 
@@ -528,15 +528,8 @@ def build_fe(config: Mapping, src: str = "<config>") -> tuple[DemoFE, dict]:
     R = fe.rigid_body_modes(frame, cg)
     M6 = R.T @ frame.M @ R
     Jc = M6[3:, 3:]
-    evals, evecs = np.linalg.eigh(Jc)
-    # order the principal axes as roll, pitch, yaw by their dominant body axis
-    dominant = [int(np.argmax(np.abs(evecs[:, k]))) for k in range(3)]
-    if sorted(dominant) == [0, 1, 2]:
-        perm = np.argsort(dominant)
-        evecs, evals = evecs[:, perm], evals[perm]
-    for k in range(3):
-        if evecs[k, k] < 0:
-            evecs[:, k] *= -1
+    # the principal axes as roll, pitch, yaw by their dominant body axis
+    evals, evecs = fe.principal_axes(Jc)
     rig = np.column_stack([R[:, :3] / np.sqrt(mass), (R[:, 3:] @ evecs) / np.sqrt(evals)])
     rig_w2 = np.full(6, (2 * np.pi * f_sk) ** 2)
 

@@ -31,6 +31,7 @@ from hems_vibration.errors import InputError
 
 __all__ = [
     "AXES",
+    "RIGID_LABELS",
     "Section",
     "Beam",
     "AxialSpring",
@@ -46,9 +47,12 @@ __all__ = [
     "rigid_transform",
     "rigid_body_modes",
     "mass_properties",
+    "principal_axes",
 ]
 
 AXES = ("x", "y", "z", "rx", "ry", "rz")
+#: rigid-body modes about the centre of gravity: translations, then rotations about the principal axes
+RIGID_LABELS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 
 
 @dataclass(frozen=True)
@@ -385,3 +389,21 @@ def mass_properties(model: FrameModel) -> tuple[float, np.ndarray, np.ndarray]:
     Rc = rigid_body_modes(model, cg)
     J = (Rc.T @ model.M @ Rc)[3:, 3:]
     return m, cg, J
+
+
+def principal_axes(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal moments (3,) (kg m^2) and axes (3 x 3, columns) of an inertia tensor, as roll, pitch, yaw.
+
+    Each axis is put in the place of the body axis (x, y, z) it is dominated by,
+    when that assignment is one-to-one (else eigh's ascending order stays), and
+    turned to point along that body axis's positive direction.
+    """
+    evals, evecs = np.linalg.eigh(np.asarray(J, dtype=float))
+    dominant = [int(np.argmax(np.abs(evecs[:, k]))) for k in range(3)]
+    if sorted(dominant) == [0, 1, 2]:
+        perm = np.argsort(dominant)
+        evecs, evals = evecs[:, perm], evals[perm]
+    for k in range(3):
+        if evecs[k, k] < 0:
+            evecs[:, k] *= -1
+    return evals, evecs

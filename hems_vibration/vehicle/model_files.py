@@ -332,14 +332,15 @@ def load_mat_model(path: str | Path, name: str | None = None) -> VehicleModelFil
 
 def modal_model(frequencies_hz: np.ndarray, damping_ratios: np.ndarray | float, mode_shapes: np.ndarray,
                 dofs: Sequence[str], name: str = "modal_model", rigid_threshold_hz: float = 0.1,
-                station_keeping_hz: float = 0.05, rigid_damping_per_s: float = 0.5,
+                station_keeping_hz: float = 0.05, rigid_damping_per_s: float | np.ndarray = 0.5,
                 src: str = "<modal data>") -> StateSpace:
     """State space of a modal model (mass-normalised shapes at named DOFs).
 
     frequencies_hz: (n_modes,); damping_ratios: (n_modes,) or scalar, used for
     modes above ``rigid_threshold_hz``; mode_shapes: [n_dofs x n_modes] in
     m/sqrt(kg) (rad/sqrt(kg m^2) for rotations); dofs: ``<point>.<axis>``.
-    Rigid-body modes get ``station_keeping_hz`` and ``rigid_damping_per_s``.
+    Rigid-body modes get ``station_keeping_hz`` and ``rigid_damping_per_s`` (1/s; one value, or
+    (n_modes,) per mode, of which the rigid modes' entries are used).
     Ports: outputs ``<dof>:disp|vel|acc`` and ``strutN:elongation`` when both
     ``strutN_gbx.axial`` and ``strutN_af.axial`` are present; inputs
     ``<dof>:force`` (``:moment`` for rotations; ``hub.fx .. hub.mz`` at the hub).
@@ -376,10 +377,13 @@ def modal_model(frequencies_hz: np.ndarray, damping_ratios: np.ndarray | float, 
         if d in seen:
             raise ModelFileError(f"{src}: dof {d!r} appears more than once")
         seen.add(d)
+    rd = np.asarray(rigid_damping_per_s, dtype=float)
+    if rd.ndim and rd.shape != f.shape:
+        raise ModelFileError(f"{src}: {rd.size} rigid-body damping values for {nm} modes")
     w = 2 * np.pi * f
     w_sk = 2 * np.pi * station_keeping_hz
     omega2 = np.where(elastic, w**2, w_sk**2)
-    damp = np.where(elastic, 2 * z * w, rigid_damping_per_s)
+    damp = np.where(elastic, 2 * z * w, rd)
 
     in_names, in_units, in_rows = [], [], []
     for k, d in enumerate(dofs):

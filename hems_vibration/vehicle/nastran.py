@@ -34,7 +34,7 @@ import numpy as np
 
 from hems_vibration import yamlio
 from hems_vibration.statespace import StateSpace
-from hems_vibration.vehicle.frame_fe import rigid_transform
+from hems_vibration.vehicle.frame_fe import RIGID_LABELS, principal_axes, rigid_transform
 from hems_vibration.vehicle.model_files import DOF_RE, ModelFileError, VehicleModelFile, modal_model
 
 __all__ = [
@@ -60,6 +60,7 @@ MASS_UNITS = {"kg": 1.0, "t": 1000.0, "Mg": 1000.0, "g": 1e-3,
               "lbf-s^2/in": _LBF_N / 0.0254, "slinch": _LBF_N / 0.0254,
               "lbf-s^2/ft": _LBF_N / 0.3048, "slug": _LBF_N / 0.3048}
 _AXES = ("x", "y", "z", "rx", "ry", "rz")
+
 _ENV_PYTHON = "HEMS_VIBRATION_NASTRAN_PYTHON"
 _ADAPTER = Path(__file__).with_name("nastran_adapter.py")
 #: float32 tables (LAMA, most OP2s) agree with themselves to about 6e-8; 1e-5 leaves room
@@ -107,7 +108,7 @@ class PointsMap:
     origin_m: np.ndarray = field(default_factory=lambda: np.zeros(3))  # body origin, basic frame, m
     rigid_threshold_hz: float = 0.1
     station_keeping_hz: float = 0.05
-    rigid_damping_per_s: float = 0.5
+    rigid_damping_per_s: float | Mapping[str, float] = 0.5  # one value, or per RIGID_LABELS
     max_frequency_hz: float | None = None
     mass_normalisation: str = "rescale"
     expected_mass_kg: float | None = None
@@ -193,6 +194,17 @@ def _parse_damping(path: str, d: Any) -> dict[str, Any]:
     if not out:
         raise _err(path, "damping", "give 'ratio', 'curve' and/or 'per_mode'")
     return out
+
+
+def _rigid_damping(src: str, v: Any) -> float | dict[str, float]:
+    if not isinstance(v, dict):
+        return _num(src, "rigid_body.damping_per_s", v, positive=True)
+    _mapping(src, "rigid_body.damping_per_s", v, RIGID_LABELS)
+    missing = [k for k in RIGID_LABELS if k not in v]
+    if missing:
+        raise _err(src, "rigid_body.damping_per_s", f"per axis needs all of {', '.join(RIGID_LABELS)} "
+                                                    f"(missing {', '.join(missing)})")
+    return {k: _num(src, f"rigid_body.damping_per_s.{k}", v[k], positive=True) for k in RIGID_LABELS}
 
 
 def load_points_map(path: str | Path) -> PointsMap:
@@ -282,7 +294,7 @@ def load_points_map(path: str | Path) -> PointsMap:
         rigid_threshold_hz=_num(src, "rigid_body.threshold_hz", rb.get("threshold_hz", 0.1), positive=True),
         station_keeping_hz=_num(src, "rigid_body.station_keeping_hz", rb.get("station_keeping_hz", 0.05),
                                 positive=True),
-        rigid_damping_per_s=_num(src, "rigid_body.damping_per_s", rb.get("damping_per_s", 0.5), positive=True),
+        rigid_damping_per_s=_rigid_damping(src, rb.get("damping_per_s", 0.5)),
         max_frequency_hz=(_num(src, "modes.max_frequency_hz", md["max_frequency_hz"], positive=True)
                           if "max_frequency_hz" in md else None),
         mass_normalisation=norm,
@@ -358,7 +370,9 @@ class NastranModes:
     frequencies_hz, eigenvalues (rad^2/s^2), damping_ratios: (n_modes,);
     mode_numbers: NASTRAN's; shapes: [n_dofs x n_modes], mass-normalised,
     m/sqrt(kg) (rad/sqrt(kg m^2) for rotations); dofs: ``<point>.<axis>``;
-    positions_m: body position per point (NaN without a BDF).
+    positions_m: body position per point (NaN without a BDF);
+    rigid_damping_per_s: (n_modes,) damping of the rigid-body modes per unit
+    modal mass (1/s), NaN for the elastic ones.
     """
 
     frequencies_hz: np.ndarray
@@ -368,6 +382,7 @@ class NastranModes:
     dofs: tuple[str, ...]
     positions_m: Mapping[str, tuple[float, float, float]]
     meta: Mapping[str, Any]
+    rigid_damping_per_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -519,27 +534,52 @@ def read_op2_modes(op2: str | Path, pmap: PointsMap, bdf: str | Path | None = No
     f = np.sqrt(np.maximum(lam, 0.0)) / (2 * np.pi)
     rigid = f < pmap.rigid_threshold_hz
     meta["rigid_modes"] = int(rigid.sum())
-    if rigid.sum() == 6 and np.all(np.isfinite(pos_body)):
+    why = ""  # why the rigid-body mass properties are not known
+    if rigid.sum() != 6:
+        why = f"it needs 6 rigid-body modes (found {int(rigid.sum())} below rigid_body.threshold_hz)"
+    elif not np.all(np.isfinite(pos_body)):
+        why = "it needs the BDF's grid coordinates"
+    else:
         six = np.concatenate([tr, rr], axis=2)[rigid]  # [6 x G x 6]
         M6, resid = _rigid_mass(np.transpose(six, (1, 2, 0)), pos_body)
         mass = float(M6[0, 0])
         if mass > 0 and resid < 1e-3:
             S = -M6[:3, 3:] / mass
+            cg = np.array([S[2, 1], S[0, 2], S[1, 0]])
+            # parallel axes: the inertia about the CG from the one about the origin
+            Jc = M6[3:, 3:] - mass * (float(cg @ cg) * np.eye(3) - np.outer(cg, cg))
             meta["rigid_body_mass_kg"] = mass
-            meta["rigid_body_cg_m"] = [float(S[2, 1]), float(S[0, 2]), float(S[1, 0])]
-            meta["rigid_body_inertia_origin_kgm2"] = M6[3:, 3:].tolist()
+            meta["rigid_body_cg_m"] = cg.tolist()
+            meta["rigid_body_inertia_cg_kgm2"] = Jc.tolist()
+            if isinstance(pmap.rigid_damping_per_s, Mapping):
+                # as the demo: the rigid modes become the CG translations and the rotations about the
+                # principal axes, mass-normalised; they span the same motions, so only the per-axis
+                # damping (which needs named axes) changes the model
+                evals, evecs = principal_axes(Jc)
+                basis = np.zeros((6, 6))
+                basis[:3, :3] = np.eye(3) / math.sqrt(mass)
+                basis[3:, 3:] = evecs / np.sqrt(evals)
+                idx = np.flatnonzero(rigid)
+                for g in range(pos_body.shape[0]):
+                    new = rigid_transform(pos_body[g] - cg) @ basis  # [6 components x 6 modes]
+                    tr[idx, g, :] = new[:3].T
+                    rr[idx, g, :] = new[3:].T
+                meta["rigid_body_principal_moments_kgm2"] = evals.tolist()
+                notes.append("rigid-body modes replaced by the principal rigid motions about the CG "
+                             f"({', '.join(RIGID_LABELS)}) for the per-axis damping")
         else:
-            notes.append(f"rigid-body mass not recovered: the 6 rigid modes are not rigid motions at the "
-                         f"named grids (fit residual {resid:.2g}; name grids on a stiff part, or lower "
-                         "rigid_body.threshold_hz)")
-    elif pmap.expected_mass_kg is not None:
-        notes.append(f"rigid-body mass not recovered: needs 6 rigid-body modes (found {int(rigid.sum())}) and the "
-                     "BDF's grid coordinates")
+            why = (f"the 6 rigid modes are not rigid motions at the named grids (fit residual {resid:.2g}; "
+                   "name grids on a stiff part, or lower rigid_body.threshold_hz)")
+    if why:
+        notes.append(f"rigid-body mass not recovered: {why}")
+    if isinstance(pmap.rigid_damping_per_s, Mapping) and why:
+        raise ModelFileError(f"{pmap.path}: rigid_body.damping_per_s per axis needs the rigid-body mass "
+                             f"properties, which are not known: {why}")
     if pmap.expected_mass_kg is not None:
         got = meta.get("rigid_body_mass_kg")
         if got is None:
             raise ModelFileError(f"{pmap.path}: checks.mass_kg = {pmap.expected_mass_kg:g} kg cannot be checked: "
-                                 + notes[-1])
+                                 f"{why}")
         if abs(got / pmap.expected_mass_kg - 1) > pmap.mass_tolerance:
             raise ModelFileError(
                 f"{src}: the rigid-body modes carry {got:.6g} kg, {pmap.path}: checks.mass_kg says "
@@ -567,8 +607,14 @@ def read_op2_modes(op2: str | Path, pmap: PointsMap, bdf: str | Path | None = No
     meta.update(units={"length": pmap.length_unit, "mass": pmap.mass_unit}, rescaled_to_unit_mass=rescaled,
                 modes_in_file=int(nm), modes_kept=int(keep.sum()))
     meta["notes"] = notes
+    rd = np.full(nm, np.nan)
+    if isinstance(pmap.rigid_damping_per_s, Mapping):
+        rd[np.flatnonzero(rigid)] = [pmap.rigid_damping_per_s[k] for k in RIGID_LABELS]
+    else:
+        rd[rigid] = pmap.rigid_damping_per_s
     return NastranModes(frequencies_hz=f[keep], eigenvalues=lam[keep], mode_numbers=raw["modes"][keep],
-                        shapes=Phi[:, keep], dofs=tuple(dofs), positions_m=positions, meta=meta)
+                        shapes=Phi[:, keep], dofs=tuple(dofs), positions_m=positions, meta=meta,
+                        rigid_damping_per_s=rd[keep])
 
 
 def damping_ratios(pmap: PointsMap, frequencies_hz: np.ndarray, mode_numbers: np.ndarray) -> np.ndarray:
@@ -605,7 +651,9 @@ def import_op2(op2: str | Path, pmap: PointsMap | str | Path, bdf: str | Path | 
     # rigid modes' ratio is unused by modal_model (they get the station-keeping spring and damping)
     ss = modal_model(modes.frequencies_hz, np.where(np.isfinite(zeta), zeta, 0.0), modes.shapes, modes.dofs,
                      name=nm, rigid_threshold_hz=pm.rigid_threshold_hz,
-                     station_keeping_hz=pm.station_keeping_hz, rigid_damping_per_s=pm.rigid_damping_per_s,
+                     station_keeping_hz=pm.station_keeping_hz,
+                     rigid_damping_per_s=np.where(np.isfinite(modes.rigid_damping_per_s),
+                                                  modes.rigid_damping_per_s, 0.0),
                      src=str(op2))
     bdf_p = Path(bdf) if bdf is not None else pm.bdf
     prov = {
@@ -617,7 +665,8 @@ def import_op2(op2: str | Path, pmap: PointsMap | str | Path, bdf: str | Path | 
         "mode_numbers": [int(x) for x in modes.mode_numbers],
         "damping_ratios": [None if not np.isfinite(x) else float(x) for x in zeta],
         "rigid_body": {"threshold_hz": pm.rigid_threshold_hz, "station_keeping_hz": pm.station_keeping_hz,
-                       "damping_per_s": pm.rigid_damping_per_s},
+                       "damping_per_s": (dict(pm.rigid_damping_per_s) if isinstance(pm.rigid_damping_per_s, Mapping)
+                                         else pm.rigid_damping_per_s)},
         **{k: v for k, v in modes.meta.items() if k != "notes"},
     }
     return NastranImport(ss, modes, zeta, prov, tuple(modes.meta.get("notes", ())))

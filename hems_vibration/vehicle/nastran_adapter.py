@@ -53,11 +53,13 @@ class UserError(Exception):
         self.field = field
 
 
+_NODAL = ("eigenvectors", "displacements", "velocities", "accelerations", "spc_forces", "load_vectors")
+
+
 def _results_with_data(op2: Any) -> list[tuple[str, Any, Any]]:
     """Every nodal result table of the OP2 (name, key, result), for naming what a file holds."""
     out = []
-    for attr in ("eigenvectors", "displacements", "velocities", "accelerations", "spc_forces",
-                 "load_vectors"):
+    for attr in _NODAL:
         for key, res in (getattr(op2, attr, None) or {}).items():
             out.append((attr, key, res))
     return out
@@ -176,6 +178,8 @@ def extract(op2_path: str, grids: list[int], bdf_path: str | None, subcase: int 
 
     log = SimpleLogger(level="error")
     op2 = OP2(log=log, debug=False)
+    # only the nodal tables: an airframe's OP2 may also hold stresses and forces of every element
+    op2.set_results(list(_NODAL) + ["eigenvalues"])
     try:
         op2.read_op2(op2_path, build_dataframe=False, skip_undefined_matrices=True)
     except Exception as exc:  # noqa: BLE001 - a malformed file fails anywhere inside the reader
