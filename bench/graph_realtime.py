@@ -493,14 +493,22 @@ def _wait(pred, timeout: float, graph: Graph, what: str) -> None:
         time.sleep(0.1)
 
 
+#: the floor of a node's CPU: an rclpy process with one node and nothing to do, spinning
+IDLE_NODE = ("import rclpy\nfrom rclpy.executors import ExternalShutdownException\nrclpy.init()\n"
+             "node = rclpy.create_node('bench_idle')\ntry:\n    rclpy.spin(node)\n"
+             "except (KeyboardInterrupt, ExternalShutdownException):\n    pass\nfinally:\n    rclpy.try_shutdown()\n")
+
+
 def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, probe: Probe) -> dict:
     graph_p = {"models": args.models, "source": "model", "sample_rate_hz": args.rate, "block_s": args.block_ms / 1000.0,
                "duration_s": 0.0}  # endless: the bench stops the graph after the measurement
     # the vehicle waits for one floor subscriber per subject + this probe + the MCAP logger
     vehicle_p = {"pacing": "realtime", "rate_factor": 1.0, "min_floor_subscribers": len(args.subjects) + 1 + (not args.no_record)}
     graph = Graph(env, workdir)
+    idle = Graph(env, workdir)
     probe.reset()
     try:
+        idle.start("idle_rclpy", [sys.executable, "-c", IDLE_NODE])
         for name, argv in graph_commands(graph_p, vehicle_p, None if args.no_record else workdir / "log_rt", args.params_file,
                                          args.subjects, args.composed):
             graph.start(name, argv)
@@ -510,6 +518,7 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
         time.sleep(1.0)
         probe.reset()
         graph.mark_start()
+        idle.mark_start()
         t0 = time.monotonic()
         print(f"graph_realtime: real time, {len(graph.procs)} processes, measuring {args.duration:g} s",
               flush=True)
@@ -518,10 +527,12 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
                 raise RuntimeError(f"a graph process failed:\n{graph.tail()}")
             time.sleep(0.2)
         graph.mark_end()
+        idle.mark_end()
         wall = time.monotonic() - t0
         d = probe.snapshot()
     finally:
         graph.stop()
+        idle.stop()
     lat = latency_stats(d, len(args.subjects))
     data_s = d.floor_samples / args.rate
     dropped = d.floor_gap_blocks + lat["unrated_blocks"]
@@ -529,6 +540,9 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
     print(f"  CPU {graph.cpu_used_s():.2f} s over {wall:.2f} s wall = {cpu:.3f} cores "
           f"(per process: " + ", ".join(f"{p.name} {((p.cpu_at_end or 0) - p.cpu_at_start) / wall:.3f}"
                                        for p in graph.procs) + ")")
+    floor = idle.cpu_used_s() / wall
+    print(f"  floor: an idle rclpy process (one node, spinning) {floor:.4f} cores; x {len(graph.procs)} processes "
+          f"= {floor * len(graph.procs):.3f} of the {cpu:.3f}")
     print(f"  data published {data_s:.2f} s in {wall:.2f} s wall (real time ratio {data_s / wall:.3f}); "
           f"floor blocks {len(d.floor)}, lost samples {d.floor_lost_samples}")
     if data_s / wall < 0.95:
@@ -536,7 +550,7 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
     print(f"  latency floor block -> SubjectRating: p50 {lat['latency_p50_ms']:.2f} ms, "
           f"p99 {lat['latency_p99_ms']:.2f} ms, max {lat['latency_max_ms']:.2f} ms over "
           f"{lat['blocks_checked']} blocks x {lat['subjects_seen']} subjects; unrated blocks {lat['unrated_blocks']}")
-    return {"cpu_fraction": cpu, "latency_p50_ms": lat["latency_p50_ms"],
+    return {"cpu_fraction": cpu, "idle_rclpy_cores": floor, "latency_p50_ms": lat["latency_p50_ms"],
             "latency_p99_ms": lat["latency_p99_ms"], "dropped_blocks": dropped,
             "realtime_ratio": data_s / wall}
 
