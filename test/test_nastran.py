@@ -288,6 +288,10 @@ def test_units_mm_tonne_and_unnormalised_modes(cases, source):
     assert import_op2(case["op2"], mass_map_t).provenance["rigid_body_mass_kg"] == pytest.approx(mass, rel=1e-5)
     with pytest.raises(ModelFileError, match=r"rigid-body modes carry .* checks\.mass_kg"):
         import_op2(case["op2"], mass_map)
+    # a BDF with WTMASS: the note says what units.mass then means
+    (tmp_path / "wt.bdf").write_text(case["bdf"].read_text() + "PARAM,WTMASS,0.00259\n")
+    wt = import_op2(case["op2"], points_map(tmp_path, length="mm", mass="t", fname="wt.yaml", bdf="wt.bdf"))
+    assert wt.provenance["wtmass"] == pytest.approx(0.00259) and any("WTMASS = 0.00259" in n for n in wt.notes)
 
 
 def test_an_op2_without_eigenvalue_table(cases, source):
@@ -383,6 +387,7 @@ def test_cli_and_op2_named_directly(tmp_path, cases, capsys):
             assert np.array_equal(getattr(M, k), getattr(ref, k))
     side = yaml.safe_load(out.with_suffix(".yaml").read_text())
     assert side["provenance"]["format"] == "NASTRAN SOL 103 OP2" and side["provenance"]["subcase"] == 1
+    assert np.allclose(side["provenance"]["point_positions_m"]["root"], [2.0, 0.3, 0.0], atol=1e-9)
     # the output may not be an input
     assert main(["import-model", str(case["op2"]), "--points", str(pm), "-o", str(case["dir"] / "beam.points.npz")]) == 2
     assert "would overwrite the input --points" in capsys.readouterr().err

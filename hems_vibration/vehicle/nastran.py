@@ -604,6 +604,10 @@ def read_op2_modes(op2: str | Path, pmap: PointsMap, bdf: str | Path | None = No
     if not keep.any():
         raise ModelFileError(f"{pmap.path}: modes.max_frequency_hz = {pmap.max_frequency_hz:g} Hz keeps no mode "
                              f"(the first is at {f.min():.4g} Hz)")
+    wt = meta.get("wtmass")
+    if wt is not None and abs(wt - 1.0) > 1e-12:
+        notes.append(f"the BDF sets PARAM,WTMASS = {wt:g}: units.mass ({pmap.mass_unit!r}) must be the unit of the "
+                     "input mass times WTMASS (e.g. lbf-s^2/in for lbm inputs with WTMASS = 1/386.09)")
     meta.update(units={"length": pmap.length_unit, "mass": pmap.mass_unit}, rescaled_to_unit_mass=rescaled,
                 modes_in_file=int(nm), modes_kept=int(keep.sum()))
     meta["notes"] = notes
@@ -661,6 +665,8 @@ def import_op2(op2: str | Path, pmap: PointsMap | str | Path, bdf: str | Path | 
         "bdf": str(bdf_p) if bdf_p else None, "bdf_sha256": _sha256(bdf_p) if bdf_p else None,
         "points_map": pm.path, "points_map_sha256": _sha256(Path(pm.path)),
         "grids": {s.name: s.grid for s in pm.points},
+        # body-frame positions (m) of the points, from the BDF: what a study could check its cabin against
+        "point_positions_m": {k: list(v) for k, v in modes.positions_m.items() if all(map(math.isfinite, v))},
         "frequencies_hz": [float(x) for x in modes.frequencies_hz],
         "mode_numbers": [int(x) for x in modes.mode_numbers],
         "damping_ratios": [None if not np.isfinite(x) else float(x) for x in zeta],
