@@ -32,6 +32,7 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- pip only, no rosdep key: distributed from dask[distributed] (rank executor dask) -->
   <!-- pip only, no rosdep key: foxglove from foxglove-sdk (live view bridge) -->
+  <!-- pip only, no rosdep key: pyNastran from pyNastran, cpylog from cpylog (import-model; in a tool venv of their own, tools/nastran-requirements.txt: pyNastran needs numpy < 2) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-websockets</test_depend>

@@ -250,7 +250,9 @@ def test_graph_live_view_equals_log_and_layout_matches(ros_procs, tmp_path: Path
 
 
 def test_stalled_client_does_not_stop_the_graph_and_is_reported(ros_procs, tmp_path: Path) -> None:
-    params = write_params(tmp_path, 10.0, "fast")
+    # real-time pacing: the graph does not wait for the live view (nor should it), and a fast
+    # run of these 10 s was over in 1.6 s on CI, before the live view had seen its topics
+    params = write_params(tmp_path, 10.0, "realtime")
     rec = tmp_path / "rec"
     # a small outbox (64 messages; the SDK's control queue has the same size: much smaller and
     # advertising a round of new channels would overflow it and disconnect the client)
@@ -261,7 +263,7 @@ def test_stalled_client_does_not_stop_the_graph_and_is_reported(ros_procs, tmp_p
     g = ros_procs.start("graph", [str(BIN / "hems-vibration"), "graph", "--config", str(params),
                                   "--record-dir", str(rec)])
     # subscribe to everything the graph publishes (series included: thousands of points), then never
-    # read again: the graph streams only once every node is up, after this
+    # read again
     want = {"/hems/vi", "/hems/layout_ranking", *(f"/hems/subjects/{s}/rating" for s in SUBJECTS)}
     assert stalled.pump(lambda c: want <= set(c.topics), 120), sorted(stalled.topics)
     assert g.wait(120) == 0, g.output()

@@ -55,14 +55,25 @@ def test_cached_model_equals_a_fresh_build_and_is_read_from_disk(cache, monkeypa
     assert_same_heli(loaded, ref)
 
 
-def test_key_follows_the_yaml_content(cache, tmp_path) -> None:
+def test_key_follows_the_yaml_content_and_place(cache, tmp_path) -> None:
     src = dh.default_config_path()
     copy = tmp_path / "heli.yaml"
     shutil.copy(src, copy)
     k0 = gm.demo_helicopter_key(copy)
-    assert gm.demo_helicopter_key(copy) == k0 == gm.demo_helicopter_key(src)  # content, not the path
+    assert gm.demo_helicopter_key(copy) == k0
+    # the same bytes elsewhere: another key, as the model records the path it was built from
+    assert gm.demo_helicopter_key(src) != k0
     copy.write_text(copy.read_text() + "\n# edited\n")
     assert gm.demo_helicopter_key(copy) != k0
+
+
+def test_a_model_cached_from_one_checkout_is_not_served_to_another(cache, tmp_path) -> None:
+    src = dh.default_config_path()
+    copy = tmp_path / "heli.yaml"
+    shutil.copy(src, copy)
+    assert gm.cached_demo_helicopter(src).config_path == str(src.resolve())
+    gm._cached_heli.cache_clear()
+    assert gm.cached_demo_helicopter(copy).config_path == str(copy.resolve())
 
 
 def test_unreadable_entry_is_rebuilt(cache) -> None:

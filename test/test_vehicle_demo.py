@@ -218,7 +218,9 @@ def test_port_names_and_units_follow_the_contract(heli):
             assert f"{s.name}_{end}.axial:disp" in rom.outputs and f"{s.name}_{end}.axial:vel" in rom.outputs
         i = rom.output_index(f"{s.name}:elongation")[0]
         g, a = rom.output_index([f"{s.name}_gbx.axial:disp", f"{s.name}_af.axial:disp"])
-        assert np.allclose(rom.C[i], rom.C[g] - rom.C[a], rtol=0, atol=1e-15 * np.abs(rom.C[g]).max())
+        # the elongation row is (rows_gbx - rows_af) @ Phi, the end rows rows @ Phi: equal to round-off of
+        # the product, a few ulps (2 ulps = 1.0e-15 of the row's largest entry with one BLAS thread)
+        assert np.allclose(rom.C[i], rom.C[g] - rom.C[a], rtol=0, atol=1e-14 * np.abs(rom.C[g]).max())
     assert "hub.z:acc" in rom.outputs and "cg.z:acc" in rom.outputs
 
 

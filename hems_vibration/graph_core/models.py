@@ -207,9 +207,14 @@ _BUILD_MODULES = ("hems_vibration.vehicle.demo_helicopter", "hems_vibration.vehi
 
 
 def demo_helicopter_key(config_path: Path) -> str:
-    """Content hash of everything the built demo helicopter depends on: the YAML's bytes, the
-    source of the modules that build it, and the numpy / scipy / Python versions."""
-    return disk_cache.content_key(_BUILD_MODULES, config_path.read_bytes())
+    """Hash of everything the built demo helicopter depends on: the YAML's bytes and where it is,
+    the source of the modules that build it, and the numpy / scipy / Python versions.
+
+    The path is part of it because the built model records it (``config_path``, from which
+    a study checks that a family is built on its vehicle): keyed by content alone, a checkout
+    elsewhere was served a model naming the first checkout's files."""
+    p = Path(config_path).resolve()
+    return disk_cache.content_key(_BUILD_MODULES, p.read_bytes(), str(p).encode())
 
 
 def cached_demo_helicopter(config_path: str | Path | None = None) -> Any:
@@ -244,7 +249,9 @@ def cached_demo_family(path: str | Path | None = None) -> Any:
 
     p = (Path(path) if path is not None else default_family_path()).resolve()
     base = Path(read_family_config(p).base_path)
-    key = disk_cache.content_key(_FAMILY_MODULES, p.read_bytes(), base.read_bytes())
+    # the paths too: the family records them (see demo_helicopter_key)
+    key = disk_cache.content_key(_FAMILY_MODULES, p.read_bytes(), base.read_bytes(), str(p).encode(),
+                                 str(base.resolve()).encode())
     return _cached_family(str(p), key, disk_cache.cache_dir())
 
 

@@ -18,7 +18,6 @@ naming the file, the field and the value.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -35,7 +34,7 @@ import numpy as np
 from hems_vibration import yamlio
 from hems_vibration.statespace import StateSpace
 from hems_vibration.vehicle.frame_fe import RIGID_LABELS, principal_axes, rigid_transform
-from hems_vibration.vehicle.model_files import DOF_RE, ModelFileError, VehicleModelFile, modal_model
+from hems_vibration.vehicle.model_files import DOF_RE, ModelFileError, VehicleModelFile, _sha256, modal_model
 
 __all__ = [
     "LENGTH_UNITS",
@@ -394,14 +393,6 @@ class NastranImport:
     damping_ratios: np.ndarray
     provenance: Mapping[str, Any]
     notes: tuple[str, ...]
-
-
-def _sha256(p: Path) -> str:
-    h = hashlib.sha256()
-    with p.open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _rigid_mass(shapes6: np.ndarray, positions: np.ndarray) -> tuple[np.ndarray, float]:
