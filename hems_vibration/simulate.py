@@ -121,6 +121,16 @@ def discretize_foh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpa
     return _discrete(model, fs, Ad.copy(), G1 - G2 + Ad @ G2, np.array(model.D) + model.C @ G2)
 
 
+def _foh_g2(model: StateSpace, sample_rate_hz: float) -> np.ndarray:
+    """``G2 = sum_k A^k dt^(k+1)/(k+2)! B`` of the FOH (the causal state is ``x - G2 u``)."""
+    n, m = model.n_states, model.n_inputs
+    aug = np.zeros((n + 2 * m, n + 2 * m))
+    aug[:n, :n] = model.A / sample_rate_hz
+    aug[:n, n : n + m] = model.B / sample_rate_hz
+    aug[n : n + m, n + m :] = np.eye(m)
+    return scipy.linalg.expm(aug)[:n, n + m :].copy()
+
+
 def _check_hold(hold: str) -> str:
     if hold not in HOLDS:
         raise InputError(f"hold must be one of {', '.join(HOLDS)}, got {hold!r}")
@@ -167,12 +177,16 @@ class StreamingSimulator:
         mf = model.modal_form if n else None
         self._dense = n > 0 and mf.kind != "modal"
         self._modal = n > 0 and not self._dense
+        #: FOH: the causal state is ``x - G2 u`` (zero for ZOH); see :meth:`physical_state`
+        self._G2 = np.zeros((n, m))
         if self._dense:
             # defective / ill-conditioned eigenvectors: exact dense recursion
             dss = _discretize(model, self.sample_rate_hz, self.hold)
             self._Ad, self._Bd = dss.Ad, dss.Bd
             self._CT = np.ascontiguousarray(model.C.T)
             self._DT = np.ascontiguousarray(dss.D.T)
+            if self.hold == "foh":
+                self._G2 = _foh_g2(model, self.sample_rate_hz)
         elif n:
             self._setup_modal(mf)
         self._tables: dict[int, _ChunkTables] = {}
@@ -207,6 +221,7 @@ class StreamingSimulator:
                             self.dt * (np.expm1(x) - x) / (x * x))
             # feedthrough D + C G2, G2 = Re(V diag(fac phi2) V^-1 B) over the kept modes
             G2 = ((V[:, keep] * (fac * phi2)[None, :]) @ (Vinv[keep] @ self.model.B)).real
+            self._G2 = G2
             self._DT = np.ascontiguousarray((self.model.D + self.model.C @ G2).T)
             phi = phi + np.expm1(ldt) * phi2
         # slowest-decaying modes first: the scan over chunk starts treats a prefix
@@ -305,6 +320,19 @@ class StreamingSimulator:
         if self._dense or self._n == 0:
             return self._x.copy()
         return (self._V @ (self._fac * self._z)).real
+
+    def physical_state(self, u_next: np.ndarray) -> np.ndarray:
+        """The continuous model's state ``x`` at the next sample, whose input is ``u_next`` ``(n_inputs,)``.
+
+        With a FOH the simulator carries the causal state ``x - G2 u`` (:attr:`state`), which
+        depends on the discretisation; ``x`` does not, so it is what carries over to another
+        model of the same state coordinates (:meth:`reset_physical`). ZOH: ``x`` = :attr:`state`.
+        """
+        return self.state + self._G2 @ np.asarray(u_next, dtype=float).reshape(-1)
+
+    def reset_physical(self, x: np.ndarray, u_next: np.ndarray) -> None:
+        """Set the continuous state ``x`` (shape (n_states,)) at the next sample, whose input is ``u_next``."""
+        self.reset(np.asarray(x, dtype=float).reshape(-1) - self._G2 @ np.asarray(u_next, dtype=float).reshape(-1))
 
     @property
     def samples_done(self) -> int:

@@ -282,7 +282,8 @@ def test_synthetic_flight_strut_phasors_follow_the_model():
     assert np.abs(P[0] - ref).max() / np.abs(ref).max() < 0.01
     assert np.array_equal(fl.rotor_speed_rad_s, 2 * np.pi * 5.0 * fl.speed_ratio)
     blocks = flight_blocks(fl, "elongation", block_s=0.5)
-    assert blocks[0].channels[-1] == "rotor.speed" and blocks[0].units[-1] == "rad/s"
+    assert blocks[0].channels[-3:] == ("rotor.speed", "flight.airspeed", "flight.gross_weight")
+    assert blocks[0].units[-3:] == ("rad/s", "m/s", "kg")
     with pytest.raises(InputError):
         flight_blocks(fl, "pressure")
 
@@ -292,14 +293,14 @@ def test_synth_flight_cli_writes_readable_bags(tmp_path):
     assert main(["synth-flight", "-o", str(out), "--accel-bag", str(acc), "--duration", "2", "--sample-rate", "500",
                  "--points", "1L,3R", "--axes", "xz", "--start-ns", "1000"]) == 0
     blocks, data = read_all(out)
-    assert data.shape == (1000, 5) and check_stream(blocks, 1000, 500.0) == 1000
+    assert data.shape == (1000, 7) and check_stream(blocks, 1000, 500.0) == 1000   # + the flight condition
     blocks, data = read_all(acc)
     assert blocks[0].channels == ("1L.x:acc", "1L.z:acc", "3R.x:acc", "3R.z:acc")
     assert main(["synth-flight", "-o", str(tmp_path / "x"), "--axes", "q"]) == 2
 
 
 SAMPLE_BAGS = {
-    "synthetic_flight_struts.mcap": ("/hems/strut_elongation", 5),
+    "synthetic_flight_struts.mcap": ("/hems/strut_elongation", 7),
     "synthetic_flight_floor_accel.mcap": ("/hems/floor_accel", 10),
 }
 
@@ -317,8 +318,12 @@ def test_sample_bags_read_back_with_consistent_stamps(name):
     assert all(b.channels == b0.channels and b.units == b0.units for b in blocks)
     if topic == "/hems/strut_elongation":
         assert b0.channels == ("strut1:elongation", "strut2:elongation", "strut3:elongation",
-                               "strut4:elongation", "rotor.speed")
+                               "strut4:elongation", "rotor.speed", "flight.airspeed", "flight.gross_weight")
+        assert b0.units[-3:] == ("rad/s", "m/s", "kg")
         assert np.abs(data[:, 4] / (2 * np.pi * 5.0) - 1).max() <= 0.02
         # regenerating the bag with the documented command gives the same data
         fl = synthesize()
         assert np.allclose(data[:, :4], fl.struts_m, rtol=0, atol=1e-12)
+        # the flight condition: the profile's airspeed, the take-off weight throughout
+        assert np.array_equal(data[:, 5], fl.airspeed_m_s) and np.all(data[:, 6] == 6500.0)
+        assert data[0, 5] == 0.0 and abs(data[-1, 5] - 72.0) < 1e-3

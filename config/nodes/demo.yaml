@@ -27,6 +27,9 @@
     rerank_threshold: 0.05       # re-rank when the estimate moves by > 5 %
     rank_period_s: 1.0           # advisor estimate instants: once per s of data (ranks at most that often)
     cost_id: equal               # equal | patient | two_crew | equipment (paper Table 6)
+    vehicle_family: ""           # "" = the fixed vehicle of models; demo: the ROM follows the bag's flight condition
+    schedule_period_s: 0.1       # scheduled vehicle: condition checked every 0.1 s of data (a fixed grid)
+    schedule_tolerance: 0.005    # scheduled vehicle: re-interpolate when the weight moved > 0.005 x grid spacing (1 kg)
 /**/vehicle:
   ros__parameters:
     pacing: fast                 # fast (flow-controlled, as fast as the graph consumes) | realtime

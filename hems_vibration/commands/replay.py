@@ -26,6 +26,10 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--topic", default=None, help="topic in the bag")
     parser.add_argument("--block-s", type=float, default=None, help="block length, s of data")
     parser.add_argument("--cost-id", default=None, help="cost matrix (equal, patient, two_crew, equipment)")
+    parser.add_argument("--vehicle-family", default=None, metavar="SPEC",
+                        help="scheduled vehicle (strut_bag): 'demo' (the demo family), a demo-family .yaml or a "
+                             "parametric .npz; the ROM follows the bag's flight-condition channels "
+                             "(flight.gross_weight, flight.airspeed, rotor.speed); '' = the fixed vehicle")
     parser.add_argument("--json", type=Path, default=None,
                         help="write the results as JSON (atomically; its directory must exist; never onto an input)")
 
@@ -54,7 +58,8 @@ def config_from_args(args: argparse.Namespace, bag: Path | None) -> Any:
     cfg = pl.config_from_params_file(path) if path is not None else pl.GraphConfig()
     over: dict[str, Any] = {}
     for opt, field in (("models", "models"), ("layout_id", "layout_id"), ("source", "source"),
-                       ("topic", "bag_topic"), ("block_s", "block_s"), ("cost_id", "cost_id")):
+                       ("topic", "bag_topic"), ("block_s", "block_s"), ("cost_id", "cost_id"),
+                       ("vehicle_family", "vehicle_family")):
         v = getattr(args, opt, None)
         if v is not None:
             over[field] = v
@@ -117,6 +122,11 @@ def run(args: argparse.Namespace) -> int:
         write_json_atomic(args.json, {"final_vi": vi, "ratings": ratings, "ranking": d["ranking"],
                                       "vi_history": d["vi_history"],
                                       # estimates before these data times are marked, not mixed in silently
-                                      **{k: d[k] for k in ("hub_settled_s", "hub_unsettled_s", "advisor_settled_s")}})
+                                      **{k: d[k] for k in ("hub_settled_s", "hub_unsettled_s", "advisor_settled_s")},
+                                      **({"vehicle_updates": d["vehicle_updates"]} if "vehicle_updates" in d else {})})
+    if res.vehicle_updates:
+        last = res.vehicle_updates[-1]
+        table += (f"\nvehicle family {cfg.vehicle_family}: {len(res.vehicle_updates)} model update(s), the last at "
+                  f"{last[0]:.3f} s: " + ", ".join(f"{k} = {v:g}" for k, v in last[1].items()))
     print(table)
     return 0

@@ -34,7 +34,12 @@ class GraphConfig:
     advisor, rank_period_s: its estimate instants (every rank_period_s of data, so it
     ranks at most once per period); cost_id one of :data:`COSTS`; daily_exposure_h: the
     working day each person's A(8) is of (``SubjectRating.a8`` = A(8) of that many hours at
-    the a_w so far; 8 h: A(8) = a_w).
+    the a_w so far; 8 h: A(8) = a_w). vehicle_family: scheduled streaming
+    (:mod:`hems_vibration.graph_core.schedule`; ``strut_bag`` only): ``demo`` (the demo
+    family), a demo-family ``.yaml`` or a parametric ``.npz``; "" = the fixed vehicle of
+    ``models``; the ROM follows the bag's flight-condition channels, checked every
+    schedule_period_s of data and re-interpolated when a parameter moved by more than
+    schedule_tolerance x its grid spacing.
     """
 
     models: str = "demo"
@@ -56,6 +61,9 @@ class GraphConfig:
     rank_period_s: float = 1.0
     cost_id: str = "equal"
     daily_exposure_h: float = 8.0
+    vehicle_family: str = ""
+    schedule_period_s: float = 0.1
+    schedule_tolerance: float = 0.005
     layout: LayoutSpec | None = None
 
     def __post_init__(self) -> None:
@@ -73,6 +81,16 @@ class GraphConfig:
         d = self.daily_exposure_h
         if not (isinstance(d, (int, float)) and math.isfinite(d) and 0 < d <= 24):
             raise InputError(f"daily_exposure_h must be more than 0 and at most 24 h, got {d!r}")
+        if self.vehicle_family:
+            if self.source != "strut_bag":
+                raise InputError(f"vehicle_family {self.vehicle_family!r} needs source strut_bag (a bag with "
+                                 f"flight-condition channels); source {self.source!r} "
+                                 + ("has none" if self.source == "model" else "does not use the vehicle model"))
+            p, t = self.schedule_period_s, self.schedule_tolerance
+            if not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):
+                raise InputError(f"schedule_period_s must be finite and > 0, got {p!r}")
+            if not (isinstance(t, (int, float)) and math.isfinite(t) and 0 <= t <= 1):
+                raise InputError(f"schedule_tolerance must be in [0, 1] (fraction of the grid spacing), got {t!r}")
 
     @property
     def cost(self) -> dict[str, float]:
@@ -180,6 +198,9 @@ def resolve_config_paths(params: Mapping[str, Any], base_dir: str | Path | None)
     for name in PATH_PARAMS:
         if isinstance(out.get(name), str):
             out[name] = resolve_reference(out[name], base_dir)
+    fam = out.get("vehicle_family")
+    if isinstance(fam, str) and fam not in ("", "demo"):
+        out["vehicle_family"] = resolve_reference(fam, base_dir)
     models = out.get("models")
     if isinstance(models, str) and ":" in models:
         mod, func = models.rsplit(":", 1)

@@ -16,12 +16,15 @@ from hems_vibration.graph_core.config import GraphConfig
 from hems_vibration.graph_core.layout_spec import LayoutSpec
 from hems_vibration.graph_core.models import Models, load_models
 from hems_vibration.graph_core.rater_bank import RaterBank, RatingValue, VIValue
+from hems_vibration.graph_core.schedule import Schedule, coupled_at, load_vehicle_family
 from hems_vibration.graph_core.sources import (StrutToHub, floor_channels, model_source, strut_channels_of,
                                                strut_model, table5_loads)
 from hems_vibration.graph_core.subject_filter import SubjectFilter
 from hems_vibration.graph_core.vehicle_stream import VehicleStream
 from hems_vibration.signal_block import Block
 from hems_vibration.recordings.record import unit_factor
+from hems_vibration.statespace import StateSpace
+from hems_vibration.vehicle.sources import HUB_FORCES
 
 
 def check_source(cfg: GraphConfig) -> None:
@@ -69,10 +72,29 @@ def strut_hub_blocks(raw: Iterable[Block], cfg: GraphConfig, models: Models, lay
                 chans = strut_channels_of(b, where)
                 scale = [unit_factor(b.units[b.channels.index(c)], "length", f"{where}: channel {c!r}")
                          for c in chans]
-                state["conv"] = StrutToHub(strut_model(models, layout, chans), chans, scale, cfg.nb_rev_hz,
-                                           cfg.hub_window_s)
+                if not cfg.vehicle_family:
+                    state["conv"] = StrutToHub(strut_model(models, layout, chans), chans, scale, cfg.nb_rev_hz,
+                                               cfg.hub_window_s)
+                else:
+                    sched = schedule_of(cfg)
+                    nominal = models.nominal()
+
+                    def model_at(cond: Mapping[str, float], chans: tuple[str, ...] = chans) -> StateSpace:
+                        # the aircraft as flown (nominal plant, initial layout) at the condition
+                        return coupled_at(nominal, sched.family.model_at(cond), layout).select(
+                            outputs=list(chans), inputs=list(HUB_FORCES))
+
+                    state["conv"] = StrutToHub(model_at(sched.condition_at(b)), chans, scale, cfg.nb_rev_hz,
+                                               cfg.hub_window_s, schedule=sched, model_at=model_at)
             yield state["conv"](b)
     return convert(), state
+
+
+def schedule_of(cfg: GraphConfig) -> Schedule | None:
+    """A fresh :class:`Schedule` of ``cfg``'s vehicle family (None without one)."""
+    if not cfg.vehicle_family:
+        return None
+    return Schedule(load_vehicle_family(cfg.vehicle_family), cfg.schedule_period_s, cfg.schedule_tolerance)
 
 
 def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:
@@ -140,9 +162,13 @@ class ReplayResult:
     hub_settled_s: float | None = None
     hub_unsettled_s: tuple[tuple[float, float], ...] = ()
     advisor_settled_s: float | None = None
+    #: scheduled vehicle: (s from the stream's first sample, condition) of every model update
+    vehicle_updates: tuple[tuple[float, Mapping[str, float]], ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
-        return {"layout_id": self.layout.layout_id,
+        sched = ({"vehicle_updates": [{"t_s": t, "condition": dict(c)} for t, c in self.vehicle_updates]}
+                 if self.vehicle_updates else {})
+        return {**sched, "layout_id": self.layout.layout_id,
                 "hub_settled_s": self.hub_settled_s,
                 "hub_unsettled_s": [list(s) for s in self.hub_unsettled_s],
                 "advisor_settled_s": self.advisor_settled_s,
@@ -186,7 +212,8 @@ class Pipeline:
         if self.cfg.source == "floor_bag":
             return src
         if self.vehicle is None:
-            self.vehicle = VehicleStream(self.models, self.layout, src.sample_rate_hz)
+            self.vehicle = VehicleStream(self.models, self.layout, src.sample_rate_hz,
+                                         schedule=schedule_of(self.cfg))
         return self.vehicle.step(src)
 
     def run(self, blocks: Iterable[Block], layout_changes: Mapping[int, LayoutSpec] | None = None,
@@ -222,9 +249,12 @@ class Pipeline:
             settled = conv.unsettled[0][1] if conv.unsettled else 0
             hub_settled = settled / f if settled < conv.tracker_next else None
         adv = self.advisor.settled_s
+        ups = ()
+        if self.vehicle is not None and self.vehicle.schedule is not None:
+            ups = tuple((i / self.vehicle.sample_rate_hz, c) for i, c in self.vehicle.updates)
         return ReplayResult(self.layout, tuple(self.bank.final_ratings()), tuple(vis), self.bank.final_vi(),
                             self.advisor.ranking, self.advisor.ranked_for, tuple(floors), tuple(rankings),
-                            hub_settled, spans, adv)
+                            hub_settled, spans, adv, ups)
 
 
 class Progress:

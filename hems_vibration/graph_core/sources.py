@@ -4,9 +4,9 @@ phase, rad) next to the forces, so phasor estimates downstream follow rotor-spee
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,9 @@ from hems_vibration.statespace import StateSpace
 from hems_vibration.recordings.record import unit_factor
 from hems_vibration.vehicle.flight_test import ROTOR_SPEED
 from hems_vibration.vehicle.sources import HUB_FORCES, harmonic_phasors, table5_hub_loads
+
+if TYPE_CHECKING:
+    from hems_vibration.graph_core.schedule import Schedule
 
 PHASE = "rotor.phase"   # Nb/rev phase, rad
 SPEED = ROTOR_SPEED     # rotor speed, rad/s (recorded with strut data)
@@ -357,7 +360,15 @@ class StrutToHub:
     COND_LIMIT = 30.0
 
     def __init__(self, model: StateSpace, strut_channels: Sequence[str], scale: Sequence[float],
-                 nb_rev_hz: float, window_s: float, blades: int = 5) -> None:
+                 nb_rev_hz: float, window_s: float, blades: int = 5, schedule: Schedule | None = None,
+                 model_at: Callable[[Mapping[str, float]], StateSpace] | None = None) -> None:
+        """schedule, model_at: a scheduled vehicle (:mod:`hems_vibration.graph_core.schedule`): the strut
+        response is that of ``model_at(condition)`` (hub forces -> struts) from each of the schedule's
+        updates on, ``model`` being the one at the stream's first sample; the flight-condition channels
+        are passed on with the hub forces, for the vehicle to follow."""
+        if (schedule is None) != (model_at is None):
+            raise InputError("StrutToHub: a schedule needs model_at, and model_at a schedule")
+        self.schedule, self.model_at = schedule, model_at
         self.model = model
         self.channels = tuple(strut_channels)
         self.scale = np.asarray(scale, dtype=float)
@@ -424,18 +435,45 @@ class StrutToHub:
         y = np.einsum("bki,bk->bi", U.conj(), strut_phasors) / sv     # U^H P / s
         return np.einsum("bij,bi->bj", Vh.conj(), y) / cn             # V (.) / column norms
 
+    def _set_model(self, model: StateSpace) -> None:
+        """Strut response of another model from here on (a scheduled update): the grid starts anew."""
+        self.model = model
+        self._sub = model.select(outputs=list(self.channels), inputs=list(HUB_FORCES))
+        self._nodes = {}
+
     def __call__(self, block: Block) -> Block:
         x = block.select(self.channels) * self.scale[None, :]
         ph = self.phase(block)
+        extra: tuple[str, ...] = ()
+        if self.schedule is not None:
+            from hems_vibration.graph_core.schedule import condition_channels_of
+
+            extra = condition_channels_of(self.schedule.family, block)
+        chans = HUB_FORCES + (PHASE,) + extra
+        units = ("N",) * 3 + ("rad",) + tuple(block.units[block.channels.index(c)] for c in extra)
         if block.samples == 0:
-            return replace(block, data=np.zeros((0, 4)), channels=HUB_FORCES + (PHASE,), units=("N",) * 3 + ("rad",))
+            return replace(block, data=np.zeros((0, len(chans))), channels=chans, units=units)
+        ups = self.schedule.updates(block) if self.schedule is not None else []
         tr = self.tracker.update(x, ph, block.first_sample_index, block.sample_rate_hz)
-        F = self.hub_phasors(tr.phasors, tr.frequency_hz, f"block {block.sequence}: ")
+        where = f"block {block.sequence}: "
+        if not ups:
+            F = self.hub_phasors(tr.phasors, tr.frequency_hz, where)
+        else:   # each piece through the strut response of the model in effect there
+            assert self.model_at is not None
+            F = np.empty((block.samples, 3), dtype=complex)
+            pos = 0
+            for up in ups:
+                if up.offset > pos:
+                    F[pos:up.offset] = self.hub_phasors(tr.phasors[pos:up.offset], tr.frequency_hz[pos:up.offset],
+                                                        where)
+                    pos = up.offset
+                self._set_model(self.model_at(up.condition))
+            F[pos:] = self.hub_phasors(tr.phasors[pos:], tr.frequency_hz[pos:], where)
         self.phasors, self.frequency_hz = F[-1], float(tr.frequency_hz[-1])
         self.sample_rate_hz = block.sample_rate_hz
         hub = np.real(F * np.exp(1j * ph)[:, None])
-        return replace(block, data=np.column_stack([hub, ph]), channels=HUB_FORCES + (PHASE,),
-                       units=("N",) * 3 + ("rad",))
+        return replace(block, data=np.column_stack([hub, ph] + ([block.select(extra)] if extra else [])),
+                       channels=chans, units=units)
 
 
 def strut_model(models: Models, layout: LayoutSpec, strut_channels: Sequence[str]) -> StateSpace:

@@ -60,6 +60,12 @@ GRAPH_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("cost_id", "equal", "cost matrix of the vibration index", choices=tuple(COSTS)),
     ParamSpec("daily_exposure_h", 8.0, "the working day each person's A(8) is of (SubjectRating.a8), h",
               0.01, 24.0),
+    ParamSpec("vehicle_family", "", "scheduled vehicle: '' (the fixed vehicle of models), 'demo', a demo-family "
+              ".yaml or a parametric .npz; follows the strut bag's flight-condition channels"),
+    ParamSpec("schedule_period_s", 0.1, "scheduled vehicle: the flight condition is checked every this much "
+              "data, s", 0.001, 600.0),
+    ParamSpec("schedule_tolerance", 0.005, "scheduled vehicle: re-interpolate when a parameter moved by more "
+              "than this fraction of its grid spacing", 0.0, 1.0),
 )
 assert tuple(p.name for p in GRAPH_PARAMS) == SCALAR_FIELDS, "GRAPH_PARAMS out of step with GraphConfig"
 
@@ -170,7 +176,7 @@ def _resolve_paths(node: Any, params: dict[str, Any]) -> dict[str, Any]:
     from hems_vibration.graph_core.config import PATH_PARAMS, resolve_config_paths
 
     out = dict(params)
-    for name in (*PATH_PARAMS, "models"):
+    for name in (*PATH_PARAMS, "models", "vehicle_family"):
         if name in out:
             src = params_file_of(tuple(sys.argv), node.get_name(), node.get_fully_qualified_name(), name)
             out[name] = resolve_config_paths({name: out[name]}, src.resolve().parent if src else None)[name]

@@ -372,6 +372,11 @@ class VehicleNode(common.GraphNodeMixin, Node):
                       "unacknowledged_blocks": sorted(self.unacked), "ack_timeouts": self.ack_timeouts,
                       "foreign_end": None if self._foreign_end is None else
                       {"sequence": self._foreign_end[0], "first_sample_index": self._foreign_end[1]}}
+        veh = self.pipe.vehicle
+        if veh is not None and veh.schedule is not None:   # scheduled vehicle: its model updates
+            self.final["vehicle_updates"] = [[i, c] for i, c in veh.updates]
+            self.get_logger().info(f"vehicle family {self.cfg.vehicle_family}: {len(veh.updates)} model "
+                                   f"update(s), {veh.update_cpu_s:.2f} s building them")
         self.get_logger().info(f"end of stream after {self.published + 1} blocks"
                                + ("" if self.complete else " (ended early: an end_of_stream from elsewhere)")
                                + (f"; {len(self.unacked)} block(s) never acknowledged" if self.unacked else ""))
@@ -395,8 +400,18 @@ class VehicleNode(common.GraphNodeMixin, Node):
             ("pacing", self.p["pacing"]), ("published_blocks", str(self.published + 1)),
             ("acknowledged_up_to", str(self.acked)), ("unacknowledged_blocks", str(lost)),
             ("ack_timeouts", str(self.ack_timeouts)),
-            ("complete", "" if self.complete is None else str(self.complete).lower())))
+            ("complete", "" if self.complete is None else str(self.complete).lower()),
+            *self._schedule_values()))
         self.pub_diag.publish(diagnostics.to_diagnostic_array([st], self._end_ns, self.get_fully_qualified_name()))
+
+
+    def _schedule_values(self) -> tuple[tuple[str, str], ...]:
+        """Diagnostic values of a scheduled vehicle: model updates so far and the condition in effect."""
+        veh = self.pipe.vehicle
+        if veh is None or veh.schedule is None or not veh.updates:
+            return ()
+        return (("vehicle_updates", str(len(veh.updates))),
+                *((f"vehicle_{k}", f"{v:g}") for k, v in veh.updates[-1][1].items()))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -7,12 +7,19 @@ segments -- hover, transition, cruise -- each with a start and end value of
   maximum (transition through translational lift and high-speed cruise are
   the high-vibration conditions of a helicopter; hover is low),
 - the rotor speed as a fraction of nominal (within +-2 %),
+- the airspeed (m/s) the segment flies at,
 
 joined by smooth (cosine) ramps inside each segment, plus a slow rotor-speed
 wander (governor), optional 2Nb/rev loads following the same envelope, and
 white sensor noise. The hub loads go through the demo helicopter ROM
 (nominal plant, no occupants) by quasi-steady harmonic synthesis
-(:func:`hems_vibration.vehicle.sources.harmonic_response_series`).
+(:func:`hems_vibration.vehicle.sources.harmonic_response_series`), at the
+profile's gross weight (default the model's take-off weight; another weight
+takes the demo family's ROM there, :mod:`hems_vibration.vehicle.demo_family`).
+
+The strut bag carries the flight condition next to the struts, as channels a
+scheduled replay follows (:mod:`hems_vibration.graph_core.schedule`):
+``rotor.speed`` (rad/s), ``flight.airspeed`` (m/s), ``flight.gross_weight`` (kg).
 
 Everything here is synthetic and labelled so: the numbers illustrate the
 pipeline, they are not flight-test results.
@@ -34,6 +41,10 @@ from hems_vibration.errors import InputError
 from hems_vibration.signal_block import Block, split_record
 from hems_vibration.vehicle.flight_test import ROTOR_SPEED, TOPICS
 from hems_vibration.vehicle.sources import harmonic_response_series, rotor_phase, table5_hub_loads
+
+#: flight-condition channels of the strut bag (names of :mod:`hems_vibration.graph_core.schedule`)
+AIRSPEED = "flight.airspeed"          # m/s
+GROSS_WEIGHT = "flight.gross_weight"  # kg
 
 __all__ = [
     "Segment",
@@ -57,6 +68,7 @@ class Segment:
     amplitude: tuple[float, float]
     speed_ratio: tuple[float, float]
     description: str = ""
+    airspeed_m_s: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -66,7 +78,9 @@ class FlightProfile:
     speed_wander: amplitude (fraction) and period (s) of a sinusoidal rotor-speed
     wander on top of the segments; two_nb: also 2Nb/rev loads (a quarter of the
     Nb/rev amplitudes, same envelope); noise: white sensor noise rms of strut
-    elongations (m) and floor accelerations (m/s^2); seed: noise seed.
+    elongations (m) and floor accelerations (m/s^2); seed: noise seed;
+    gross_weight_kg: the aircraft's weight over the flight (None: the model's
+    take-off weight; a flight of minutes burns a few kg, so it is one value).
     """
 
     segments: tuple[Segment, ...]
@@ -76,6 +90,7 @@ class FlightProfile:
     accel_noise_m_s2: float = 0.02
     seed: int = 2020
     name: str = "synthetic"
+    gross_weight_kg: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -135,7 +150,8 @@ def load_profile(path: str | Path | None = None) -> FlightProfile:
             raise InputError(f"{src}: {w} must be a mapping")
         segs.append(Segment(str(s.get("name", f"segment{i}")), _num(s, "duration_s", src, w, lo=1e-3),
                             _pair(s, "amplitude", src, w, 0.0, 10.0),
-                            _pair(s, "speed_ratio", src, w, 0.98, 1.02), str(s.get("description", ""))))
+                            _pair(s, "speed_ratio", src, w, 0.98, 1.02), str(s.get("description", "")),
+                            _pair(s, "airspeed_m_s", src, w, 0.0, 200.0) if "airspeed_m_s" in s else (0.0, 0.0)))
     wander = d.get("speed_wander", {}) or {}
     noise = d.get("noise", {}) or {}
     prof = FlightProfile(
@@ -145,12 +161,25 @@ def load_profile(path: str | Path | None = None) -> FlightProfile:
         bool(d.get("two_nb", True)),
         _num(noise, "elongation_m", src, "noise", 0.0, 0.0),
         _num(noise, "accel_m_s2", src, "noise", 0.0, 0.0),
-        int(d.get("seed", 2020)), str(d.get("name", p.stem)))
+        int(d.get("seed", 2020)), str(d.get("name", p.stem)),
+        _num(d, "gross_weight_kg", src, "profile", None, 100.0) if d.get("gross_weight_kg") is not None else None)
     return prof
 
 
 def _smooth(a: float, b: float, x: np.ndarray) -> np.ndarray:
     return a + (b - a) * 0.5 * (1.0 - np.cos(np.pi * np.clip(x, 0.0, 1.0)))
+
+
+def airspeed_series(profile: FlightProfile, t: np.ndarray) -> np.ndarray:
+    """Airspeed (m/s) at times ``t`` (s): each segment's start -> end value by the cosine ramp."""
+    t = np.asarray(t, dtype=float)
+    v = np.empty_like(t)
+    t0 = 0.0
+    for k, s in enumerate(profile.segments):
+        m = (t >= t0) & ((t < t0 + s.duration_s) | (k == len(profile.segments) - 1))
+        v[m] = _smooth(*s.airspeed_m_s, (t[m] - t0) / s.duration_s)
+        t0 += s.duration_s
+    return v
 
 
 def profile_series(profile: FlightProfile, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -182,7 +211,8 @@ def profile_series(profile: FlightProfile, t: np.ndarray) -> tuple[np.ndarray, n
 
 @dataclass(frozen=True, eq=False)
 class SyntheticFlight:
-    """Sampled synthetic flight: struts ``[samples x 4]`` (m), rotor speed (rad/s), floor acc (m/s^2)."""
+    """Sampled synthetic flight: struts ``[samples x 4]`` (m), rotor speed (rad/s), floor acc (m/s^2);
+    airspeed_m_s ``(samples,)``, gross_weight_kg (one value: the flight's)."""
 
     sample_rate_hz: float
     strut_channels: tuple[str, ...]
@@ -196,15 +226,21 @@ class SyntheticFlight:
     hub_loads_n: np.ndarray
     profile: FlightProfile
     meta: Mapping[str, Any] = field(default_factory=dict)
+    airspeed_m_s: np.ndarray | None = None
+    gross_weight_kg: float | None = None
 
 
 def synthesize(profile: FlightProfile | None = None, sample_rate_hz: float = 1000.0,
                duration_s: float | None = None, config_path: str | Path | None = None,
-               accel_points: Sequence[str] | None = None, accel_axes: str = "z") -> SyntheticFlight:
+               accel_points: Sequence[str] | None = None, accel_axes: str = "z",
+               family_path: str | Path | None = None) -> SyntheticFlight:
     """Sample the profile through the demo helicopter ROM.
 
     accel_points: attachment points whose floor accelerations to produce
-    (default all), ``accel_axes`` the axes (``"z"``, ``"xyz"``).
+    (default all), ``accel_axes`` the axes (``"z"``, ``"xyz"``). A profile
+    ``gross_weight_kg`` other than the model's take-off weight takes the ROM of
+    the demo family (``family_path``, default ``config/vehicle/demo_family.yaml``)
+    at that weight, and Table 5 loads in % of that weight.
     """
     from hems_vibration.vehicle.demo_helicopter import load_demo_helicopter
 
@@ -216,26 +252,36 @@ def synthesize(profile: FlightProfile | None = None, sample_rate_hz: float = 100
         raise InputError(f"synthetic flight: {dur} s at {sample_rate_hz} Hz gives fewer than 2 samples")
     t = np.arange(n) / sample_rate_hz
     amp, spd, seg = profile_series(prof, t)
-    loads = table5_hub_loads(heli.tow_kg, heli.nb_rev_hz, two_nb=prof.two_nb, gravity_m_s2=heli.gravity_m_s2)
+    gw = heli.tow_kg if prof.gross_weight_kg is None else float(prof.gross_weight_kg)
+    rom = heli.rom
+    if gw != heli.tow_kg:   # the airframe at the flight's weight (fuel burned): the family's ROM
+        from hems_vibration.vehicle.demo_family import load_demo_family
+
+        rom = load_demo_family(family_path).rom.model_at({"gross_weight_kg": gw})
+    loads = table5_hub_loads(gw, heli.nb_rev_hz, two_nb=prof.two_nb, gravity_m_s2=heli.gravity_m_s2)
     struts = tuple(f"{s.name}:elongation" for s in heli.struts)
     pts = [p.label for p in heli.points] if accel_points is None else list(accel_points)
     acc = tuple(f"{p}.{a}:acc" for p in pts for a in accel_axes)
     outs = list(struts) + list(acc)
-    y = harmonic_response_series(heli.rom, loads, outs, sample_rate_hz, n, speed_ratio=spd, amplitude_scale=amp)
+    y = harmonic_response_series(rom, loads, outs, sample_rate_hz, n, speed_ratio=spd, amplitude_scale=amp)
     rng = np.random.default_rng(prof.seed)
     ys = y[:, :len(struts)] + prof.elongation_noise_m * rng.standard_normal((n, len(struts)))
     ya = y[:, len(struts):] + prof.accel_noise_m_s2 * rng.standard_normal((n, len(acc)))
     omega = 2 * np.pi * heli.rotor_speed_rpm / 60.0 * spd
     hub = loads.sample(sample_rate_hz, n, speed_ratio=spd, amplitude_scale=amp)
-    meta = {"vehicle": heli.rom.name, "config": heli.config_path, "nb_rev_hz": heli.nb_rev_hz,
-            "tow_kg": heli.tow_kg, "phase0_rad": float(rotor_phase(t[:1], heli.nb_rev_hz, spd[:1])[0])}
-    return SyntheticFlight(float(sample_rate_hz), struts, ys, omega, acc, ya, amp, spd, seg, hub, prof, meta)
+    meta = {"vehicle": rom.name, "config": heli.config_path, "nb_rev_hz": heli.nb_rev_hz,
+            "tow_kg": heli.tow_kg, "gross_weight_kg": gw,
+            "phase0_rad": float(rotor_phase(t[:1], heli.nb_rev_hz, spd[:1])[0])}
+    return SyntheticFlight(float(sample_rate_hz), struts, ys, omega, acc, ya, amp, spd, seg, hub, prof, meta,
+                           airspeed_series(prof, t), gw)
 
 
 def flight_blocks(flight: SyntheticFlight, what: str = "elongation", block_s: float = 0.1,
                   stream_start_ns: int = DEFAULT_EPOCH_NS, include_rotor_speed: bool = True,
                   frame_id: str = "base_link") -> list[Block]:
-    """SignalBlocks of the strut elongations (+ ``rotor.speed``) or of the floor accelerations.
+    """SignalBlocks of the strut elongations (+ ``rotor.speed``, ``flight.airspeed``,
+    ``flight.gross_weight`` with ``include_rotor_speed``: the flight condition) or of the floor
+    accelerations.
 
     stream_start_ns: data time of sample 0 (ns since the Unix epoch); a synthetic flight
     has no time of its own, so by default the documented epoch
@@ -248,6 +294,11 @@ def flight_blocks(flight: SyntheticFlight, what: str = "elongation", block_s: fl
             data = np.column_stack([data, flight.rotor_speed_rad_s])
             chans.append(ROTOR_SPEED)
             units.append("rad/s")
+            if flight.airspeed_m_s is not None and flight.gross_weight_kg is not None:
+                data = np.column_stack([data, flight.airspeed_m_s,
+                                        np.full(data.shape[0], float(flight.gross_weight_kg))])
+                chans += [AIRSPEED, GROSS_WEIGHT]
+                units += ["m/s", "kg"]
     elif what == "accel":
         data, chans, units = flight.accel_m_s2, list(flight.accel_channels), ["m/s^2"] * len(flight.accel_channels)
     else:
