@@ -371,3 +371,28 @@ def test_simulator_physical_state_is_the_continuous_one():
     second.reset_physical(first.physical_state(u[200]), u[200])
     y = np.vstack([y1, second.step(u[200:])])
     assert np.abs(y - whole).max() <= 1e-10 * np.abs(whole).max()
+
+
+def test_layout_change_keeps_the_scheduled_model(fam, models):
+    """A layout change under a schedule re-couples the family's model in effect (not the fixed
+    vehicle) and carries the vehicle's state; the schedule goes on from there."""
+    a, b = models.candidates[0], models.candidates[1]
+    w = 6300.0 - 20.0 * np.arange(3000) / FS
+    blocks = cut(hub_stream(w), [1000])
+    vs = VehicleStream(models, a, FS, schedule=Schedule(fam, 0.1, 0.005))
+    vs.step(blocks[0])
+    vs.set_layout(b)
+    y = vs.step(blocks[1])
+    assert y.channels == tuple(f"{d}:acc" for d in vs.dofs) and vs.layout is b
+    assert vs._sim.model.n_states == coupled_at(models, fam.model_at(vs.updates[-1][1]), b).n_states
+    vs.step(blocks[2])
+    assert [i for i, _ in vs.updates] == list(range(0, 3000, 100))
+    # the same stream with the same change, cut differently: the same output after the change
+    vs2 = VehicleStream(models, a, FS, schedule=Schedule(fam, 0.1, 0.005))
+    for x in cut(blocks[0], [250]):
+        vs2.step(x)
+    vs2.set_layout(b)
+    b1 = blocks[1]
+    y2 = np.vstack([vs2.step(replace(b1, data=b1.data[p:p + 333], first_sample_index=b1.first_sample_index + p)).data
+                    for p in range(0, b1.samples, 333)])
+    assert np.abs(y2 - y.data).max() <= 1e-9 * np.abs(y.data).max()
