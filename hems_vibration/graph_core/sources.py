@@ -349,9 +349,10 @@ class StrutToHub:
     ``H(f)`` comes from a grid in frequency fixed by ``nb_rev_hz`` (:data:`H_GRID_STEP`,
     cubic interpolation between nodes): each node is computed once, so a dense frequency
     response costs once per node, not once per sample, and the value at a sample depends
-    only on its frequency, not on block ends. It is inverted per sample by a
-    column-scaled SVD whose condition number is checked as in
-    :func:`hems_vibration.vehicle.sources.equivalent_hub_loads` (limit 30).
+    only on its frequency, not on block ends. It is inverted per sample by column-scaled
+    least squares whose condition number is checked as in
+    :func:`hems_vibration.vehicle.sources.equivalent_hub_loads` (limit 30): the normal
+    equations in closed form (:func:`_cholesky_solve_3x3`, :func:`_condition_3x3`).
 
     Settling: estimates of the first ``window_s`` of data (and after a gap) come from a
     partial window; :attr:`settled_index` / :attr:`unsettled` name them.
@@ -424,16 +425,18 @@ class StrutToHub:
         cn = np.linalg.norm(H, axis=1)                                # column norms (B, 3)
         if not np.all(cn > 0):
             raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not respond to every hub force")
-        U, sv, Vh = np.linalg.svd(H / cn[:, None, :], full_matrices=False)
-        with np.errstate(divide="ignore"):
-            cond = np.where(sv[:, -1] > 0, sv[:, 0] / sv[:, -1], np.inf)
+        A = H / cn[:, None, :]
+        G = np.einsum("bki,bkj->bij", A.conj(), A)                    # (B, 3, 3) Hermitian, unit diagonal
+        cond = np.sqrt(_condition_3x3(G))
         if not np.all(cond <= self.COND_LIMIT):
             i = int(np.argmax(~(cond <= self.COND_LIMIT)))
             raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not determine the three "
                              f"hub forces at {frequency_hz[i]:.6g} Hz (scaled condition number {cond[i]:.3g} > "
                              f"{self.COND_LIMIT:g}); more or other struts are needed")
-        y = np.einsum("bki,bk->bi", U.conj(), strut_phasors) / sv     # U^H P / s
-        return np.einsum("bij,bi->bj", Vh.conj(), y) / cn             # V (.) / column norms
+        # the normal equations, solved per sample in closed form: with the scaled condition number
+        # at most 30 they lose at most 30^2 eps (1e-13) against the SVD, which on 1000 4x3 matrices
+        # per block took 70 % of a strut-bag replay (one LAPACK call per sample)
+        return _cholesky_solve_3x3(G, np.einsum("bki,bk->bi", A.conj(), strut_phasors)) / cn
 
     def _set_model(self, model: StateSpace) -> None:
         """Strut response of another model from here on (a scheduled update): the grid starts anew."""
@@ -474,6 +477,45 @@ class StrutToHub:
         hub = np.real(F * np.exp(1j * ph)[:, None])
         return replace(block, data=np.column_stack([hub, ph] + ([block.select(extra)] if extra else [])),
                        channels=chans, units=units)
+
+
+def _condition_3x3(G: np.ndarray) -> np.ndarray:
+    """Condition numbers ``lambda_max / lambda_min`` of Hermitian positive semi-definite 3x3
+    matrices ``G`` (B, 3, 3), closed form (the trigonometric solution of the characteristic
+    cubic); inf where ``G`` is singular."""
+    g11, g22, g33 = G[:, 0, 0].real, G[:, 1, 1].real, G[:, 2, 2].real
+    g12, g13, g23 = G[:, 0, 1], G[:, 0, 2], G[:, 1, 2]
+    q = (g11 + g22 + g33) / 3.0
+    p1 = np.abs(g12) ** 2 + np.abs(g13) ** 2 + np.abs(g23) ** 2
+    p = np.sqrt(((g11 - q) ** 2 + (g22 - q) ** 2 + (g33 - q) ** 2 + 2.0 * p1) / 6.0)
+    a, b, c = g11 - q, g22 - q, g33 - q
+    det = a * b * c + 2.0 * (g12 * g23 * g13.conj()).real - a * np.abs(g23) ** 2 - b * np.abs(g13) ** 2 \
+        - c * np.abs(g12) ** 2                                        # det(G - q I), real for Hermitian G
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(p > 0, det / (2.0 * p ** 3), 0.0)
+        phi = np.arccos(np.clip(r, -1.0, 1.0)) / 3.0
+        lo = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)            # smallest eigenvalue
+        hi = q + 2.0 * p * np.cos(phi)                                # largest
+        return np.where(lo > 0, hi / lo, np.inf)
+
+
+def _cholesky_solve_3x3(G: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``G x = b`` for Hermitian positive definite 3x3 ``G`` (B, 3, 3) and ``b`` (B, 3), per row,
+    by Cholesky ``G = L L^H`` in closed form (vectorised over B; LAPACK per 3x3 costs more in
+    calls than in arithmetic)."""
+    l11 = np.sqrt(G[:, 0, 0].real)
+    l21 = G[:, 1, 0] / l11
+    l31 = G[:, 2, 0] / l11
+    l22 = np.sqrt(G[:, 1, 1].real - np.abs(l21) ** 2)
+    l32 = (G[:, 2, 1] - l31 * l21.conj()) / l22
+    l33 = np.sqrt(G[:, 2, 2].real - np.abs(l31) ** 2 - np.abs(l32) ** 2)
+    y1 = b[:, 0] / l11                                                # L y = b
+    y2 = (b[:, 1] - l21 * y1) / l22
+    y3 = (b[:, 2] - l31 * y1 - l32 * y2) / l33
+    x3 = y3 / l33                                                     # L^H x = y
+    x2 = (y2 - l32.conj() * x3) / l22
+    x1 = (y1 - l21.conj() * x2 - l31.conj() * x3) / l11
+    return np.stack([x1, x2, x3], axis=1)
 
 
 def strut_model(models: Models, layout: LayoutSpec, strut_channels: Sequence[str]) -> StateSpace:

@@ -1,0 +1,53 @@
+"""The strut-to-hub least squares in closed form against numpy's SVD and lstsq (independent references).
+
+``StrutToHub.hub_phasors`` solves, per sample, the column-scaled normal equations of a
+struts x 3 response with a closed-form 3x3 Cholesky and checks the scaled condition
+number with the closed-form eigenvalues of the 3x3 Gram matrix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hems_vibration.graph_core.sources import _cholesky_solve_3x3, _condition_3x3
+
+
+def scaled(rng: np.random.Generator, b: int, struts: int = 4) -> np.ndarray:
+    H = rng.standard_normal((b, struts, 3)) + 1j * rng.standard_normal((b, struts, 3))
+    return H / np.linalg.norm(H, axis=1)[:, None, :]
+
+
+def test_condition_numbers_equal_the_squared_svd_ratio() -> None:
+    A = scaled(np.random.default_rng(4), 2000)
+    sv = np.linalg.svd(A, compute_uv=False)
+    G = np.einsum("bki,bkj->bij", A.conj(), A)
+    ref = (sv[:, 0] / sv[:, -1]) ** 2
+    keep = ref <= 30.0 ** 2  # the range the check decides in
+    assert keep.sum() > 1000
+    np.testing.assert_allclose(_condition_3x3(G)[keep], ref[keep], rtol=1e-11)
+    # and the decision is the same either side of the limit
+    assert np.array_equal(np.sqrt(_condition_3x3(G)) <= 30.0, sv[:, 0] / sv[:, -1] <= 30.0)
+
+
+def test_solution_equals_lstsq_per_sample() -> None:
+    rng = np.random.default_rng(5)
+    A = scaled(rng, 300, struts=5)
+    P = rng.standard_normal((300, 5)) + 1j * rng.standard_normal((300, 5))
+    G = np.einsum("bki,bkj->bij", A.conj(), A)
+    got = _cholesky_solve_3x3(G, np.einsum("bki,bk->bi", A.conj(), P))
+    sv = np.linalg.svd(A, compute_uv=False)
+    for k in np.flatnonzero(sv[:, 0] / sv[:, -1] <= 30.0):
+        ref = np.linalg.lstsq(A[k], P[k], rcond=None)[0]
+        np.testing.assert_allclose(got[k], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("rank_deficient", ["repeated column", "zero combination"])
+def test_singular_responses_are_refused(rank_deficient: str) -> None:
+    A = scaled(np.random.default_rng(6), 8)
+    if rank_deficient == "repeated column":
+        A[:, :, 2] = A[:, :, 0]
+    else:
+        A[:, :, 2] = (A[:, :, 0] + A[:, :, 1]) / np.linalg.norm(A[:, :, 0] + A[:, :, 1], axis=1)[:, None]
+    G = np.einsum("bki,bkj->bij", A.conj(), A)
+    assert np.all(np.sqrt(_condition_3x3(G)) > 1e6)
