@@ -51,3 +51,17 @@ def test_singular_responses_are_refused(rank_deficient: str) -> None:
         A[:, :, 2] = (A[:, :, 0] + A[:, :, 1]) / np.linalg.norm(A[:, :, 0] + A[:, :, 1], axis=1)[:, None]
     G = np.einsum("bki,bkj->bij", A.conj(), A)
     assert np.all(np.sqrt(_condition_3x3(G)) > 1e6)
+
+
+def test_multi_column_solve_equals_numpy_solve() -> None:
+    # the phasor tracker's real symmetric 3x3 normal equations, several channels at once
+    rng = np.random.default_rng(7)
+    ph = rng.uniform(0.0, 60.0, (400, 300))
+    c, s = np.cos(ph), np.sin(ph)
+    G = np.empty((400, 3, 3))
+    G[:, 0] = np.stack([np.full(400, 300.0), c.sum(1), s.sum(1)], axis=1)
+    G[:, 1] = np.stack([c.sum(1), (c * c).sum(1), (c * s).sum(1)], axis=1)
+    G[:, 2] = np.stack([s.sum(1), (c * s).sum(1), (s * s).sum(1)], axis=1)
+    b = rng.standard_normal((400, 3, 5))
+    ref = np.linalg.solve(G, b)
+    np.testing.assert_allclose(_cholesky_solve_3x3(G, b), ref, rtol=0, atol=1e-12 * np.abs(ref).max())

@@ -209,7 +209,9 @@ def phasors_from_sums(n: np.ndarray, Sc: np.ndarray, Ss: np.ndarray, Scc: np.nda
     G[:, 0, 0], G[:, 0, 1], G[:, 0, 2] = n, Sc, Ss
     G[:, 1, 0], G[:, 1, 1], G[:, 1, 2] = Sc, Scc, Scs
     G[:, 2, 0], G[:, 2, 1], G[:, 2, 2] = Ss, Scs, n - Scc
-    coef = np.linalg.solve(G, np.stack([Sx, Sxc, Sxs], axis=1))       # (b, 3, channels)
+    # symmetric positive definite: Cholesky in closed form (np.linalg.solve made one LAPACK call
+    # per sample, 0.5 ms per 1000-sample block)
+    coef = _cholesky_solve_3x3(G, np.stack([Sx, Sxc, Sxs], axis=1))  # (b, 3, channels)
     return coef[:, 1, :] - 1j * coef[:, 2, :]
 
 
@@ -500,15 +502,17 @@ def _condition_3x3(G: np.ndarray) -> np.ndarray:
 
 
 def _cholesky_solve_3x3(G: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``G x = b`` for Hermitian positive definite 3x3 ``G`` (B, 3, 3) and ``b`` (B, 3), per row,
-    by Cholesky ``G = L L^H`` in closed form (vectorised over B; LAPACK per 3x3 costs more in
-    calls than in arithmetic)."""
+    """``G x = b`` for Hermitian (or real symmetric) positive definite 3x3 ``G`` (B, 3, 3) and
+    ``b`` (B, 3) or (B, 3, K), per row, by Cholesky ``G = L L^H`` in closed form (vectorised over
+    B; LAPACK per 3x3 costs more in calls than in arithmetic)."""
+    e = (slice(None),) + (None,) * (b.ndim - 2)                       # L's entries against b's columns
     l11 = np.sqrt(G[:, 0, 0].real)
     l21 = G[:, 1, 0] / l11
     l31 = G[:, 2, 0] / l11
     l22 = np.sqrt(G[:, 1, 1].real - np.abs(l21) ** 2)
     l32 = (G[:, 2, 1] - l31 * l21.conj()) / l22
     l33 = np.sqrt(G[:, 2, 2].real - np.abs(l31) ** 2 - np.abs(l32) ** 2)
+    l11, l21, l31, l22, l32, l33 = (v[e] for v in (l11, l21, l31, l22, l32, l33))
     y1 = b[:, 0] / l11                                                # L y = b
     y2 = (b[:, 1] - l21 * y1) / l22
     y3 = (b[:, 2] - l31 * y1 - l32 * y2) / l33
