@@ -396,3 +396,29 @@ def test_layout_change_keeps_the_scheduled_model(fam, models):
     y2 = np.vstack([vs2.step(replace(b1, data=b1.data[p:p + 333], first_sample_index=b1.first_sample_index + p)).data
                     for p in range(0, b1.samples, 333)])
     assert np.abs(y2 - y.data).max() <= 1e-9 * np.abs(y.data).max()
+
+
+def test_the_advisor_ranks_with_the_vehicle_of_the_condition(models, fam):
+    """The advisor follows the same schedule: a 5900 kg flight is ranked with the family's 5900 kg
+    vehicle (the floor the vehicle stream computes), not with the fixed 6500 kg one, whose
+    predicted VI of the baseline layout is 18 % lower at the same hub loads (measured)."""
+    from hems_vibration.graph_core.advisor import layout_vi, predict_aw, rank_layouts
+    from hems_vibration.vehicle.synthetic import flight_blocks, load_profile, synthesize
+
+    fl = synthesize(replace(load_profile(), gross_weight_kg=5900.0, two_nb=False), duration_s=5.0)
+    raw = flight_blocks(fl, "elongation", 0.1)
+    cfg = GraphConfig(source="strut_bag", bag_path="unused", block_s=0.1, vehicle_family="demo")
+    res, _hub, pipe = pipeline_run(cfg, models, raw)
+    adv = pipe.advisor
+    assert adv.stats.ranked >= 1 and res.ranking is not None
+    at = replace(models, vehicle=fam.model_at({"gross_weight_kg": 5900.0}), _coupled={})
+    F, f = adv.ranked_for, adv.frequency_hz
+    ref = rank_layouts(at, adv.candidates, F, f, adv.cost, adv.cost_id, stamp_ns=res.ranking.stamp_ns)
+    assert [s.layout_id for s in res.ranking.layouts] == [s.layout_id for s in ref.layouts]
+    for got, want in zip(res.ranking.layouts, ref.layouts):
+        assert got.vi == pytest.approx(want.vi, rel=1e-12)
+    lay = adv.candidates[0]
+    assert adv.predicted_vi(lay) == pytest.approx(layout_vi(lay, adv.cost, predict_aw(at, lay, F, f)), rel=1e-12)
+    fixed = layout_vi(lay, adv.cost, predict_aw(models, lay, F, f))
+    print("predicted VI scheduled / fixed vehicle:", adv.predicted_vi(lay) / fixed)
+    assert abs(adv.predicted_vi(lay) / fixed - 1) > 0.1  # the fixed vehicle would mispredict (1.216)

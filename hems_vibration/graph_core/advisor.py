@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 from typing import TYPE_CHECKING
 
@@ -15,6 +15,7 @@ from hems_vibration.errors import InputError
 from hems_vibration.graph_core.layout_spec import LayoutSpec
 from hems_vibration.graph_core.models import Models, used_dofs
 from hems_vibration.graph_core.rater_bank import cost_vector
+from hems_vibration.graph_core.schedule import Schedule, load_vehicle_family
 from hems_vibration.graph_core.sources import PHASE, SPEED, RotorPhase, _Window
 from hems_vibration.layouts.cost import vibration_index
 from hems_vibration.layouts.evaluate import Excitation, attached_floor_acc, plant_compliance
@@ -240,6 +241,7 @@ class RankRequest:
     hub_phasors: np.ndarray
     frequency_hz: float
     layout: LayoutSpec
+    models: Models | None = None  # a scheduled vehicle: the models at the instant's flight condition
 
 
 @dataclass
@@ -269,8 +271,15 @@ class Advisor:
 
     def __init__(self, models: Models, candidates: Sequence[LayoutSpec], frequency_hz: float,
                  window_s: float, threshold: float, cost: Mapping[str, float], cost_id: str,
-                 period_s: float = 1.0, start_s: float = 0.0) -> None:
+                 period_s: float = 1.0, start_s: float = 0.0, schedule: Schedule | None = None) -> None:
+        """schedule: a scheduled vehicle (:mod:`hems_vibration.graph_core.schedule`, fed the same
+        hub-load blocks, which carry the flight-condition channels): an instant is ranked with the
+        vehicle of the condition in effect at its last sample, as the vehicle stream computes the
+        floor with it; without one, with ``models``' fixed vehicle."""
         self.models = models
+        self.schedule = schedule
+        self._scheduled: list[tuple[int, Models]] = []  # (first sample index, models) of each update
+        self.ranked_models = models                      # the models of the latest ranking
         self.candidates = tuple(candidates)
         self.frequency_hz = frequency_hz   # of the estimate ranked for
         self.threshold = threshold
@@ -289,9 +298,12 @@ class Advisor:
         With the strut source the hub forces are themselves estimates that settle after
         ``hub_window_s``: those first samples are left out of the advisor's window.
         """
+        schedule = None
+        if cfg.vehicle_family:
+            schedule = Schedule(load_vehicle_family(cfg.vehicle_family), cfg.schedule_period_s, cfg.schedule_tolerance)
         return cls(models, models.candidates or (layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
                    cfg.rerank_threshold, cfg.cost, cfg.cost_id, period_s=cfg.rank_period_s,
-                   start_s=cfg.hub_window_s if cfg.source == "strut_bag" else 0.0)
+                   start_s=cfg.hub_window_s if cfg.source == "strut_bag" else 0.0, schedule=schedule)
 
     @property
     def settled_ns(self) -> int | None:
@@ -306,14 +318,19 @@ class Advisor:
     def update(self, block: Block, layout: LayoutSpec) -> list[RankRequest]:
         """Add a hub-load block (``hub.f*``) or a floor block (``<dof>:acc``); the rankings decided, oldest first."""
         out = []
+        if self.schedule is not None:
+            for up in self.schedule.updates(block):
+                self._scheduled.append((up.index, replace(self.models, vehicle=self.schedule.family.model_at(
+                    up.condition), _coupled={})))
         for est in self.estimator.add(block):
             P, f = est.phasors, est.frequency_hz
+            models = self._models_before(est.sample_index)
             if all(c in est.channels for c in HUB_FORCES):
                 F = P[[est.channels.index(c) for c in HUB_FORCES]]
             else:
-                F = hub_phasors_from_floor(self.models, layout, P, est.channels, f)
+                F = hub_phasors_from_floor(models or self.models, layout, P, est.channels, f)
             self.stats.instants += 1
-            req = RankRequest(est.stamp_ns, F, f, layout)
+            req = RankRequest(est.stamp_ns, F, f, layout, models)
             self.latest = req
             if self.decided_for is not None and phasor_move(F, self.decided_for) <= self.threshold:
                 continue
@@ -322,16 +339,27 @@ class Advisor:
             out.append(req)
         return out
 
+    def _models_before(self, sample_index: int) -> Models | None:
+        """A scheduled vehicle's models in effect at sample ``sample_index - 1`` (None: not scheduled)."""
+        if self.schedule is None:
+            return None
+        k = max((i for i, (start, _m) in enumerate(self._scheduled) if start < sample_index), default=None)
+        if k is None:
+            return self.models  # before the first update (an estimate cannot be: sample 0 is one)
+        del self._scheduled[:k]  # instants only move forward: earlier models are done with
+        return self._scheduled[0][1]
+
     def rank(self, req: RankRequest) -> RankingValue:
         """The ranking for a decided request (becomes :attr:`ranking`)."""
         F, f = req.hub_phasors, req.frequency_hz
+        models = req.models if req.models is not None else self.models
         base = None
-        if self.models.plant_elements:  # normalise by the nominal plant's baseline layout (paper)
-            nom = self.models.nominal()
+        if models.plant_elements:  # normalise by the nominal plant's baseline layout (paper)
+            nom = models.nominal()
             base = layout_vi(self.candidates[0], self.cost, predict_aw(nom, self.candidates[0], F, f))
-        self.ranking = rank_layouts(self.models, self.candidates, F, f, self.cost, self.cost_id,
+        self.ranking = rank_layouts(models, self.candidates, F, f, self.cost, self.cost_id,
                                     baseline_vi=base, stamp_ns=req.stamp_ns)
-        self.ranked_for, self.frequency_hz = F, f
+        self.ranked_for, self.frequency_hz, self.ranked_models = F, f, models
         self.stats.ranked += 1
         return self.ranking
 
@@ -347,4 +375,4 @@ class Advisor:
     def predicted_vi(self, layout: LayoutSpec) -> float | None:
         if self.ranked_for is None:
             return None
-        return layout_vi(layout, self.cost, predict_aw(self.models, layout, self.ranked_for, self.frequency_hz))
+        return layout_vi(layout, self.cost, predict_aw(self.ranked_models, layout, self.ranked_for, self.frequency_hz))
