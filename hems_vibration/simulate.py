@@ -108,37 +108,32 @@ def discretize_zoh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpa
     return _discrete(model, fs, E[:n, :n].copy(), E[:n, n:].copy(), np.array(model.D))
 
 
-def discretize_foh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpace:
-    """Exact first-order-hold discretisation, causal form (state ``x - G2 u``; see the module docstring)."""
-    fs = _check_rate(sample_rate_hz)
+def _foh_parts(model: StateSpace, fs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``Ad = e^(A dt)``, ``G1`` and ``G2 = sum_k A^k dt^(k+1)/(k+2)! B`` of the FOH: one matrix
+    exponential of the augmented matrix (the causal state is ``x - G2 u``)."""
     n, m = model.n_states, model.n_inputs
     aug = np.zeros((n + 2 * m, n + 2 * m))
     aug[:n, :n] = model.A / fs
     aug[:n, n : n + m] = model.B / fs
     aug[n : n + m, n + m :] = np.eye(m)
     E = scipy.linalg.expm(aug)
-    Ad, G1, G2 = E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
-    return _discrete(model, fs, Ad.copy(), G1 - G2 + Ad @ G2, np.array(model.D) + model.C @ G2)
+    return E[:n, :n].copy(), E[:n, n : n + m].copy(), E[:n, n + m :].copy()
 
 
-def _foh_g2(model: StateSpace, sample_rate_hz: float) -> np.ndarray:
-    """``G2 = sum_k A^k dt^(k+1)/(k+2)! B`` of the FOH (the causal state is ``x - G2 u``)."""
-    n, m = model.n_states, model.n_inputs
-    aug = np.zeros((n + 2 * m, n + 2 * m))
-    aug[:n, :n] = model.A / sample_rate_hz
-    aug[:n, n : n + m] = model.B / sample_rate_hz
-    aug[n : n + m, n + m :] = np.eye(m)
-    return scipy.linalg.expm(aug)[:n, n + m :].copy()
+def _foh_discrete(model: StateSpace, fs: float, Ad: np.ndarray, G1: np.ndarray, G2: np.ndarray) -> DiscreteStateSpace:
+    return _discrete(model, fs, Ad, G1 - G2 + Ad @ G2, np.array(model.D) + model.C @ G2)
+
+
+def discretize_foh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpace:
+    """Exact first-order-hold discretisation, causal form (state ``x - G2 u``; see the module docstring)."""
+    fs = _check_rate(sample_rate_hz)
+    return _foh_discrete(model, fs, *_foh_parts(model, fs))
 
 
 def _check_hold(hold: str) -> str:
     if hold not in HOLDS:
         raise InputError(f"hold must be one of {', '.join(HOLDS)}, got {hold!r}")
     return hold
-
-
-def _discretize(model: StateSpace, sample_rate_hz: float, hold: str) -> DiscreteStateSpace:
-    return (discretize_foh if _check_hold(hold) == "foh" else discretize_zoh)(model, sample_rate_hz)
 
 
 class StreamingSimulator:
@@ -181,12 +176,14 @@ class StreamingSimulator:
         self._G2 = np.zeros((n, m))
         if self._dense:
             # defective / ill-conditioned eigenvectors: exact dense recursion
-            dss = _discretize(model, self.sample_rate_hz, self.hold)
+            if self.hold == "foh":  # one matrix exponential for the model and its G2
+                parts = _foh_parts(model, self.sample_rate_hz)
+                dss, self._G2 = _foh_discrete(model, self.sample_rate_hz, *parts), parts[2]
+            else:
+                dss = discretize_zoh(model, self.sample_rate_hz)
             self._Ad, self._Bd = dss.Ad, dss.Bd
             self._CT = np.ascontiguousarray(model.C.T)
             self._DT = np.ascontiguousarray(dss.D.T)
-            if self.hold == "foh":
-                self._G2 = _foh_g2(model, self.sample_rate_hz)
         elif n:
             self._setup_modal(mf)
         self._tables: dict[int, _ChunkTables] = {}

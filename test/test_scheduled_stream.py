@@ -352,7 +352,7 @@ def test_composed_graph_follows_the_schedule_like_replay(tmp_path):
 def test_simulator_physical_state_is_the_continuous_one():
     """``StreamingSimulator.physical_state`` adds the FOH's ``G2 u`` (modal and dense paths alike), so
     ``reset_physical`` of another simulator of the same model continues the stream exactly."""
-    from hems_vibration.simulate import StreamingSimulator, _foh_g2
+    from hems_vibration.simulate import StreamingSimulator, _foh_parts
     from hems_vibration.statespace import StateSpace
 
     rng = np.random.default_rng(3)
@@ -366,7 +366,7 @@ def test_simulator_physical_state_is_the_continuous_one():
     whole = StreamingSimulator(S, 1000.0, hold="foh").step(u)
     first = StreamingSimulator(S, 1000.0, hold="foh")
     y1 = first.step(u[:200])
-    assert np.abs(first._G2 - _foh_g2(S, 1000.0)).max() <= 1e-12 * np.abs(first._G2).max()
+    assert np.abs(first._G2 - _foh_parts(S, 1000.0)[2]).max() <= 1e-12 * np.abs(first._G2).max()
     second = StreamingSimulator(S, 1000.0, hold="foh")
     second.reset_physical(first.physical_state(u[200]), u[200])
     y = np.vstack([y1, second.step(u[200:])])

@@ -15,7 +15,7 @@ from hems_vibration.errors import InputError
 from hems_vibration.graph_core.layout_spec import LayoutSpec
 from hems_vibration.graph_core.models import Models, used_dofs
 from hems_vibration.graph_core.rater_bank import cost_vector
-from hems_vibration.graph_core.schedule import Schedule, load_vehicle_family
+from hems_vibration.graph_core.schedule import Schedule, schedule_of
 from hems_vibration.graph_core.sources import PHASE, SPEED, RotorPhase, _Window
 from hems_vibration.layouts.cost import vibration_index
 from hems_vibration.layouts.evaluate import Excitation, attached_floor_acc, plant_compliance
@@ -298,12 +298,9 @@ class Advisor:
         With the strut source the hub forces are themselves estimates that settle after
         ``hub_window_s``: those first samples are left out of the advisor's window.
         """
-        schedule = None
-        if cfg.vehicle_family:
-            schedule = Schedule(load_vehicle_family(cfg.vehicle_family), cfg.schedule_period_s, cfg.schedule_tolerance)
         return cls(models, models.candidates or (layout,), cfg.nb_rev_hz, cfg.advisor_window_s,
                    cfg.rerank_threshold, cfg.cost, cfg.cost_id, period_s=cfg.rank_period_s,
-                   start_s=cfg.hub_window_s if cfg.source == "strut_bag" else 0.0, schedule=schedule)
+                   start_s=cfg.hub_window_s if cfg.source == "strut_bag" else 0.0, schedule=schedule_of(cfg))
 
     @property
     def settled_ns(self) -> int | None:

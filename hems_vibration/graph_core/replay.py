@@ -16,7 +16,7 @@ from hems_vibration.graph_core.config import GraphConfig
 from hems_vibration.graph_core.layout_spec import LayoutSpec
 from hems_vibration.graph_core.models import Models, load_models
 from hems_vibration.graph_core.rater_bank import RaterBank, RatingValue, VIValue
-from hems_vibration.graph_core.schedule import Schedule, coupled_at, load_vehicle_family
+from hems_vibration.graph_core.schedule import coupled_at, schedule_of
 from hems_vibration.graph_core.sources import (StrutToHub, floor_channels, model_source, strut_channels_of,
                                                strut_model, table5_loads)
 from hems_vibration.graph_core.subject_filter import SubjectFilter
@@ -88,13 +88,6 @@ def strut_hub_blocks(raw: Iterable[Block], cfg: GraphConfig, models: Models, lay
                                                cfg.hub_window_s, schedule=sched, model_at=model_at)
             yield state["conv"](b)
     return convert(), state
-
-
-def schedule_of(cfg: GraphConfig) -> Schedule | None:
-    """A fresh :class:`Schedule` of ``cfg``'s vehicle family (None without one)."""
-    if not cfg.vehicle_family:
-        return None
-    return Schedule(load_vehicle_family(cfg.vehicle_family), cfg.schedule_period_s, cfg.schedule_tolerance)
 
 
 def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:

@@ -29,6 +29,7 @@ import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -39,8 +40,11 @@ from hems_vibration.signal_block import Block
 from hems_vibration.statespace import StateSpace
 from hems_vibration.vehicle.parametric import Parameter, ParametricModel
 
+if TYPE_CHECKING:
+    from hems_vibration.graph_core.config import GraphConfig
+
 __all__ = ["CONDITION_CHANNELS", "VehicleFamily", "Schedule", "Update", "load_vehicle_family",
-           "family_from_parametric", "family_from_demo", "condition_channels_of", "coupled_at"]
+           "family_from_parametric", "family_from_demo", "condition_channels_of", "coupled_at", "schedule_of"]
 
 #: family parameter -> (stream channel, SI unit of the channel); the project's channel names
 #: (``rotor.speed`` is what ``import`` and ``synth-flight`` already record, in rad/s)
@@ -120,6 +124,14 @@ def load_vehicle_family(spec: str) -> VehicleFamily:
 
         return family_from_parametric(load_parametric(p))
     raise InputError(f"vehicle_family {spec!r}: expected 'demo', a demo-family .yaml or a parametric .npz")
+
+
+def schedule_of(cfg: GraphConfig) -> Schedule | None:
+    """A fresh :class:`Schedule` of ``cfg``'s vehicle family (None without one): each consumer of
+    the stream (vehicle, strut conversion, advisor) runs its own on the same blocks."""
+    if not cfg.vehicle_family:
+        return None
+    return Schedule(load_vehicle_family(cfg.vehicle_family), cfg.schedule_period_s, cfg.schedule_tolerance)
 
 
 def condition_channels_of(family: VehicleFamily, block: Block) -> tuple[str, ...]:
