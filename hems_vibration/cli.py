@@ -68,10 +68,14 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     # before a command module imports numpy: one BLAS thread (hems_vibration.threads says why)
     limit_blas_threads()
+    process_entry = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     first = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(only=first if first in SUBCOMMANDS else None)
     args = parser.parse_args(argv)
+    # the process's own entry point (console script), not a caller in-process: what may end the
+    # process on its own (the DDS teardown deadline of hems_vibration.nodes.teardown)
+    args.process_entry = process_entry
     mod = getattr(args, "_module", None)
     if mod is None:
         parser.print_help()

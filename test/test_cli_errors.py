@@ -373,7 +373,7 @@ def test_graph_failing_unexpectedly_leaves_its_log_marked_incomplete(tmp_path, m
     for mod, name in ((ve, "VehicleNode"), (la, "LayoutAdvisorNode"), (ra, "RaterNode"), (su, "SubjectNode")):
         monkeypatch.setattr(mod, name, Node)
 
-    def run_nodes(make, args, until_finished=None):
+    def run_nodes(make, args, until_finished=None, **kw):
         make()
         raise FloatingPointError("overflow in a callback")
 

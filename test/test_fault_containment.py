@@ -495,11 +495,13 @@ def test_standalone_advisor_marks_its_log_incomplete_when_the_run_fails(monkeypa
     class FakeNode:
         logger = FakeLogger()
 
-    def fake_run_nodes(make, args=None, **kw):
+    def fake_run_nodes(make, args=None, epilogue=None, **kw):
+        # as common.run_nodes: the epilogue gets the nodes' exit code, unless an exception propagates
         make()
         if outcome == "raises":
             raise RuntimeError("boom")
-        return 2 if outcome == "exit 2" else 0
+        code = 2 if outcome == "exit 2" else 0
+        return epilogue(code) if epilogue is not None else code
 
     monkeypatch.setattr(layout_advisor, "LayoutAdvisorNode", FakeNode)
     monkeypatch.setattr(common, "run_nodes", fake_run_nodes)

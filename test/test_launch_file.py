@@ -201,7 +201,7 @@ def test_every_parameter_is_declared_by_its_node_and_the_node_set_is_the_graphs(
     # what `hems-vibration graph` composes for the same config and namespace: its make() captured
     composed: list[str] = []
 
-    def fake_run_nodes(make, ros_args, until_finished=None):
+    def fake_run_nodes(make, ros_args, until_finished=None, **kw):
         # as common.run_nodes: the default context with the graph's ros args, then make(); no spinning
         rclpy.init(args=list(ros_args))
         made = []

@@ -115,12 +115,19 @@ def run(args: argparse.Namespace) -> int:
           + (f" ({cfg.bag_path})" if cfg.source != "model" else f" ({cfg.duration_s:g} s of data)")
           + f", {len(subject_ids)} subjects, models {cfg.models}", flush=True)
     try:
-        code = common.run_nodes(make, ros_args, until_finished=done)
+        # the results are reported (epilogue) before the DDS teardown, which may be cut short
+        return common.run_nodes(make, ros_args, until_finished=done,
+                                epilogue=lambda code: _report(args, cfg, nodes, code),
+                                exit_deadline_s=common.process_deadline_s(None) if getattr(args, "process_entry", False) else None)
     except BaseException:
         # an unexpected error (or Ctrl-C before our handlers): the closed log must not look complete
         for bad in _mark_incomplete(nodes.get("advisor")):
             print(f"MCAP log of the failed run kept as {bad}", file=sys.stderr)
         raise
+
+
+def _report(args: argparse.Namespace, cfg: Any, nodes: dict[str, Any], code: int) -> int:
+    """Final ratings, VI, ranking and log paths of a finished run, printed (and ``--json``); the exit code."""
     rater, advisor, vehicle = nodes.get("rater"), nodes.get("advisor"), nodes.get("vehicle")
     complete: bool | None = None
     if code == 0 and rater is not None and rater.final is not None:

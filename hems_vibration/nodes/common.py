@@ -278,7 +278,8 @@ def stop_on_signals() -> Iterator[threading.Event]:
 
 
 def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = None,
-              multithreaded: bool = False, until_finished: Callable[[Sequence[Any]], bool] | None = None) -> int:
+              multithreaded: bool = False, until_finished: Callable[[Sequence[Any]], bool] | None = None,
+              epilogue: Callable[[int], int] | None = None, exit_deadline_s: float | None = None) -> int:
     """rclpy context, create nodes, spin until SIGINT/SIGTERM or finished; clean exit.
 
     Returns the worst exit code of the nodes (2 for bad input at start-up); 0 after
@@ -292,48 +293,37 @@ def run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None = No
     within one ``spin_once`` timeout and closes resources (logger first) in order.
     ``multithreaded``: a MultiThreadedExecutor (rclpy Jazzy's polls busily; no node
     of the graph needs it any more).
+
+    ``epilogue(code) -> code``: what the caller does with the closed nodes (results, the
+    fate of a failed run's log) before the middleware teardown, which returns the exit
+    code. ``exit_deadline_s``: only for a process's own entry point -- from then on the
+    process exits with that code within this many s, however the DDS teardown blocks
+    (:mod:`hems_vibration.nodes.teardown`). Not armed when an exception propagates.
     """
     # handlers before rclpy.init: a signal during start-up also ends the run cleanly
     with stop_on_signals() as stop:
-        return _run_nodes(make, args, multithreaded, until_finished, stop)
+        return _run_nodes(make, args, multithreaded, until_finished, stop, epilogue, exit_deadline_s)
 
 
 def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, multithreaded: bool,
-               until_finished: Callable[[Sequence[Any]], bool] | None, stop: threading.Event) -> int:
-    import time
-
+               until_finished: Callable[[Sequence[Any]], bool] | None, stop: threading.Event,
+               epilogue: Callable[[int], int] | None, exit_deadline_s: float | None) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     nodes: list[Any] = []
     code = 0
+    returned = False   # the body ran to its end (no exception on the way out)
     try:
         try:
             nodes = list(make())
         except InputError as exc:
             print(f"hems_vibration: error: {exc}", file=sys.stderr, flush=True)
-            return 2
-        ex = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
-        for n in nodes:
-            ex.add_node(n)
-        for n in nodes:
-            if hasattr(n, "announce"):
-                n.announce()
-        done = until_finished or (lambda ns: all(getattr(x, "finished", False) for x in ns))
-        try:
-            while not stop.is_set() and rclpy.ok() and not done(nodes):
-                ex.spin_once(timeout_sec=0.1)
-            if not stop.is_set():
-                # finished: messages already acknowledged to a reader of this process (e.g. the
-                # latched ranking to the MCAP logger) may still wait in its queue -- take them
-                drain_until = time.monotonic() + 0.25
-                while rclpy.ok() and time.monotonic() < drain_until:
-                    ex.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:
-            pass  # someone else shut the context down (rclpy.shutdown() from a callback)
-        code = max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
+            code = 2
+        else:
+            code = _spin(nodes, multithreaded, until_finished, stop)
+        returned = True
     finally:
         for n in nodes:
             close = getattr(n, "close", None)
@@ -342,6 +332,13 @@ def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, mu
                     close()
                 except Exception as exc:  # noqa: BLE001 - report, keep closing the others
                     print(f"hems_vibration: closing {n.get_name()}: {exc}", file=sys.stderr, flush=True)
+        if returned:
+            if epilogue is not None:
+                code = epilogue(code)
+            if exit_deadline_s is not None:
+                from hems_vibration.nodes.teardown import exit_by_deadline
+
+                exit_by_deadline(code, exit_deadline_s)
         for n in nodes:
             try:
                 n.destroy_node()
@@ -351,6 +348,46 @@ def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, mu
     return code
 
 
+def _spin(nodes: Sequence[Any], multithreaded: bool, until_finished: Callable[[Sequence[Any]], bool] | None,
+          stop: threading.Event) -> int:
+    """Spin ``nodes`` until a signal, the end of the context or ``until_finished``; the worst exit code."""
+    import time
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+
+    ex = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
+    for n in nodes:
+        ex.add_node(n)
+    for n in nodes:
+        if hasattr(n, "announce"):
+            n.announce()
+    done = until_finished or (lambda ns: all(getattr(x, "finished", False) for x in ns))
+    try:
+        while not stop.is_set() and rclpy.ok() and not done(nodes):
+            ex.spin_once(timeout_sec=0.1)
+        if not stop.is_set():
+            # finished: messages already acknowledged to a reader of this process (e.g. the
+            # latched ranking to the MCAP logger) may still wait in its queue -- take them
+            drain_until = time.monotonic() + 0.25
+            while rclpy.ok() and time.monotonic() < drain_until:
+                ex.spin_once(timeout_sec=0.05)
+    except ExternalShutdownException:
+        pass  # someone else shut the context down (rclpy.shutdown() from a callback)
+    return max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
+
+
 def single_node_main(node_cls: Callable[..., Any], args: Sequence[str] | None = None) -> int:
-    """``main()`` of a node executable: one node, exit code of the node."""
-    return run_nodes(lambda: [node_cls()], args)
+    """``main()`` of a node executable: one node, exit code of the node.
+
+    ``args`` None: the process's own entry point (``sys.argv``), whose DDS teardown gets a
+    deadline (:mod:`hems_vibration.nodes.teardown`); explicit ``args`` (a caller in-process) do not.
+    """
+    return run_nodes(lambda: [node_cls()], args, exit_deadline_s=process_deadline_s(args))
+
+
+def process_deadline_s(args: Sequence[str] | None) -> float | None:
+    """The teardown deadline for a ``main(args)``: armed only for the process entry point (``args`` None)."""
+    from hems_vibration.nodes.teardown import TEARDOWN_DEADLINE_S
+
+    return TEARDOWN_DEADLINE_S if args is None else None

@@ -387,23 +387,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--status-period", type=float, default=0.0, help="print STATUS every S s (0: never)")
     args, ros_args = parser.parse_known_args(argv)
 
-    from hems_vibration.nodes.common import stop_on_signals
+    from hems_vibration.nodes.common import process_deadline_s, stop_on_signals
 
     # rclpy's own SIGINT handler chains to Python's, which raises KeyboardInterrupt at an
     # arbitrary later bytecode of the main thread -- possibly inside close(), leaving the
     # bag unfinished (seen in test_recorder). So: no rclpy handlers; SIGINT/SIGTERM only set
     # a flag, the loop below sees it within 0.1 s and closes the log in order.
     with stop_on_signals() as stop:
-        return _main(args, ros_args, stop)
+        return _main(args, ros_args, stop, deadline_s=process_deadline_s(argv))
 
 
-def _main(args: argparse.Namespace, ros_args: list[str], stop: threading.Event) -> int:
+def _main(args: argparse.Namespace, ros_args: list[str], stop: threading.Event, deadline_s: float | None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     logger: GraphLogger | None = None
+    clean = False   # no exception on the way out
     try:
         node = rclpy.create_node("graph_logger")
         logger = GraphLogger(node, args.output_dir, topics=args.topics, split_bytes=args.split_bytes,
@@ -418,12 +419,17 @@ def _main(args: argparse.Namespace, ros_args: list[str], stop: threading.Event) 
         print("READY", flush=True)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        clean = True
     except ExternalShutdownException:
-        pass
+        clean = True
     finally:
         if logger is not None:
             bags = logger.close()
             print("RECORDED " + json.dumps({"counts": logger.counts, "bags": [str(b) for b in bags]}), flush=True)
+        if clean and deadline_s is not None:
+            from hems_vibration.nodes.teardown import exit_by_deadline
+
+            exit_by_deadline(0, deadline_s)
         rclpy.try_shutdown()
     return 0
 

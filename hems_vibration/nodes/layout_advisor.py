@@ -352,14 +352,16 @@ def main(args: list[str] | None = None) -> int:
                 print(f"hems_vibration layout_advisor log of the failed run kept as {bad}", file=sys.stderr,
                       flush=True)
 
+    def epilogue(code: int) -> int:
+        if code != 0:
+            mark_failed()
+        return code
+
     try:
-        code = common.run_nodes(make, args)
+        return common.run_nodes(make, args, epilogue=epilogue, exit_deadline_s=common.process_deadline_s(args))
     except BaseException:
         mark_failed()
         raise
-    if code != 0:
-        mark_failed()
-    return code
 
 
 if __name__ == "__main__":
