@@ -383,6 +383,16 @@ class StreamingRater:
             raise InputError(f"unknown channel {channel!r}; rater has {', '.join(self._channels)}") from None
         return self._result(j)
 
+    def aw(self, channel: str) -> float:
+        """a_w so far of one channel (m/s^2): ``result(channel).aw`` without building the rest of the rating."""
+        if (self._zi is None and self._lead_count) or self._n == 0:
+            return self.result(channel).aw
+        try:
+            j = self._channels.index(channel)
+        except ValueError:
+            raise InputError(f"unknown channel {channel!r}; rater has {', '.join(self._channels)}") from None
+        return math.sqrt((self._sumsq_epochs[j] + self._S[j]) / self._n)
+
     def results(self) -> tuple[ChannelRating, ...]:
         """Current ratings of all channels, in channel order."""
         view = self._started()

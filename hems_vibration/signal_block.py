@@ -51,8 +51,16 @@ def sample_time_ns(stream_start_ns: int, sample_index: int, sample_rate_hz: floa
     ``sample_rate_hz`` is converted to the exact rational value of its float, so
     1 kHz and 2048 Hz (and any other rate) give exact stamps at any index.
     """
-    offset = Fraction(int(sample_index) * NS_PER_S) / Fraction(sample_rate_hz)
-    return int(stream_start_ns) + round(offset)
+    # round(Fraction(index * 1e9) / Fraction(rate)) in integers: rate = p / q exactly, so the
+    # offset is index * 1e9 * q / p, rounded half to even as round() of a Fraction does (the
+    # Fraction objects cost ~10 us per stamp, and every block, VI and metric point needs stamps)
+    p, q = float(sample_rate_hz).as_integer_ratio()
+    if p <= 0:
+        return int(stream_start_ns) + round(Fraction(int(sample_index) * NS_PER_S) / Fraction(sample_rate_hz))
+    quo, rem = divmod(int(sample_index) * NS_PER_S * q, p)
+    if 2 * rem > p or (2 * rem == p and quo & 1):
+        quo += 1
+    return int(stream_start_ns) + quo
 
 
 @dataclass(frozen=True, eq=False)

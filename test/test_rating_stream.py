@@ -88,6 +88,25 @@ def test_block_boundaries_do_not_matter():
     assert_same(first.results(), ones.results())
 
 
+def test_aw_accessor_equals_the_rating_at_every_stage():
+    # aw(channel) is the rater bank's per-second a_w: the same float as result(channel).aw before any
+    # sample, during the lead-in (provisional), after the start, across a gap and epoch restarts
+    fs = 400.0
+    x = signals(30_000, fs, seed=3)
+    r = make_rater(fs)
+    stages = [0, 5, 60, 400, 4000, 30_000]
+    for a, b in zip(stages, stages[1:]):
+        for ch in CHANNELS:
+            assert r.aw(ch) == r.result(ch).aw, (a, ch)
+        r.update(x[a:b])
+        if a == 400:
+            r.gap(123)
+    for ch in CHANNELS:
+        assert r.aw(ch) == r.result(ch).aw > 0
+    with pytest.raises(InputError, match="unknown channel 'nope'"):
+        r.aw("nope")
+
+
 def test_block_invariance_with_short_tau_many_epochs():
     fs = 400.0
     x = signals(20_000, fs, seed=4)

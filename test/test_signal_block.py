@@ -60,6 +60,20 @@ def test_sample_time_exact_rational():
     assert sample_time_ns(0, 3 * 10**7, 3.0) == 10**7 * 10**9
 
 
+@pytest.mark.parametrize("rate", [1000.0, 2048.0, 1e3 / 3, 44100.0, 0.1, 1234.5678, 2e9, 2e9 / 3, 6e9])
+def test_sample_time_equals_exact_rational_rounding(rate):
+    # the integer arithmetic of sample_time_ns against the definition: the Fraction of the
+    # float rate, rounded half to even (2e9 and 6e9 Hz put indices on exact half-ns ties)
+    import random
+    from fractions import Fraction
+
+    rng = random.Random(7)
+    idx = [0, 1, 2, 3, -1, -3, *range(-40, 40), *(rng.randrange(10**15) for _ in range(300))]
+    for i in idx:
+        start = rng.randrange(2 * 10**18)
+        assert sample_time_ns(start, i, rate) == start + round(Fraction(i * 10**9) / Fraction(rate)), (i, rate)
+
+
 def _msg(**over):
     msg = to_msg(make_block())
     for k, v in over.items():

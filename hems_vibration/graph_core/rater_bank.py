@@ -322,7 +322,7 @@ class RaterBank:
                 sr.points.append(MetricPoint(i, sample_time_ns(sr.stream_start_ns, i, sr.fs),
                                              r.running_rms_exp, r.aw))
             if start + pos == b:
-                sr.aw_at[sec] = sr.rater.result("a").aw
+                sr.aw_at[sec] = sr.rater.aw("a")
                 if sr.absent_since is not None:
                     sr.absent_at.add(sec)
 

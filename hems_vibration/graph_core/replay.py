@@ -98,36 +98,48 @@ def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:
     """
     seq = 0
     nb = 0
-    pending: Block | None = None
+    # the pending samples: their arrays, count and first index, and the block whose metadata
+    # they carry (None: nothing pending); joined once per output block, not once per input
+    meta: Block | None = None
+    parts: list[np.ndarray] = []
+    count = start = 0
 
-    def emit(b: Block, eos: bool) -> Block:
+    def emit(data: np.ndarray, first: int, eos: bool) -> Block:
         nonlocal seq
-        out = replace(b, sequence=seq, end_of_stream=eos)
+        assert meta is not None
+        out = replace(meta, data=data, first_sample_index=first, sequence=seq, end_of_stream=eos)
         seq += 1
         return out
+
+    def joined() -> np.ndarray:
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
 
     for b in blocks:
         if nb == 0:
             nb = max(1, int(round(block_s * b.sample_rate_hz)))
-        if pending is not None and (b.first_sample_index != pending.next_sample_index
-                                    or b.channels != pending.channels or b.units != pending.units):
-            yield emit(pending, False)
-            pending = None
-        pending = b if pending is None else replace(pending, data=np.vstack([pending.data, b.data]))
-        while pending is not None and pending.samples >= nb:
-            head = replace(pending, data=pending.data[:nb])
-            rest = pending.data[nb:]
-            if rest.shape[0] == 0:
-                yield emit(head, b.end_of_stream)
-                pending = None
+        if meta is not None and (b.first_sample_index != start + count
+                                 or b.channels != meta.channels or b.units != meta.units):
+            yield emit(joined(), start, False)
+            meta = None
+        if meta is None:
+            meta, parts, count, start = b, [b.data], b.samples, b.first_sample_index
+        else:
+            parts.append(b.data)
+            count += b.samples
+        if count >= nb:
+            data, a = joined(), 0
+            while count - a >= nb:
+                yield emit(data[a:a + nb], start + a, b.end_of_stream and count - a == nb)
+                a += nb
+            if a == count:
+                meta, parts, count = None, [], 0
             else:
-                yield emit(head, False)
-                pending = replace(pending, data=rest, first_sample_index=pending.first_sample_index + nb)
-        if b.end_of_stream and pending is not None:
-            yield emit(pending, True)
-            pending = None
-    if pending is not None:
-        yield emit(pending, True)
+                parts, count, start = [data[a:]], count - a, start + a
+        if b.end_of_stream and meta is not None:
+            yield emit(joined(), start, True)
+            meta = None
+    if meta is not None:
+        yield emit(joined(), start, True)
 
 
 @dataclass(frozen=True)

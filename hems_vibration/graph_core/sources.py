@@ -294,11 +294,22 @@ class PhasorTracker:
             self._tail, self._ph = np.zeros((0, k_cols)), np.zeros(0)
             self._start, self._fs = first_sample_index, float(sample_rate_hz)
         c, s = np.cos(ph), np.sin(ph)
-        cols = np.column_stack([c, s, c * c, c * s, x, x * c[:, None], x * s[:, None]])
-        buf = np.vstack([self._tail, cols])
-        pb = np.concatenate([self._ph, ph])
         m = self._tail.shape[0]
-        cs = np.vstack([np.zeros((1, k_cols)), np.cumsum(buf, axis=0)])
+        # [tail | this block's columns cos, sin, cos^2, cos sin, x, x cos, x sin] and their
+        # running sums, written in place (no stacking copies)
+        buf = np.empty((m + B, k_cols))
+        buf[:m] = self._tail
+        r = buf[m:]
+        r[:, 0], r[:, 1] = c, s
+        np.multiply(c, c, out=r[:, 2])
+        np.multiply(c, s, out=r[:, 3])
+        r[:, 4:4 + nc] = x
+        np.multiply(x, c[:, None], out=r[:, 4 + nc:4 + 2 * nc])
+        np.multiply(x, s[:, None], out=r[:, 4 + 2 * nc:])
+        pb = np.concatenate([self._ph, ph])
+        cs = np.empty((m + B + 1, k_cols))
+        cs[0] = 0.0
+        np.cumsum(buf, axis=0, out=cs[1:])
         k = m + np.arange(B)                  # rows of this block's samples in buf
         lo = np.maximum(0, k + 1 - N)         # first row of each window (the tail holds only this run)
         n = (k + 1 - lo).astype(float)
@@ -419,7 +430,10 @@ class StrutToHub:
         i = k - 1 - lo                                                   # index of node k-1
         w = np.stack([-t * (t - 1) * (t - 2) / 6, (t + 1) * (t - 1) * (t - 2) / 2,
                       -(t + 1) * t * (t - 2) / 2, (t + 1) * t * (t - 1) / 6], axis=1)   # Lagrange, nodes k-1..k+2
-        return np.einsum("bq,bqsi->bsi", w, nodes[i[:, None] + np.arange(4)[None, :]])
+        near = nodes[i[:, None] + np.arange(4)[None, :]]                 # (B, 4, struts, 3)
+        # batched matmul, not einsum: numpy's einsum takes a generic loop for these small complex
+        # operands, 10x slower on a 1000-sample block
+        return np.matmul(w[:, None, :], near.reshape(near.shape[0], 4, -1)).reshape(near.shape[0], *near.shape[2:])
 
     def hub_phasors(self, strut_phasors: np.ndarray, frequency_hz: np.ndarray, where: str = "") -> np.ndarray:
         """Least-squares hub-force phasors [samples x 3] for strut phasors [samples x struts] at per-sample frequencies."""
@@ -428,7 +442,8 @@ class StrutToHub:
         if not np.all(cn > 0):
             raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not respond to every hub force")
         A = H / cn[:, None, :]
-        G = np.einsum("bki,bkj->bij", A.conj(), A)                    # (B, 3, 3) Hermitian, unit diagonal
+        Ah = A.conj().transpose(0, 2, 1)
+        G = np.matmul(Ah, A)                                          # (B, 3, 3) Hermitian, unit diagonal
         cond = np.sqrt(_condition_3x3(G))
         if not np.all(cond <= self.COND_LIMIT):
             i = int(np.argmax(~(cond <= self.COND_LIMIT)))
@@ -438,7 +453,7 @@ class StrutToHub:
         # the normal equations, solved per sample in closed form: with the scaled condition number
         # at most 30 they lose at most 30^2 eps (1e-13) against the SVD, which on 1000 4x3 matrices
         # per block took 70 % of a strut-bag replay (one LAPACK call per sample)
-        return _cholesky_solve_3x3(G, np.einsum("bki,bk->bi", A.conj(), strut_phasors)) / cn
+        return _cholesky_solve_3x3(G, np.matmul(Ah, strut_phasors[:, :, None])[:, :, 0]) / cn
 
     def _set_model(self, model: StateSpace) -> None:
         """Strut response of another model from here on (a scheduled update): the grid starts anew."""
