@@ -233,6 +233,12 @@ class RaterBank:
         self.raters, self.layout = new, layout
 
     def feed(self, subject_id: str, block: Block) -> RatingValue:
+        """:meth:`advance` with ``block``, then the subject's rating after it (what the rater node publishes)."""
+        self.advance(subject_id, block)
+        return self.rating(subject_id, block.end_ns)
+
+    def advance(self, subject_id: str, block: Block) -> None:
+        """Rate a subject's rating-point ``block`` (a gap before it counts as lost), without building its rating."""
         sr = self.raters.get(subject_id)
         if sr is None:
             raise InputError(f"rater: subject {subject_id!r} is not in layout {self.layout.layout_id!r}")
@@ -247,7 +253,6 @@ class RaterBank:
         self._advance(sr, block.first_sample_index, block.samples, x)
         if block.end_of_stream:
             sr.ended = True
-        return self.rating(subject_id, block.end_ns)
 
     @staticmethod
     def _start(sr: _SubjectRater, block: Block) -> None:

@@ -241,7 +241,7 @@ class Pipeline:
             rankings += self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
             for sid, f in self.filters.items():
                 acc, _gap = f.step(floor)
-                self.bank.feed(sid, acc)
+                self.bank.advance(sid, acc)
             vis.extend(self.bank.pop_vi())
             if progress is not None:
                 progress(src)

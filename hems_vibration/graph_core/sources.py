@@ -438,12 +438,15 @@ class StrutToHub:
     def hub_phasors(self, strut_phasors: np.ndarray, frequency_hz: np.ndarray, where: str = "") -> np.ndarray:
         """Least-squares hub-force phasors [samples x 3] for strut phasors [samples x struts] at per-sample frequencies."""
         H = self.response(frequency_hz)                               # (B, struts, 3)
-        cn = np.linalg.norm(H, axis=1)                                # column norms (B, 3)
+        Hh = H.conj().transpose(0, 2, 1)
+        Gu = np.matmul(Hh, H)                                         # H^H H (B, 3, 3)
+        d = np.arange(3)
+        cn = np.sqrt(Gu[:, d, d].real)                                # column norms (B, 3)
         if not np.all(cn > 0):
             raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not respond to every hub force")
-        A = H / cn[:, None, :]
-        Ah = A.conj().transpose(0, 2, 1)
-        G = np.matmul(Ah, A)                                          # (B, 3, 3) Hermitian, unit diagonal
+        # the Gram matrix of the column-scaled H (unit diagonal): scaled after the product, which
+        # is A^H A for A = H / cn without forming A
+        G = Gu / (cn[:, :, None] * cn[:, None, :])
         cond = np.sqrt(_condition_3x3(G))
         if not np.all(cond <= self.COND_LIMIT):
             i = int(np.argmax(~(cond <= self.COND_LIMIT)))
@@ -453,7 +456,7 @@ class StrutToHub:
         # the normal equations, solved per sample in closed form: with the scaled condition number
         # at most 30 they lose at most 30^2 eps (1e-13) against the SVD, which on 1000 4x3 matrices
         # per block took 70 % of a strut-bag replay (one LAPACK call per sample)
-        return _cholesky_solve_3x3(G, np.matmul(Ah, strut_phasors[:, :, None])[:, :, 0]) / cn
+        return _cholesky_solve_3x3(G, np.matmul(Hh, strut_phasors[:, :, None])[:, :, 0] / cn) / cn
 
     def _set_model(self, model: StateSpace) -> None:
         """Strut response of another model from here on (a scheduled update): the grid starts anew."""
