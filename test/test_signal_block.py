@@ -132,3 +132,29 @@ def test_non_finite_sample_rejected_naming_sample_and_channel(bad):
     bag_msg.data[0] = bad
     with pytest.raises(MalformedBlockError, match="non-finite"):
         from_msg(bag_msg)
+
+
+@pytest.mark.parametrize("rate", [1000.0, 2048.0, 1e3 / 3, 44100.0, 1234.5678])
+def test_sample_index_arithmetic_equals_fractions(rate):
+    # the integer forms of the advisor's instants and the rater bank's seconds against their
+    # Fraction definitions (they decide which samples an estimate or a second holds)
+    import math
+    import random
+    from fractions import Fraction
+
+    from hems_vibration.graph_core.advisor import instants
+    from hems_vibration.graph_core.rater_bank import _SubjectRater
+
+    rng = random.Random(11)
+    sr = _SubjectRater.__new__(_SubjectRater)
+    sr.fs = rate
+    for period in (1.0, 0.1, 0.25, 1 / 3, 2.0):
+        step = Fraction(period) * Fraction(rate)
+        for _ in range(40):
+            first, n = rng.choice([0, rng.randrange(10**7), rng.randrange(10**12)]), rng.randrange(5000)
+            k = max(1, math.floor(Fraction(first) / step))
+            ref = [m for m in (math.ceil(j * step) for j in range(k, k + int(n / step) + 3)) if first < m <= first + n]
+            assert instants(first, n, period, rate) == ref, (first, n, period)
+    for i in [0, 1, *range(995, 1005), *(rng.randrange(10**13) for _ in range(300))]:
+        assert sr.second_of(i) == int(Fraction(i) / Fraction(rate)), i
+        assert sr.boundary(i) == math.ceil(Fraction(i + 1) * Fraction(rate)), i

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from fractions import Fraction
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -118,11 +117,13 @@ def instants(first_sample_index: int, samples: int, period_s: float, sample_rate
     Instant ``m_k`` is reached when sample ``m_k - 1`` has arrived; exact rational arithmetic,
     so the instants depend only on sample indices (as the rater's seconds do).
     """
-    step = Fraction(period_s) * Fraction(sample_rate_hz)
-    k = max(1, math.floor(Fraction(first_sample_index) / step))
+    # step = period_s * fs = a / b exactly, in integers (Fractions cost ~10 us each, per block)
+    (pa, qa), (pf, qf) = float(period_s).as_integer_ratio(), float(sample_rate_hz).as_integer_ratio()
+    a, b = pa * pf, qa * qf
+    k = max(1, (first_sample_index * b) // a)
     out = []
     while True:
-        m = math.ceil(k * step)
+        m = -((-k * a) // b)
         if m > first_sample_index + samples:
             return out
         if m > first_sample_index:
@@ -178,7 +179,8 @@ class PhasorEstimator:
         self.channels = chans
         self.nominal = PHASE not in block.channels and SPEED not in block.channels
         fs, first = block.sample_rate_hz, block.first_sample_index
-        skip = max(0, min(block.samples, math.ceil(Fraction(self.start_s) * Fraction(fs)) - first))
+        (ps, qs), (pf, qf) = self.start_s.as_integer_ratio(), float(fs).as_integer_ratio()
+        skip = max(0, min(block.samples, -((-ps * pf) // (qs * qf)) - first))   # ceil(start_s fs), exact
         x, ph, first = x[skip:], ph[skip:], first + skip
         out = []
         pos = 0

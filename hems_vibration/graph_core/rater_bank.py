@@ -175,7 +175,14 @@ class _SubjectRater:
         self.points: list[MetricPoint] = []  # metric plot points not yet popped
 
     def boundary(self, k: int) -> int:
-        return math.ceil(Fraction(k + 1) * Fraction(self.fs))
+        """First sample index of second ``k + 1``: ``ceil((k + 1) fs)``, exact for the float ``fs``."""
+        p, q = self.fs.as_integer_ratio()   # integers, not Fractions: this runs per block and second
+        return -((-(k + 1) * p) // q)
+
+    def second_of(self, index: int) -> int:
+        """The second of data sample ``index`` (>= 0) falls in: ``floor(index / fs)``, exact."""
+        p, q = self.fs.as_integer_ratio()
+        return (index * q) // p
 
 
 class RaterBank:
@@ -308,7 +315,7 @@ class RaterBank:
         """Feed samples [start, start+n) (``x`` None: a gap), recording a_w at every second crossed."""
         pos = 0
         while pos < n:
-            sec = int(Fraction(start + pos) / Fraction(sr.fs))
+            sec = sr.second_of(start + pos)
             b = sr.boundary(sec)
             if b <= start + pos:  # exactly on a boundary: it belongs to the next second
                 sec += 1

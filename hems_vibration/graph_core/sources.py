@@ -310,22 +310,31 @@ class PhasorTracker:
         cs = np.empty((m + B + 1, k_cols))
         cs[0] = 0.0
         np.cumsum(buf, axis=0, out=cs[1:])
-        k = m + np.arange(B)                  # rows of this block's samples in buf
-        lo = np.maximum(0, k + 1 - N)         # first row of each window (the tail holds only this run)
-        n = (k + 1 - lo).astype(float)
-        S = cs[k + 1] - cs[lo]
+        a0 = m + 1 - N                        # first row of the first sample's window, if full
+        if a0 >= 0:   # every window full (settled): contiguous slices, the same sums as the general case
+            n = np.full(B, float(N))
+            S = cs[m + 1:m + B + 1] - cs[a0:a0 + B]
+            dph = pb[m:m + B] - pb[a0:a0 + B]
+        else:
+            k = m + np.arange(B)              # rows of this block's samples in buf
+            lo = np.maximum(0, k + 1 - N)     # first row of each window (the tail holds only this run)
+            n = (k + 1 - lo).astype(float)
+            S = cs[k + 1] - cs[lo]
+            dph = pb[k] - pb[lo]
         Sc, Ss, Scc, Scs = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
         Sx, Sxc, Sxs = S[:, 4:4 + nc], S[:, 4 + nc:4 + 2 * nc], S[:, 4 + 2 * nc:]
-        P = np.empty((B, nc), dtype=complex)
         ls = n >= sample_rate_hz / self.nb_rev_hz  # at least one nominal period: fit well posed
-        if np.any(ls):
-            P[ls] = phasors_from_sums(n[ls], Sc[ls], Ss[ls], Scc[ls], Scs[ls], Sx[ls], Sxc[ls], Sxs[ls])
-        if not np.all(ls):
+        if ls.all():
+            P = phasors_from_sums(n, Sc, Ss, Scc, Scs, Sx, Sxc, Sxs)
+        else:
+            P = np.empty((B, nc), dtype=complex)
+            if np.any(ls):
+                P[ls] = phasors_from_sums(n[ls], Sc[ls], Ss[ls], Scc[ls], Scs[ls], Sx[ls], Sxc[ls], Sxs[ls])
             d = ~ls
             mean = Sx[d] / n[d, None]
             P[d] = 2 * ((Sxc[d] - mean * Sc[d, None]) - 1j * (Sxs[d] - mean * Ss[d, None])) / n[d, None]
         with np.errstate(invalid="ignore", divide="ignore"):
-            f = np.where(n > 1, (pb[k] - pb[lo]) / (n - 1) * sample_rate_hz / (2 * np.pi), self.nb_rev_hz)
+            f = np.where(n > 1, dph / (n - 1) * sample_rate_hz / (2 * np.pi), self.nb_rev_hz)
         first_full = self._start + N - 1
         if first_sample_index < first_full:
             end = min(first_full, first_sample_index + B)
@@ -430,10 +439,14 @@ class StrutToHub:
         i = k - 1 - lo                                                   # index of node k-1
         w = np.stack([-t * (t - 1) * (t - 2) / 6, (t + 1) * (t - 1) * (t - 2) / 2,
                       -(t + 1) * t * (t - 2) / 2, (t + 1) * t * (t - 1) / 6], axis=1)   # Lagrange, nodes k-1..k+2
-        near = nodes[i[:, None] + np.arange(4)[None, :]]                 # (B, 4, struts, 3)
-        # batched matmul, not einsum: numpy's einsum takes a generic loop for these small complex
-        # operands, 10x slower on a 1000-sample block
-        return np.matmul(w[:, None, :], near.reshape(near.shape[0], 4, -1)).reshape(near.shape[0], *near.shape[2:])
+        # the weights as a sparse-in-effect [samples x nodes] matrix: one real product each for the
+        # real and imaginary parts of the few nodes a block spans (a gather of 4 nodes per sample
+        # and 1000 tiny products cost 3x more)
+        W = np.zeros((f.shape[0], nodes.shape[0]))
+        W[np.arange(f.shape[0])[:, None], i[:, None] + np.arange(4)[None, :]] = w
+        flat = nodes.reshape(nodes.shape[0], -1)
+        out = (W @ flat.real) + 1j * (W @ flat.imag)
+        return out.reshape(f.shape[0], *nodes.shape[1:])
 
     def hub_phasors(self, strut_phasors: np.ndarray, frequency_hz: np.ndarray, where: str = "") -> np.ndarray:
         """Least-squares hub-force phasors [samples x 3] for strut phasors [samples x struts] at per-sample frequencies."""
