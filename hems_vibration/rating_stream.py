@@ -377,21 +377,20 @@ class StreamingRater:
     # --- output ---
     def result(self, channel: str) -> ChannelRating:
         """Current rating of one channel."""
-        try:
-            j = self._channels.index(channel)
-        except ValueError:
-            raise InputError(f"unknown channel {channel!r}; rater has {', '.join(self._channels)}") from None
-        return self._result(j)
+        return self._result(self._index(channel))
 
     def aw(self, channel: str) -> float:
         """a_w so far of one channel (m/s^2): ``result(channel).aw`` without building the rest of the rating."""
+        j = self._index(channel)
         if (self._zi is None and self._lead_count) or self._n == 0:
-            return self.result(channel).aw
+            return self._result(j).aw
+        return math.sqrt((self._sumsq_epochs[j] + self._S[j]) / self._n)
+
+    def _index(self, channel: str) -> int:
         try:
-            j = self._channels.index(channel)
+            return self._channels.index(channel)
         except ValueError:
             raise InputError(f"unknown channel {channel!r}; rater has {', '.join(self._channels)}") from None
-        return math.sqrt((self._sumsq_epochs[j] + self._S[j]) / self._n)
 
     def results(self) -> tuple[ChannelRating, ...]:
         """Current ratings of all channels, in channel order."""

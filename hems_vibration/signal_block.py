@@ -63,6 +63,28 @@ def sample_time_ns(stream_start_ns: int, sample_index: int, sample_rate_hz: floa
     return int(stream_start_ns) + quo
 
 
+def _ratio(factors: Sequence[float]) -> tuple[int, int]:
+    """``(p, q)`` with ``p / q`` exactly the product of the floats' (or ints') rational values, ``q > 0``."""
+    p, q = 1, 1
+    for f in factors:
+        a, b = f.as_integer_ratio()
+        p, q = p * a, q * b
+    return p, q
+
+
+def ceil_product(*factors: float) -> int:
+    """``ceil(x * y * ...)`` exactly, for the rational values of the floats (``ceil(t_s * fs)``: the first
+    sample at or after ``t_s``). Integers, not Fractions: sample-index arithmetic runs per block."""
+    p, q = _ratio(factors)
+    return -((-p) // q)
+
+
+def floor_quotient(n: int, *factors: float) -> int:
+    """``floor(n / (x * y * ...))`` exactly for an integer ``n`` and positive factors (``floor(index / fs)``)."""
+    p, q = _ratio(factors)
+    return (n * q) // p
+
+
 @dataclass(frozen=True, eq=False)
 class Block:
     """A block of samples of a stream.

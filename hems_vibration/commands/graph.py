@@ -72,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
 
     from hems_vibration.nodes import common
+    from hems_vibration.nodes.teardown import TEARDOWN_DEADLINE_S
     from hems_vibration.nodes.layout_advisor import LayoutAdvisorNode
     from hems_vibration.nodes.rater import RaterNode
     from hems_vibration.nodes.subject import SubjectNode
@@ -118,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         # the results are reported (epilogue) before the DDS teardown, which may be cut short
         return common.run_nodes(make, ros_args, until_finished=done,
                                 epilogue=lambda code: _report(args, cfg, nodes, code),
-                                exit_deadline_s=common.process_deadline_s(None) if getattr(args, "process_entry", False) else None)
+                                exit_deadline_s=TEARDOWN_DEADLINE_S if getattr(args, "process_entry", False) else None)
     except BaseException:
         # an unexpected error (or Ctrl-C before our handlers): the closed log must not look complete
         for bad in _mark_incomplete(nodes.get("advisor")):

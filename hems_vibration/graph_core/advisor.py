@@ -18,7 +18,7 @@ from hems_vibration.graph_core.schedule import Schedule, schedule_of
 from hems_vibration.graph_core.sources import PHASE, SPEED, RotorPhase, _Window
 from hems_vibration.layouts.cost import vibration_index
 from hems_vibration.layouts.evaluate import Excitation, attached_floor_acc, plant_compliance
-from hems_vibration.signal_block import Block, sample_time_ns
+from hems_vibration.signal_block import Block, ceil_product, floor_quotient, sample_time_ns
 from hems_vibration.subjects.base import FeedbackElement, impedance, transmissibility
 from hems_vibration.vehicle.sources import HUB_FORCES
 
@@ -117,13 +117,11 @@ def instants(first_sample_index: int, samples: int, period_s: float, sample_rate
     Instant ``m_k`` is reached when sample ``m_k - 1`` has arrived; exact rational arithmetic,
     so the instants depend only on sample indices (as the rater's seconds do).
     """
-    # step = period_s * fs = a / b exactly, in integers (Fractions cost ~10 us each, per block)
-    (pa, qa), (pf, qf) = float(period_s).as_integer_ratio(), float(sample_rate_hz).as_integer_ratio()
-    a, b = pa * pf, qa * qf
-    k = max(1, (first_sample_index * b) // a)
+    period_s, sample_rate_hz = float(period_s), float(sample_rate_hz)
+    k = max(1, floor_quotient(first_sample_index, period_s, sample_rate_hz))
     out = []
     while True:
-        m = -((-k * a) // b)
+        m = ceil_product(k, period_s, sample_rate_hz)
         if m > first_sample_index + samples:
             return out
         if m > first_sample_index:
@@ -179,8 +177,7 @@ class PhasorEstimator:
         self.channels = chans
         self.nominal = PHASE not in block.channels and SPEED not in block.channels
         fs, first = block.sample_rate_hz, block.first_sample_index
-        (ps, qs), (pf, qf) = self.start_s.as_integer_ratio(), float(fs).as_integer_ratio()
-        skip = max(0, min(block.samples, -((-ps * pf) // (qs * qf)) - first))   # ceil(start_s fs), exact
+        skip = max(0, min(block.samples, ceil_product(self.start_s, float(fs)) - first))
         x, ph, first = x[skip:], ph[skip:], first + skip
         out = []
         pos = 0

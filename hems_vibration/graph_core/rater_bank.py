@@ -33,7 +33,7 @@ from hems_vibration.graph_core.models import Models
 from hems_vibration.graph_core.subject_filter import Gap, GapTracker
 from hems_vibration.plot_series import MetricPoint, decimation_factor
 from hems_vibration.rating_stream import ChannelRating, StreamingRater
-from hems_vibration.signal_block import Block, sample_time_ns
+from hems_vibration.signal_block import Block, ceil_product, floor_quotient, sample_time_ns
 
 EU_ACTION = iso2631.EU_ACTION_A8
 EU_LIMIT = iso2631.EU_LIMIT_A8
@@ -176,13 +176,11 @@ class _SubjectRater:
 
     def boundary(self, k: int) -> int:
         """First sample index of second ``k + 1``: ``ceil((k + 1) fs)``, exact for the float ``fs``."""
-        p, q = self.fs.as_integer_ratio()   # integers, not Fractions: this runs per block and second
-        return -((-(k + 1) * p) // q)
+        return ceil_product(k + 1, self.fs)
 
     def second_of(self, index: int) -> int:
         """The second of data sample ``index`` (>= 0) falls in: ``floor(index / fs)``, exact."""
-        p, q = self.fs.as_integer_ratio()
-        return (index * q) // p
+        return floor_quotient(index, self.fs)
 
 
 class RaterBank:
