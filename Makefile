@@ -53,7 +53,7 @@ $(STAMPS)/msgs: $(STAMPS)/deps $(MSG_SRC)
 	AMENT_PREFIX_PATH=$(abspath $(VENV)) cmake --build build/msgs -j2 >> build/msgs.log 2>&1 \
 	  || { tail -50 build/msgs.log >&2; exit 1; }
 	cmake --install build/msgs >> build/msgs.log 2>&1 || { tail -20 build/msgs.log >&2; exit 1; }
-	$(VPY) -c "from hems_vibration_msgs.msg import SignalBlock, CabinLayout, SubjectRating, VibrationIndex, LayoutScore, LayoutRanking"
+	$(VPY) -c "from hems_vibration_msgs.msg import SignalBlock, CabinLayout, SubjectRating, VibrationIndex, LayoutScore, LayoutRanking, PlotPoints"
 	@touch $@
 
 $(STAMPS)/package: $(STAMPS)/msgs setup.py setup.cfg package.xml

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VibrationIndex.msg"
   "msg/LayoutScore.msg"
   "msg/LayoutRanking.msg"
+  "msg/PlotPoints.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -10,7 +10,8 @@ import pytest
 from hems_vibration import bagio
 from hems_vibration.signal_block import Block, split_record, to_msg
 
-MESSAGES = ["SignalBlock", "CabinLayout", "SubjectRating", "VibrationIndex", "LayoutScore", "LayoutRanking"]
+MESSAGES = ["SignalBlock", "CabinLayout", "SubjectRating", "VibrationIndex", "LayoutScore", "LayoutRanking",
+            "PlotPoints"]
 
 
 def _example(name):
@@ -29,6 +30,10 @@ def _example(name):
     if name == "VibrationIndex":
         return m.VibrationIndex(layout_id="L1", cost_id="equal", vi=1.25, subject_ids=["a", "b"],
                                 aw=[0.5, 1.0], cost=[1.0, 1.0], missing_subject_ids=["b"])
+    if name == "PlotPoints":
+        return m.PlotPoints(topics=["/hems/floor_plot/point_1L", "/hems/subjects/crew1/plot/aw"],
+                            frame_ids=["base_link", "base_link"], counts=[2, 1], stamps_ns=[10, 20, 10],
+                            xyz=[0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.1, -0.2, 0.3])
     score = m.LayoutScore(layout_id="L2", subject_ids=["a"], locations=["2L"], vi=0.3, vi_normalized=0.9, aw=[0.5])
     if name == "LayoutScore":
         return score

@@ -314,3 +314,89 @@ def test_sample_times_equal_sample_time_ns(fs: float) -> None:
 
     idx = np.arange(0, 10**8, 7777777)
     assert sample_times_ns(17, idx, fs) == [sample_time_ns(17, int(i), fs) for i in idx]
+
+
+def _spin_until(executor, cond, timeout_s: float = 20.0) -> None:
+    import time
+
+    end = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < end, "timed out"
+        executor.spin_once(timeout_sec=0.05)
+
+
+def test_a_series_goes_out_per_point_only_while_subscribed_and_always_in_its_batch() -> None:
+    # the graph's CPU: one DDS message per point only for a reader of that series; the MCAP log
+    # gets every point from the batch (GraphLogger writes it out per point, test_live_view)
+    import time
+
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.serialization import deserialize_message
+
+    from hems_vibration.nodes import common
+    from hems_vibration.nodes.plot_pub import PlotBatch, PlotPublisher, expand, plot_qos
+    from hems_vibration_msgs.msg import PlotPoints
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = rclpy.create_node("plot_pub_test", namespace="/heli9", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        batch = PlotBatch(node)
+        floor = PlotPublisher(node, common.floor_plot_topic("1L"), batch)
+        aw = PlotPublisher(node, common.subject_plot_topic("crew1", "aw"), batch)
+        assert floor.topic == "/heli9/hems/floor_plot/point_1L"
+        batches: list = []
+        node.create_subscription(PlotPoints, common.PLOT_POINTS, batches.append, common.block_qos())
+        _spin_until(ex, lambda: batch.get_subscription_count() == 1)
+
+        floor.publish([10, 20], np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 2.0]]), "base_link")
+        aw.publish(np.array([15]), np.array([[np.nan, np.nan, 0.25]]), "base_link")
+        batch.flush()
+        batch.flush()  # nothing added since: no message
+        _spin_until(ex, lambda: len(batches) == 1)
+
+        points: list = []
+        node.create_subscription(Vector3Stamped, common.floor_plot_topic("1L"), points.append, plot_qos())
+        _spin_until(ex, lambda: floor.pub.get_subscription_count() == 1)
+        floor.publish([30], np.array([[0.0, 0.0, 3.0]]), "base_link")
+        aw.publish([30], np.array([[np.nan, np.nan, 0.5]]), "base_link")
+        batch.flush()
+        _spin_until(ex, lambda: len(batches) == 2 and len(points) == 1)
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+    # per point: only what was published while subscribed
+    assert [(p.header.stamp.nanosec, p.vector.z) for p in points] == [(30, 3.0)]
+    assert len(batches) == 2
+    first = dict(expand(batches[0]))
+    assert list(first) == ["/heli9/hems/floor_plot/point_1L", "/heli9/hems/subjects/crew1/plot/aw"]
+    got = [deserialize_message(r, Vector3Stamped) for r in first["/heli9/hems/floor_plot/point_1L"]]
+    assert [(m.header.stamp.nanosec, m.header.frame_id, m.vector.z) for m in got] == [(10, "base_link", 1.0),
+                                                                                      (20, "base_link", 2.0)]
+    (m,) = [deserialize_message(r, Vector3Stamped) for r in first["/heli9/hems/subjects/crew1/plot/aw"]]
+    assert np.isnan(m.vector.x) and np.isnan(m.vector.y) and m.vector.z == 0.25
+    assert batches[0].header.stamp.nanosec == 10  # the first point's data time
+    # the batch's point and the live one are the same message (the live one as rclpy decoded it)
+    (logged,) = dict(expand(batches[1]))["/heli9/hems/floor_plot/point_1L"]
+    assert deserialize_message(logged, Vector3Stamped) == points[0]
+
+
+def test_a_batch_whose_counts_do_not_fit_is_refused_naming_them() -> None:
+    from hems_vibration.nodes.plot_pub import expand
+    from hems_vibration_msgs.msg import PlotPoints
+
+    bad = PlotPoints(topics=["/a", "/b"], frame_ids=["", ""], counts=[2, 2], stamps_ns=[1, 2, 3],
+                     xyz=[0.0] * 9)
+    with pytest.raises(ValueError, match="2 topics, 2 frame_ids, counts summing to 4, 3 stamps_ns and 9 xyz"):
+        expand(bad)
+    with pytest.raises(ValueError, match="3 stamps_ns and 8 xyz"):
+        expand(PlotPoints(topics=["/a"], frame_ids=[""], counts=[3], stamps_ns=[1, 2, 3], xyz=[0.0] * 8))

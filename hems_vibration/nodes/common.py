@@ -76,6 +76,9 @@ def wall_timer(node: Any, period_s: float, callback: Callable[[], Any], **kw: An
 # measured/rated), so a Foxglove Plot panel or PlotJuggler plots ``.vector.z`` directly.
 # Relative names (resolved in the node's namespace: /hems/... without one).
 PLOT_SERIES = ("accel", "running_rms", "aw")
+#: every series' points of one block in one hems_vibration_msgs/PlotPoints (nodes.plot_pub), which
+#: the MCAP log writes out per point; the per-point topics go out only while somebody subscribes
+PLOT_POINTS = "hems/plot_points"
 
 
 def subject_plot_topic(subject_id: str, series: str) -> str:

@@ -32,6 +32,12 @@ Public API (used by the layout_advisor node and runnable standalone)::
   a message's header stamp, or for a message without one the latest data time logged;
   the node clock only if nothing ever carried a time. So the log is in the data's order
   whatever the pacing, and its times are the ones on ``/clock``.
+* Plottable series (:mod:`hems_vibration.nodes.plot_pub`): the per-point series topics
+  (``geometry_msgs/Vector3Stamped``, one message per point) are never subscribed; the
+  logger subscribes the nodes' ``hems/plot_points`` batches instead and writes each
+  batch out as the messages of those topics, one per point (byte for byte what a
+  per-point subscriber receives). The batch topic itself is not recorded (it holds
+  the same points again). With a ``topics`` list, the series named in it are.
 * Per topic the bag records the type hash (compared with what each publisher reports:
   a foreign one is warned about) and one offered QoS profile per publisher, as
   ``ros2 bag record`` does, with history and depth of the project's topics from
@@ -76,6 +82,9 @@ from hems_vibration.errors import InputError
 from hems_vibration.recorder import Recorder, RecorderError
 
 DEFAULT_EXCLUDE: tuple[str, ...] = ("/parameter_events",)
+#: a node's batch of plot points, and the per-point series the log writes it out as (nodes.plot_pub)
+PLOT_POINTS_TYPE = "hems_vibration_msgs/msg/PlotPoints"
+PLOT_SERIES_TYPE = "geometry_msgs/msg/Vector3Stamped"
 #: messages one callback takes at most from a subscription's queue after the one it was given
 BURST_TAKE_MAX = 1000
 #: wall seconds one callback spends at most taking those
@@ -151,23 +160,28 @@ def declared_qos(topic: str) -> QoSProfile | None:
     project's topics these come from here. Keep in step with the nodes' ``create_publisher``
     calls (test_bag_conventions compares a live graph's publishers with it).
     """
-    from hems_vibration.nodes import common, flow
+    from hems_vibration.nodes import common, flow, plot_pub
 
+    if is_plot_series(topic):  # first: the glob hems/subjects/*/accel matches .../<id>/plot/accel too
+        return plot_pub.plot_qos()
     if any(_matches(topic, n) for n in (common.LAYOUT, common.RANKING, flow.STREAM_END)):
         return common.latched_qos()
     if _matches(topic, common.DIAGNOSTICS):
         return QoSProfile(depth=10)  # vehicle, rater, fault reports: create_publisher(..., 10)
-    streams = (common.FLOOR, common.HUB, common.VI, common.ACK, common.CLOCK,
+    streams = (common.FLOOR, common.HUB, common.VI, common.ACK, common.CLOCK, common.PLOT_POINTS,
                common.subject_accel_topic("*"), common.subject_rating_topic("*"))
     if any(_matches(topic, n) for n in streams):
         return common.block_qos()
-    from hems_vibration.nodes import plot_pub
+    return None
+
+
+def is_plot_series(topic: str) -> bool:
+    """Whether fully qualified ``topic`` is one of the per-point plot series (:mod:`~hems_vibration.nodes.plot_pub`)."""
+    from hems_vibration.nodes import common
 
     plots = [common.subject_plot_topic("*", s) for s in common.PLOT_SERIES]
     plots.append(common.floor_plot_topic("x")[:-1] + "*")  # the point names' pattern
-    if any(_matches(topic, n) for n in plots):
-        return plot_pub.plot_qos()
-    return None
+    return any(_matches(topic, n) for n in plots)
 
 
 def offered_qos(topic: str, discovered: QoSProfile) -> TopicQos:
@@ -214,6 +228,10 @@ class GraphLogger:
         self._prefix = "/" if namespace.rstrip("/") == "" else namespace.rstrip("/") + "/"
         self._subs: dict[str, Any] = {}
         self._skipped: set[str] = set()
+        # PlotPoints batch topics -> their message class (written out per point, not recorded)
+        self._batches: dict[str, Any] = {}
+        wanted_series = self._wanted is not None and any(is_plot_series(t) for t in self._wanted)
+        self._series_wanted = self._wanted is None or wanted_series
         self._lock = threading.Lock()
         self._closed = False
         self.ignored_after_close = 0
@@ -231,6 +249,12 @@ class GraphLogger:
             return
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self._subs or topic in self._skipped or not topic.startswith(self._prefix):
+                continue
+            if is_plot_series(topic):
+                continue  # from the nodes' batches (module doc)
+            if types[0] == PLOT_POINTS_TYPE:
+                if self._series_wanted and topic not in self._exclude:
+                    self._subscribe(topic, types[0])
                 continue
             if self._wanted is None:
                 if topic in self._exclude or _is_hidden(topic):
@@ -263,7 +287,10 @@ class GraphLogger:
             return  # no publisher yet (subscribers only): try again at the next discovery
         try:
             cls = message_class(msgtype)
-            self.recorder.add_topic(topic, msgtype, offered)
+            if msgtype == PLOT_POINTS_TYPE:
+                self._batches[topic] = cls
+            else:
+                self.recorder.add_topic(topic, msgtype, offered)
         except (ImportError, AttributeError, ValueError, InputError) as exc:
             self._skipped.add(topic)
             self.node.get_logger().warning(f"graph logger: not recording {topic} ({msgtype}): {exc}")
@@ -318,9 +345,31 @@ class GraphLogger:
         # that never get one (nothing stamped arrived before the log closed)
         received = self.node.get_clock().now().nanoseconds
         try:
-            self.recorder.log(topic, raw, received)
+            if topic in self._batches:
+                self._write_series(topic, raw, received)
+            else:
+                self.recorder.log(topic, raw, received)
         except RecorderError:
             self.ignored_after_close += 1
+
+    def _write_series(self, batch_topic: str, raw: bytes, received: int) -> None:
+        """A PlotPoints batch written out as its series' per-point messages."""
+        from rclpy.serialization import deserialize_message
+
+        from hems_vibration.nodes import plot_pub
+
+        try:
+            series = plot_pub.expand(deserialize_message(raw, self._batches[batch_topic]))
+        except ValueError as exc:
+            self.node.get_logger().error(f"graph logger: {batch_topic}: batch not recorded: {exc}")
+            return
+        for topic, points in series:
+            if self._wanted is not None and topic not in self._wanted:
+                continue
+            if not self.recorder.has_topic(topic):
+                self.recorder.add_topic(topic, PLOT_SERIES_TYPE, (topic_qos(plot_pub.plot_qos()),))
+            for p in points:
+                self.recorder.log(topic, p, received)
 
     # --- results ---------------------------------------------------------------------
     @property

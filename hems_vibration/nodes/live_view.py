@@ -6,7 +6,7 @@ server (:class:`hems_vibration.live_bridge.FoxgloveBridge`). It discovers the
 topics of the graph of its namespace every ``discovery_period_s`` -- everything
 under ``<ns>/hems/`` (VI, per-subject ratings, the ranking, the active layout,
 the plottable series) plus ``/diagnostics`` -- except the signal blocks (large,
-not plottable) and the flow-control acknowledgements, and forwards their CDR
+not plottable), the plot-point batches and the flow-control acknowledgements, and forwards their CDR
 bytes untouched (raw subscriptions, ``ros2msg`` schemas): Foxglove decodes and
 plots them as it does the MCAP log.
 
@@ -38,8 +38,10 @@ from hems_vibration.live_bridge import FoxgloveBridge, bridge_status, select_top
 from hems_vibration.nodes import common, params
 from hems_vibration.nodes.graph_logger import message_class
 
-#: not bridged: sample blocks (not plottable; a client would drain the graph's bandwidth)
-EXCLUDED_TYPES = ("hems_vibration_msgs/msg/SignalBlock",)
+#: not bridged: sample blocks (not plottable; a client would drain the graph's bandwidth) and the
+#: nodes' batches of plot points (the same points go out per point on each series' topic while
+#: a client subscribes to it: nodes.plot_pub)
+EXCLUDED_TYPES = ("hems_vibration_msgs/msg/SignalBlock", "hems_vibration_msgs/msg/PlotPoints")
 
 
 class LiveViewNode(Node):

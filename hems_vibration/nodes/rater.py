@@ -39,7 +39,7 @@ from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.block_gate import Rejection
 from hems_vibration.nodes import common, convert, flow, params
-from hems_vibration.nodes.plot_pub import PlotPublisher
+from hems_vibration.nodes.plot_pub import PlotBatch, PlotPublisher
 from hems_vibration.plot_series import Decimator, as_vectors, axis_of, decimation_factor, sample_times_ns
 from hems_vibration.signal_block import Block
 
@@ -60,8 +60,10 @@ class RaterNode(common.GraphNodeMixin, Node):
         self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
         self._rating_cls = SubjectRating
         self.pub_rating: dict[str, Any] = {}
-        # plottable series per subject (hems_vibration.plot_series): series -> publisher, and the
+        # plottable series per subject (hems_vibration.plot_series, nodes.plot_pub): the batch of each
+        # block's points (what the MCAP log records), series -> per-point publisher, and the
         # waveform decimator with the subject rater it belongs to (a moved subject starts anew)
+        self.plot_batch = PlotBatch(self) if self.p["plot_rate_hz"] or self.p["plot_metrics_rate_hz"] else None
         self.pub_plot: dict[str, dict[str, PlotPublisher]] = {}
         self._decim: dict[str, tuple[Any, Decimator]] = {}
         self.subs: dict[str, Any] = {}
@@ -77,7 +79,7 @@ class RaterNode(common.GraphNodeMixin, Node):
         self._ready = flow.ReadyAck(
             self, "rater", self.pub_ack,
             lambda: [self.pub_vi, *(self.pub_rating[s] for s in self.layout.subject_ids),
-                     *(p for s in self.layout.subject_ids for p in self.pub_plot[s].values())] if self.layout else [],
+                     *([self.plot_batch] if self.plot_batch is not None else [])] if self.layout else [],
             lambda: self.layout is not None and all(self.subs[s].get_publisher_count() > 0
                                                     for s in self.layout.subject_ids), min_matched=0)
         self._end = flow.StreamEndWatch(self)  # is the end we reach the source's complete one?
@@ -123,7 +125,7 @@ class RaterNode(common.GraphNodeMixin, Node):
                 self.pub_rating[sid] = self.create_publisher(self._rating_cls, common.subject_rating_topic(sid),
                                                              common.block_qos())
                 self.pub_plot[sid] = {
-                    s: PlotPublisher(self, common.subject_plot_topic(sid, s)) for s, on in (
+                    s: PlotPublisher(self, common.subject_plot_topic(sid, s), self.plot_batch) for s, on in (
                         ("accel", self.p["plot_rate_hz"]), ("running_rms", self.p["plot_metrics_rate_hz"]),
                         ("aw", self.p["plot_metrics_rate_hz"])) if on}
         for sid in list(self.subs):
@@ -233,6 +235,8 @@ class RaterNode(common.GraphNodeMixin, Node):
                                                f"{r.metrics.lost_s:.3f} s lost in all")
                         print(f"hems_vibration rater resumed subject={s} block={seq} "
                               f"lost_s={r.metrics.lost_s:.6g}", flush=True)
+            if self.plot_batch is not None:
+                self.plot_batch.flush()  # this block's points of every subject, in one message
             for v in self.bank.pop_vi():
                 self.pub_vi.publish(convert.vi_to_msg(v))
                 self._publish_diagnostics(v.stamp_ns)  # once per second of data too, not only per wall second

@@ -35,7 +35,7 @@ from hems_vibration import diagnostics
 from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
 from hems_vibration.nodes import common, convert, flow, params
-from hems_vibration.nodes.plot_pub import PlotPublisher
+from hems_vibration.nodes.plot_pub import PlotBatch, PlotPublisher
 from hems_vibration.plot_series import Decimator, as_vectors, decimation_factor, sample_times_ns, vector_groups
 from hems_vibration.signal_block import Block, to_msg
 
@@ -63,8 +63,10 @@ class VehicleNode(common.GraphNodeMixin, Node):
                                       "so ROS clocks that follow it stand at 0")
         self.pub_end = flow.stream_end_publisher(self)
         self.pub_diag = self.create_publisher(DiagnosticArray, common.DIAGNOSTICS, 10)
-        # plottable floor series per attachment point (hems_vibration.plot_series), created up front for
-        # every point a candidate layout uses: matched with the MCAP log before the stream starts
+        # plottable floor series per attachment point (hems_vibration.plot_series, nodes.plot_pub): the
+        # batch of each block's points (what the MCAP log records) and a per-point topic per point,
+        # created up front for every point a candidate layout uses
+        self.plot_batch = PlotBatch(self) if self.p["plot_rate_hz"] else None
         self.pub_floor_plot: dict[str, PlotPublisher] = {}
         self._floor_decim: tuple[tuple[str, ...], Decimator, dict[str, Any]] | None = None  # channels ->
         if self.p["plot_rate_hz"] and self.cfg.source != "floor_bag":
@@ -159,8 +161,8 @@ class VehicleNode(common.GraphNodeMixin, Node):
             ok = ok and self.pub_hub.get_subscription_count() >= self.p["min_hub_subscribers"] + rec
         if self.pub_clock is not None and rec:
             ok = ok and self.pub_clock.get_subscription_count() >= rec
-        if rec:
-            ok = ok and all(p.get_subscription_count() >= rec for p in self.pub_floor_plot.values())
+        if rec and self.plot_batch is not None:
+            ok = ok and self.plot_batch.get_subscription_count() >= rec
         # the same in both pacings: realtime only changes the pace once started
         return ok and not self._missing()
 
@@ -345,7 +347,8 @@ class VehicleNode(common.GraphNodeMixin, Node):
     def _floor_plot_pub(self, point: str) -> PlotPublisher:
         pub = self.pub_floor_plot.get(point)
         if pub is None:  # a floor bag's points are known from its first block only
-            pub = self.pub_floor_plot[point] = PlotPublisher(self, common.floor_plot_topic(point))
+            assert self.plot_batch is not None
+            pub = self.pub_floor_plot[point] = PlotPublisher(self, common.floor_plot_topic(point), self.plot_batch)
         return pub
 
     def _publish_floor_plot(self, floor: Block) -> None:
@@ -365,6 +368,8 @@ class VehicleNode(common.GraphNodeMixin, Node):
         stamps = sample_times_ns(floor.stream_start_ns, idx, floor.sample_rate_hz)
         for point, group in dec[2].items():
             self._floor_plot_pub(point).publish(stamps, as_vectors(y, group), floor.frame_id)
+        assert self.plot_batch is not None
+        self.plot_batch.flush()
 
     def _finish(self) -> None:
         self.complete = self._foreign_end is None
