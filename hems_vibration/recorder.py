@@ -270,6 +270,29 @@ class Recorder:
             self._write(topic, raw, log_ns)
             return log_ns
 
+    def log_many(self, topic: str, raws: Sequence[bytes], stamps_ns: Sequence[int], received_ns: int) -> None:
+        """:meth:`log` of several messages of ``topic`` whose header stamps the caller knows (``stamps_ns``,
+        ns, one per message): the same log times, without reading each stamp back from the bytes."""
+        if len(raws) != len(stamps_ns):
+            raise ValueError(f"recorder: {len(raws)} messages but {len(stamps_ns)} stamps for {topic!r}")
+        with self._lock:
+            t = self._topics.get(topic)
+            if self._absolute_time is not None and t is not None and t.stamped:
+                self._check_open()
+                for raw, st in zip(raws, stamps_ns):
+                    st = int(st)
+                    if st < 0 or (st == 0 and self._absolute_time):  # as log(): "unset", or not a time
+                        log_ns = self._latest_data_ns
+                        assert log_ns is not None
+                    else:
+                        log_ns = st
+                        self._latest_data_ns = max(self._latest_data_ns or 0, st)
+                    self._counts[topic] += 1
+                    self._write(topic, raw, log_ns)
+                return
+        for raw in raws:  # the time base is not known yet (or no such topic): log() decides, or refuses
+            self.log(topic, raw, received_ns)
+
     def _write(self, topic: str, raw: bytes | memoryview, timestamp_ns: int) -> None:
         """Write into the open bag, rolling over to the next part first when a split limit is reached."""
         bag = self._bag

@@ -298,6 +298,23 @@ def test_plot_points_serialize_as_rclpy_does(frame_id: str) -> None:
     assert len(raw) == len(serialize_message(ref))
 
 
+def test_many_points_serialize_each_as_rclpy_reads_it() -> None:
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import deserialize_message
+
+    from hems_vibration.nodes.plot_pub import points_cdr
+
+    stamps = np.array([0, 999_999_999, 10**18 + 7, 1_700_000_000 * 10**9 + 123_456_789])
+    xyz = np.array([[1.0, 2.0, 3.0], [np.nan, -0.0, 1e-300], [-4.5, 0.0, 2.0], [7.0, 8.0, 9.0]])
+    raws = points_cdr(stamps, xyz, "heli_frame")
+    assert len(raws) == 4 and len(set(map(len, raws))) == 1
+    for raw, t, v in zip(raws, stamps, xyz):
+        m = deserialize_message(raw, Vector3Stamped)
+        assert (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.header.frame_id) == (t, "heli_frame")
+        np.testing.assert_array_equal([m.vector.x, m.vector.y, m.vector.z], v)
+    assert points_cdr(np.zeros(0, dtype=np.int64), np.zeros((0, 3)), "x") == []
+
+
 def test_vehicle_refuses_a_plot_rate_that_does_not_divide_the_sample_rate() -> None:
     models = f"models:={Path(__file__).parent / 'graph_models.py'}:small_models"
     res = subprocess.run([str(BIN / "vehicle_node"), "--ros-args", "-p", models, "-p", "source:=model",
@@ -377,7 +394,7 @@ def test_a_series_goes_out_per_point_only_while_subscribed_and_always_in_its_bat
     # per point: only what was published while subscribed
     assert [(p.header.stamp.nanosec, p.vector.z) for p in points] == [(30, 3.0)]
     assert len(batches) == 2
-    first = dict(expand(batches[0]))
+    first = {t: raws for t, _stamps, raws in expand(batches[0])}
     assert list(first) == ["/heli9/hems/floor_plot/point_1L", "/heli9/hems/subjects/crew1/plot/aw"]
     got = [deserialize_message(r, Vector3Stamped) for r in first["/heli9/hems/floor_plot/point_1L"]]
     assert [(m.header.stamp.nanosec, m.header.frame_id, m.vector.z) for m in got] == [(10, "base_link", 1.0),
@@ -386,7 +403,7 @@ def test_a_series_goes_out_per_point_only_while_subscribed_and_always_in_its_bat
     assert np.isnan(m.vector.x) and np.isnan(m.vector.y) and m.vector.z == 0.25
     assert batches[0].header.stamp.nanosec == 10  # the first point's data time
     # the batch's point and the live one are the same message (the live one as rclpy decoded it)
-    (logged,) = dict(expand(batches[1]))["/heli9/hems/floor_plot/point_1L"]
+    (logged,) = {t: raws for t, _s, raws in expand(batches[1])}["/heli9/hems/floor_plot/point_1L"]
     assert deserialize_message(logged, Vector3Stamped) == points[0]
 
 

@@ -125,6 +125,39 @@ def test_recorder_writes_raw_cdr_readable_by_both_readers(tmp_path: Path) -> Non
             "hems_vibration_msgs/msg/CabinLayout"
 
 
+@pytest.mark.parametrize("start_ns", [bagio.DEFAULT_EPOCH_NS, 0])
+def test_log_many_gives_the_log_times_of_log(tmp_path: Path, start_ns: int) -> None:
+    # the graph log writes a plot batch's points with their known stamps; the log times (and
+    # the time base: held unstamped messages, zero = unset in absolute time) must be log()'s
+    from hems_vibration.nodes.plot_pub import points_cdr
+
+    stamps = [start_ns, start_ns + 5, 0, start_ns + 7, start_ns + 3]
+    pts = points_cdr(np.array(stamps), np.arange(15.0).reshape(5, 3), "base_link")
+    times = {}
+    for how in ("log", "log_many"):
+        with Recorder(tmp_path / how) as rec:
+            rec.add_topic("/hems/ack", "std_msgs/msg/String")
+            rec.add_topic("/p", "geometry_msgs/msg/Vector3Stamped")
+            rec.log("/hems/ack", b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00", 1)  # unstamped: held
+            for chunk in (slice(0, 1), slice(1, 5)):  # the first sets the time base
+                if how == "log":
+                    for raw in pts[chunk]:
+                        rec.log("/p", raw, 99)
+                else:
+                    rec.log_many("/p", pts[chunk], stamps[chunk], 99)
+        assert rec.counts == {"/hems/ack": 1, "/p": 5}
+        with AnyReader([tmp_path / how]) as reader:
+            times[how] = [(c.topic, t) for c, t, _raw in reader.messages()]
+    assert times["log_many"] == times["log"]
+    # (read back in time order) absolute time: the zero stamp is "unset", logged at the latest data time
+    assert [t for topic, t in times["log"] if topic == "/p"] == sorted(
+        [start_ns, start_ns + 5, start_ns + 5, start_ns + 7, start_ns + 3] if start_ns else stamps)
+    with Recorder(tmp_path / "bad") as rec:
+        rec.add_topic("/p", "geometry_msgs/msg/Vector3Stamped")
+        with pytest.raises(ValueError, match="2 messages but 1 stamps for '/p'"):
+            rec.log_many("/p", pts[:2], stamps[:1], 0)
+
+
 def test_recorder_rejects_misuse(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "log")
     with pytest.raises(InputError, match="unknown"):

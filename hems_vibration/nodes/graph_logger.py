@@ -363,13 +363,12 @@ class GraphLogger:
         except ValueError as exc:
             self.node.get_logger().error(f"graph logger: {batch_topic}: batch not recorded: {exc}")
             return
-        for topic, points in series:
+        for topic, stamps, points in series:
             if self._wanted is not None and topic not in self._wanted:
                 continue
             if not self.recorder.has_topic(topic):
                 self.recorder.add_topic(topic, PLOT_SERIES_TYPE, (topic_qos(plot_pub.plot_qos()),))
-            for p in points:
-                self.recorder.log(topic, p, received)
+            self.recorder.log_many(topic, points, stamps, received)
 
     # --- results ---------------------------------------------------------------------
     @property

@@ -77,8 +77,8 @@ class PlotBatch:
         return self.pub.get_subscription_count()
 
 
-def expand(msg: Any) -> list[tuple[str, list[bytes]]]:
-    """A ``PlotPoints`` message as its series: ``[(topic, [Vector3Stamped CDR per point])]``.
+def expand(msg: Any) -> list[tuple[str, np.ndarray, list[bytes]]]:
+    """A ``PlotPoints`` message as its series: ``[(topic, stamps_ns, [Vector3Stamped CDR per point])]``.
 
     Raises ValueError when the counts do not add up to the stamps and values carried.
     """
@@ -91,10 +91,10 @@ def expand(msg: Any) -> list[tuple[str, list[bytes]]]:
                          f"summing to {sum(counts)}, {len(stamps)} stamps_ns and {xyz.size} xyz values "
                          "do not fit together")
     xyz = xyz.reshape(-1, 3)
-    out: list[tuple[str, list[bytes]]] = []
+    out: list[tuple[str, np.ndarray, list[bytes]]] = []
     at = 0
     for topic, frame_id, n in zip(msg.topics, msg.frame_ids, counts):
-        out.append((topic, points_cdr(stamps[at:at + n], xyz[at:at + n], frame_id)))
+        out.append((topic, stamps[at:at + n], points_cdr(stamps[at:at + n], xyz[at:at + n], frame_id)))
         at += n
     return out
 
@@ -104,10 +104,20 @@ def points_cdr(stamps_ns: Sequence[int] | np.ndarray, xyz: np.ndarray, frame_id:
 
     Written here rather than through rclpy message objects: building one object per point
     cost about twice as much as publishing its bytes (289 vs 113 us per point, measured).
+    All points at once in one numpy record array (the messages differ only in stamp and
+    vector), cut into one bytes object per message.
     """
     head, tail = _frame_parts(frame_id)
-    return [head + struct.pack("<iI", *divmod(int(t), 1_000_000_000)) + tail + struct.pack("<3d", *row)
-            for t, row in zip(stamps_ns, np.asarray(xyz, dtype=float).tolist())]
+    n = len(xyz)
+    rec = np.zeros(n, dtype=np.dtype([("head", "V4"), ("sec", "<i4"), ("nsec", "<u4"), ("tail", f"V{len(tail)}"),
+                                      ("xyz", "<f8", (3,))]))
+    rec["head"] = np.frombuffer(head, dtype="V4")[0]
+    rec["tail"] = np.frombuffer(tail, dtype=f"V{len(tail)}")[0]
+    sec, nsec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+    rec["sec"], rec["nsec"] = sec, nsec
+    rec["xyz"] = np.asarray(xyz, dtype=float).reshape(n, 3)
+    buf, size = rec.tobytes(), rec.dtype.itemsize
+    return [buf[i:i + size] for i in range(0, n * size, size)]
 
 
 class PlotPublisher:
