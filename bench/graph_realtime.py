@@ -343,6 +343,8 @@ def main() -> int:
     ap.add_argument("--skip-realtime", action="store_true")
     ap.add_argument("--no-record", action="store_true", help="without the MCAP log of the layout advisor")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, MCAP)")
+    ap.add_argument("--executor", choices=("events", "single"), default="events",
+                    help="the nodes' rclpy executor (HEMS_VIBRATION_EXECUTOR): events (default) or single-threaded")
     args = ap.parse_args()
 
     domain, _lock = claim_domain()
@@ -354,9 +356,10 @@ def main() -> int:
     os.environ.update(dict(line.split("=", 1) for line in res.stdout.splitlines()))
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["PYTHONUNBUFFERED"] = "1"
+    os.environ["HEMS_VIBRATION_EXECUTOR"] = args.executor
     env = dict(os.environ)
     print(f"graph_realtime: ROS_DOMAIN_ID={domain}, DDS on loopback ({os.environ['FASTRTPS_DEFAULT_PROFILES_FILE']}), "
-          f"{os.cpu_count()} CPUs, load average "
+          f"{args.executor} executor, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f} (a shared machine makes every number here noisy)", flush=True)
 
     nan = float("nan")

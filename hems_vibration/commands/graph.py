@@ -1,7 +1,7 @@
 """``hems-vibration graph``: the whole node graph in one process (composition).
 
 Vehicle, one subject node per subject of the candidate layouts, rater and
-layout advisor share one rclpy context and a SingleThreadedExecutor (the
+layout advisor share one rclpy context and one executor (the
 advisor ranks in a worker thread of its own, so the MCAP logger is never
 blocked; SIGINT/SIGTERM end it cleanly with a complete log, see
 :func:`hems_vibration.nodes.common.run_nodes`). Configuration: the ROS params file of the

@@ -320,12 +320,13 @@ def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, mu
     returned = False   # the body ran to its end (no exception on the way out)
     try:
         try:
+            ex = make_executor(multithreaded)
             nodes = list(make())
         except InputError as exc:
             print(f"hems_vibration: error: {exc}", file=sys.stderr, flush=True)
             code = 2
         else:
-            code = _spin(nodes, multithreaded, until_finished, stop)
+            code = _spin(ex, nodes, until_finished, stop)
         returned = True
     finally:
         for n in nodes:
@@ -351,15 +352,14 @@ def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, mu
     return code
 
 
-def _spin(nodes: Sequence[Any], multithreaded: bool, until_finished: Callable[[Sequence[Any]], bool] | None,
+def _spin(ex: Any, nodes: Sequence[Any], until_finished: Callable[[Sequence[Any]], bool] | None,
           stop: threading.Event) -> int:
-    """Spin ``nodes`` until a signal, the end of the context or ``until_finished``; the worst exit code."""
+    """Spin ``nodes`` on ``ex`` until a signal, the end of the context or ``until_finished``; the worst exit code."""
     import time
 
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
-    ex = MultiThreadedExecutor() if multithreaded else SingleThreadedExecutor()
     for n in nodes:
         ex.add_node(n)
     for n in nodes:
@@ -378,6 +378,41 @@ def _spin(nodes: Sequence[Any], multithreaded: bool, until_finished: Callable[[S
     except ExternalShutdownException:
         pass  # someone else shut the context down (rclpy.shutdown() from a callback)
     return max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
+
+
+def make_executor(multithreaded: bool = False) -> Any:
+    """The executor of the graph's nodes: rclpy's EventsExecutor (``multithreaded``: its MultiThreadedExecutor).
+
+    rclpy's wait-set executors rebuild the wait set of every subscription, timer and QoS
+    event handler at each wake-up, in Python; with a message per wake-up that was most of
+    a node's CPU (py-spy of the one-process-per-node graph at 50 ms blocks: 2/3 of the
+    layout advisor's samples in ``wait_for_ready_callbacks``). The EventsExecutor (rclpy's
+    ``experimental``, C++) is called back per event instead (bench/graph_realtime.py: the
+    vehicle 0.110 -> 0.062 cores, each subject 0.031 -> 0.020, the rater 0.21 -> 0.16).
+    It supports no guard conditions: none of the nodes uses one.
+
+    The environment variable :data:`EXECUTOR_ENV` = ``single`` gives rclpy's
+    SingleThreadedExecutor instead (``events``, the default): for comparing the two (the
+    bench's ``--executor``) and as a way back should the experimental one misbehave.
+    """
+    import os
+
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+
+    if multithreaded:
+        return MultiThreadedExecutor()
+    kind = os.environ.get(EXECUTOR_ENV, "events")
+    if kind == "single":
+        return SingleThreadedExecutor()
+    if kind != "events":
+        raise InputError(f"environment variable {EXECUTOR_ENV} = {kind!r}: must be 'events' or 'single'")
+    from rclpy.experimental.events_executor import EventsExecutor
+
+    return EventsExecutor()
+
+
+#: the environment variable that chooses the nodes' executor (:func:`make_executor`)
+EXECUTOR_ENV = "HEMS_VIBRATION_EXECUTOR"
 
 
 def single_node_main(node_cls: Callable[..., Any], args: Sequence[str] | None = None) -> int:

@@ -12,8 +12,10 @@ against its prediction. With ``record_dir`` set it hosts the
 
 The advisor core (estimate, ~1 s of dense solves per ranking) runs in one worker
 thread, fed in block order; its results are applied in the same order by the
-executor thread, woken by a guard condition. So the logger's callbacks are
-never blocked by ranking and a SingleThreadedExecutor suffices (rclpy Jazzy's
+executor thread: the worker hands each finished job to the executor as a task
+(``executor.create_task``, thread-safe in rclpy's executors, the EventsExecutor
+included, which supports no guard conditions). So the logger's callbacks are
+never blocked by ranking and a single-threaded executor suffices (rclpy Jazzy's
 MultiThreadedExecutor polls busily: 0.46 core instead of 0.11 for this node).
 All use of ``self.advisor`` happens in the worker.
 """
@@ -51,7 +53,6 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         self._blocks_in, self._blocks_started = 0, 0
         self._held: list[Any] = []
         self._closing = False
-        self._wake = self.create_guard_condition(self._apply_results)
         self.pub_rank = self.create_publisher(LayoutRanking, common.RANKING, common.latched_qos())
         topic = common.FLOOR if self.cfg.source == "floor_bag" else common.HUB
         self._block_sub = self.create_subscription(SignalBlock, topic, self._on_block, common.block_qos())
@@ -315,17 +316,18 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             self.finished = True
 
     def _wake_from_worker(self, _fut: Future) -> None:
-        """Worker thread, a job done: wake the executor to apply it -- unless the node is closing.
+        """Worker thread, a job done: hand its application to the executor -- unless the node is closing.
 
-        A ranking still running at shutdown finishes after the node (and its guard
-        condition) is destroyed; triggering it then raised rclpy's ``InvalidHandle``,
-        printed as a traceback by concurrent.futures at every such clean shutdown.
+        A ranking still running at shutdown finishes after the node (and its executor) is
+        gone; an exception from here would be printed as a traceback by concurrent.futures
+        at every such clean shutdown.
         """
-        if self._closing:
+        ex = self.executor
+        if self._closing or ex is None:
             return
         try:
-            self._wake.trigger()
-        except Exception:  # noqa: BLE001 - destroyed between the check and the call: nothing to apply
+            ex.create_task(self._apply_results)
+        except Exception:  # noqa: BLE001 - shut down between the check and the call: nothing to apply
             pass
 
     def close(self) -> None:
