@@ -124,8 +124,9 @@ class RaterNode(common.GraphNodeMixin, Node):
                     common.block_qos())
                 self.pub_rating[sid] = self.create_publisher(self._rating_cls, common.subject_rating_topic(sid),
                                                              common.block_qos())
-                self.pub_plot[sid] = {
-                    s: PlotPublisher(self, common.subject_plot_topic(sid, s), self.plot_batch) for s, on in (
+                batch = self.plot_batch
+                self.pub_plot[sid] = {} if batch is None else {
+                    s: PlotPublisher(self, common.subject_plot_topic(sid, s), batch) for s, on in (
                         ("accel", self.p["plot_rate_hz"]), ("running_rms", self.p["plot_metrics_rate_hz"]),
                         ("aw", self.p["plot_metrics_rate_hz"])) if on}
         for sid in list(self.subs):
