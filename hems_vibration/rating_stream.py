@@ -273,6 +273,34 @@ class StreamingRater:
         if self._lead_count >= self._lead_n:
             self._start()
 
+    @property
+    def rates_every_sample(self) -> bool:
+        """Filters started and settled: every sample :meth:`update` gets from now on is rated at once."""
+        return self._zi is not None and self._filtered >= self._settle_n
+
+    def update_probed(self, block: np.ndarray, channel: str, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`update`, also returning ``channel``'s exponential running rms and a_w (m/s^2) just after
+        each sample at the (sorted) offsets ``at`` of ``block``.
+
+        The values :meth:`result` would give after an update up to and including that sample, bit
+        for bit (the same sequential filter and running sums), without cutting the block there.
+        Only once :attr:`rates_every_sample`; raises RuntimeError before.
+        """
+        if not self.rates_every_sample:
+            raise RuntimeError("update_probed before the rater's lead-in and settling are over")
+        j = self._index(channel)
+        x = self._checked(block)
+        at = np.asarray(at, dtype=np.int64)
+        if len(at) and (at[0] < 0 or at[-1] >= len(x)):
+            raise ValueError(f"probe offsets {at[0]}..{at[-1]} outside the block of {len(x)} samples")
+        if len(x) == 0:
+            return np.zeros(0), np.zeros(0)
+        xt = np.array(x.T, order="C")
+        self._received += len(x)
+        out = self._filter(xt, (j, at))
+        assert out is not None
+        return out
+
     def _start(self) -> None:
         """Start the filters from the mean of the lead-in, then filter and rate every held-back sample.
 
@@ -285,8 +313,10 @@ class StreamingRater:
         self._init_filters(np.mean(xt[:, :self._lead_n], axis=1))
         self._filter(xt)
 
-    def _filter(self, xt: np.ndarray) -> None:
-        """Weight ``xt`` [channels x m] with the running filters and rate what is past the settling."""
+    def _filter(self, xt: np.ndarray, probe: tuple[int, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Weight ``xt`` [channels x m] with the running filters and rate what is past the settling
+        (``probe``: see :meth:`_rate`; only when every sample of ``xt`` is rated)."""
         m = xt.shape[1]
         skip = min(m, max(0, self._settle_n - self._filtered))
         if self._wf_sos is not None:
@@ -307,7 +337,8 @@ class StreamingRater:
             y = y[:, skip:]
             if self._scale is not None:
                 y *= self._scale[:, None]
-            self._rate(y)
+            return self._rate(y, probe)
+        return None
 
     def gap(self, n_samples: int) -> None:
         """Record that ``n_samples`` were lost here; they are not filled and not counted as exposure."""
@@ -328,8 +359,13 @@ class StreamingRater:
         if self._wf_sos is not None:
             self._wf_zi = zi(self._wf_sos, slice(None))
 
-    def _rate(self, y: np.ndarray) -> None:
-        """Accumulate the metrics of rated weighted samples ``y`` [channels x m] (overwritten)."""
+    def _rate(self, y: np.ndarray, probe: tuple[int, np.ndarray] | None = None
+              ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Accumulate the metrics of rated weighted samples ``y`` [channels x m] (overwritten).
+
+        ``probe = (j, at)``: also channel ``j``'s running rms (exponential) and a_w just after each
+        sample at the sorted column offsets ``at``, as :meth:`_result` computes them.
+        """
         # ufunc methods, not np.max/np.cumsum: the wrappers' argument handling is a large part of a 50 ms block
         vmax, vmin = np.maximum.reduce, np.minimum.reduce
         np.maximum(self._peak, np.maximum(vmax(y, axis=1), -vmin(y, axis=1)), out=self._peak)
@@ -340,6 +376,10 @@ class StreamingRater:
         np.maximum(self._exp_max, vmax(e, axis=1), out=self._exp_max)
         self._exp_last = e[:, -1].copy()
         W, start, m = self._W, 0, x2.shape[1]
+        if probe is not None:
+            j, at = probe
+            run_at = np.sqrt(np.maximum(e[j, at], 0.0))
+            aw_at = np.empty(len(at))
         while start < m:
             n_abs = self._n + start
             stop = min(m, start + self._epoch - n_abs % self._epoch)
@@ -351,6 +391,10 @@ class StreamingRater:
             S = np.add.accumulate(seg, axis=1, out=self._ring[:, r:r + k])  # = np.cumsum
             # window sums S[i] - S[i-W]: the W sums before this segment sit just before it
             win = S - self._ring[:, r - W:r - W + k]
+            if probe is not None:  # before the epoch's roll below rewrites the ring under S
+                lo, hi = np.searchsorted(at, (start, stop))
+                o = at[lo:hi]
+                aw_at[lo:hi] = np.sqrt((self._sumsq_epochs[j] + S[j, o - start]) / (self._n + o + 1))
             self._ring_n = r + k
             np.maximum(self._win_max, vmax(win, axis=1), out=self._win_max)
             self._win_last = win[:, -1].copy()
@@ -361,6 +405,7 @@ class StreamingRater:
                 self._S[:] = 0.0
             start = stop
         self._n += m
+        return (run_at, aw_at) if probe is not None else None
 
     def _make_room(self, k: int) -> None:
         """Ensure ``k`` free columns after ``_ring_n``, keeping the last W sums just before them."""

@@ -107,6 +107,44 @@ def test_aw_accessor_equals_the_rating_at_every_stage():
         r.aw("nope")
 
 
+@pytest.mark.parametrize("settle_s", [0.0, 0.5])
+def test_update_probed_gives_the_values_of_result_at_each_sample_bit_for_bit(settle_s):
+    # the rater bank's plot points: one update with probes instead of an update cut at every
+    # instant; short tau so that the blocks cross many epoch restarts (window 20, epoch 1280)
+    fs = 400.0
+    x = signals(12_000, fs, seed=8)
+    probed = StreamingRater(CHANNELS, fs, WEIGHTINGS, K, tau_s=0.05, settle_s=settle_s)
+    cut = StreamingRater(CHANNELS, fs, WEIGHTINGS, K, tau_s=0.05, settle_s=settle_s)
+    with pytest.raises(RuntimeError, match="lead-in and settling"):
+        probed.update_probed(x[:10], "3L.x", np.array([0]))
+    n0 = 1000  # past the lead-in and the settling
+    probed.update(x[:n0])
+    cut.update(x[:n0])
+    assert probed.rates_every_sample
+    rng = np.random.default_rng(9)
+    pos = n0
+    while pos < len(x):
+        m = int(rng.integers(1, 3000))
+        blk = x[pos:pos + m]
+        at = np.sort(rng.choice(len(blk), size=min(len(blk), int(rng.integers(0, 6))), replace=False))
+        run, aw = probed.update_probed(blk, "3L.x", at)
+        want_run, want_aw, done = [], [], 0
+        for o in at:
+            cut.update(blk[done:o + 1])
+            done = o + 1
+            r = cut.result("3L.x")
+            want_run.append(r.running_rms_exp)
+            want_aw.append(r.aw)
+        cut.update(blk[done:])
+        assert run.tolist() == want_run and aw.tolist() == want_aw, pos
+        pos += m
+    for p, c in zip(probed.results(), cut.results()):  # and the rest of the state alike
+        assert p.aw == c.aw and p.running_rms == c.running_rms and p.mtvv == c.mtvv and p.exposure_s == c.exposure_s
+        assert p.vdv == pytest.approx(c.vdv, rel=1e-14)  # a sum of the block's fourth powers: rounding
+    with pytest.raises(ValueError, match="outside the block of 5 samples"):
+        probed.update_probed(x[:5], "3L.x", np.array([5]))
+
+
 def test_block_invariance_with_short_tau_many_epochs():
     fs = 400.0
     x = signals(20_000, fs, seed=4)

@@ -320,13 +320,23 @@ class RaterBank:
                 b = sr.boundary(sec)
             stop = b
             q = self._plot_step(sr) if x is not None else 0
-            if q:  # also end the update at the next plot instant (inclusive): a point of that sample
+            probed = bool(q) and sr.rater.rates_every_sample
+            if q and not probed:
+                # lead-in or settling: end the update at the next plot instant (inclusive), where the
+                # rater's (provisional) result is that point
                 stop = min(b, start + pos + (-(start + pos)) % q + 1)
             take = min(n - pos, stop - (start + pos))
-            if x is not None:
+            first = start + pos
+            if probed:
+                # the plot instants of this span in one update, the rater's values read at each
+                idx = np.arange(first + (-first) % q, first + take, q, dtype=np.int64)
+                run, aw = sr.rater.update_probed(x[pos:pos + take], "a", idx - first)
+                sr.points += [MetricPoint(i, sample_time_ns(sr.stream_start_ns, i, sr.fs), r_, a_)
+                              for i, r_, a_ in zip(idx.tolist(), run.tolist(), aw.tolist())]
+            elif x is not None:
                 sr.rater.update(x[pos:pos + take])
             pos += take
-            if q and (start + pos - 1) % q == 0:
+            if q and not probed and (start + pos - 1) % q == 0:
                 r = sr.rater.result("a")
                 i = start + pos - 1
                 sr.points.append(MetricPoint(i, sample_time_ns(sr.stream_start_ns, i, sr.fs),
