@@ -99,14 +99,14 @@ def test_two_aircraft_in_one_domain_keep_their_data_apart(ros_procs, tmp_path: P
 
     probe = ros_procs.python("clock_probe", HERE / "procs" / "clock_probe.py", "--ros-args", "-r", "__ns:=/heli1",
                              ready="READY")
-    # heli1: the composed graph, on the replay's clock; real-time pacing (2x) spreads its clock
-    # messages over 2 s of wall time, so the probe (a reader the vehicle does not wait for) has
-    # matched the clock writer before they are over (in fast pacing, once, on a loaded CI
-    # machine, all were published before it had)
+    # heli1: the composed graph, on the replay's clock; real-time pacing spreads its clock messages
+    # over 4 s of wall time, so the probe (a reader the vehicle does not wait for) has matched the
+    # clock writer before they are over. In fast pacing, once, on a loaded CI machine, all were
+    # published before it had; at 2x (2 s) once too, after the graph's start-up got faster.
     graphs = {"heli1": ros_procs.start("heli1", [
         str(BIN / "hems-vibration"), "graph", "--config", str(params["heli1"]), "--namespace", "/heli1",
         "--record-dir", str(tmp_path / "rec_heli1"), "--json", str(tmp_path / "heli1.json"), "--log-level", "warn",
-        "--use-sim-time", "--pacing", "realtime", "--rate-factor", "2"])}
+        "--use-sim-time", "--pacing", "realtime", "--rate-factor", "1"])}
     # heli2: one process per node, as `ros2 run` starts them
     ros_args = ["--ros-args", "--params-file", str(params["heli2"]), "-r", "__ns:=/heli2"]
     for s in SUBJECTS:
