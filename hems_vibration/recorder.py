@@ -259,16 +259,20 @@ class Recorder:
                     self._write(h_topic, h_raw, at)
                 self._latest_data_ns = at if self._held else stamp
                 self._held.clear()
-            if stamp == 0 and self._absolute_time:
-                stamp = None
-            if stamp is None:
-                assert self._latest_data_ns is not None
-                log_ns = self._latest_data_ns
-            else:
-                log_ns = stamp
-                self._latest_data_ns = max(self._latest_data_ns or 0, stamp)
+            log_ns = self._placed(stamp)
             self._write(topic, raw, log_ns)
             return log_ns
+
+    def _placed(self, stamp: int | None) -> int:
+        """Log time of a message with data time ``stamp`` (None: none) once the time base is known.
+
+        Zero is "unset" in absolute time: it, like no stamp, gets the latest data time logged.
+        """
+        if stamp is None or (stamp == 0 and self._absolute_time):
+            assert self._latest_data_ns is not None
+            return self._latest_data_ns
+        self._latest_data_ns = max(self._latest_data_ns or 0, stamp)
+        return stamp
 
     def log_many(self, topic: str, raws: Sequence[bytes], stamps_ns: Sequence[int], received_ns: int) -> None:
         """:meth:`log` of several messages of ``topic`` whose header stamps the caller knows (``stamps_ns``,
@@ -281,14 +285,9 @@ class Recorder:
                 self._check_open()
                 for raw, st in zip(raws, stamps_ns):
                     st = int(st)
-                    if st < 0 or (st == 0 and self._absolute_time):  # as log(): "unset", or not a time
-                        log_ns = self._latest_data_ns
-                        assert log_ns is not None
-                    else:
-                        log_ns = st
-                        self._latest_data_ns = max(self._latest_data_ns or 0, st)
                     self._counts[topic] += 1
-                    self._write(topic, raw, log_ns)
+                    # a negative stamp is no time, as cdr_leading_time_ns reads it
+                    self._write(topic, raw, self._placed(st if st >= 0 else None))
                 return
         for raw in raws:  # the time base is not known yet (or no such topic): log() decides, or refuses
             self.log(topic, raw, received_ns)

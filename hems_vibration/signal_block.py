@@ -230,11 +230,18 @@ def to_msg(block: Block, msg: Any | None = None) -> Any:
     msg.channels = list(block.channels)
     msg.units = list(block.units)
     msg.samples = block.samples
-    buf = array.array("d")
-    buf.frombytes(block.data.tobytes())
-    msg.data = buf
+    msg.data = array_field("d", block.data)
     msg.end_of_stream = bool(block.end_of_stream)
     return msg
+
+
+def array_field(typecode: str, values: np.ndarray) -> array.array:
+    """``values`` as the ``array.array`` an rclpy message's numeric sequence field holds (``typecode``
+    ``'d'``: float64[], ``'q'``: int64[]), copied from the bytes: a numpy array given to the field's
+    setter is converted element by element."""
+    out = array.array(typecode)
+    out.frombytes(np.ascontiguousarray(values, dtype=typecode).tobytes())
+    return out
 
 
 def from_msg(msg: Any) -> Block:

@@ -23,12 +23,13 @@ oldest points after DEPTH (10 s of points at 100 Hz).
 
 from __future__ import annotations
 
-import array
 import struct
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from hems_vibration.signal_block import array_field
 
 DEPTH = 1000
 
@@ -69,21 +70,13 @@ class PlotBatch:
         m.frame_ids = [p[1] for p in parts]
         m.counts = [len(p[2]) for p in parts]
         stamps = np.concatenate([p[2] for p in parts])
-        # array.array fields from the bytes (as signal_block.to_msg): the message's setter would convert
-        # a numpy array element by element
-        m.stamps_ns = _array("q", stamps)
-        m.xyz = _array("d", np.concatenate([p[3] for p in parts]))
+        m.stamps_ns = array_field("q", stamps)
+        m.xyz = array_field("d", np.concatenate([p[3] for p in parts]))
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(stamps.min()), 1_000_000_000)
         self.pub.publish(m)
 
     def get_subscription_count(self) -> int:
         return self.pub.get_subscription_count()
-
-
-def _array(typecode: str, values: np.ndarray) -> array.array:
-    out = array.array(typecode)
-    out.frombytes(np.ascontiguousarray(values, dtype=np.int64 if typecode == "q" else np.float64).tobytes())
-    return out
 
 
 def expand(msg: Any) -> list[tuple[str, np.ndarray, list[bytes]]]:
