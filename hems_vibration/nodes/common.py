@@ -197,7 +197,7 @@ class GraphNodeMixin:
         gate = self._gates.get((topic, subject))
         if gate is None:
             gate = self._gates[(topic, subject)] = BlockGate(topic, subject, new_stream_after_s)
-            self._fault_log()  # the /diagnostics publisher exists before the first rejection
+            self._fault_log()  # a node without a /diagnostics publisher of its own makes it at the latest here
         res = gate.admit(msg, time.monotonic())
         if isinstance(res, Rejection):
             self._rejected(res)

@@ -39,6 +39,9 @@ from hems_vibration.nodes import common, convert, flow, params
 class LayoutAdvisorNode(common.GraphNodeMixin, Node):
     def __init__(self, name: str = "layout_advisor", **kw: Any) -> None:
         super().__init__(name, **common.node_kwargs(kw))
+        # the /diagnostics publisher now, not at the first block: made there, a reader had not matched
+        # it yet when a short run's rejections were reported, and the run ended before the republish
+        self._fault_log()
         self.cfg, self.p = params.read_config(self, "layout_advisor")
         self.models = pl.load_models(self.cfg.models)
         self.layout = self.cfg.initial_layout(self.models)

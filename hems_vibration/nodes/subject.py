@@ -33,6 +33,9 @@ from hems_vibration.signal_block import to_msg
 class SubjectNode(common.GraphNodeMixin, Node):
     def __init__(self, subject_id: str | None = None, name: str | None = None, **kw: Any) -> None:
         super().__init__(name or (f"subject_{subject_id}" if subject_id else "subject"), **common.node_kwargs(kw))
+        # the /diagnostics publisher now, not at the first block: made there, a reader had not matched
+        # it yet when a short run's rejections were reported, and the run ended before the republish
+        self._fault_log()
         self.cfg, self.p = params.read_config(self, "subject")
         self.subject_id = subject_id or self.p["subject_id"]
         if not self.subject_id:
