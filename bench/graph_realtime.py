@@ -13,7 +13,13 @@ real time, 1 kHz, 50 ms blocks, for ``--duration`` s (60). Measured:
   system clock at ``write``) of both messages, matched by data time (the
   rating's stamp = end of its floor block), p50 / p99 over blocks x subjects;
 * dropped blocks: floor blocks missing (gap in ``first_sample_index``) or
-  without a rating of every subject.
+  without a rating of every subject;
+* where each process's CPU went over the same window: its spinning thread
+  outside the nodes' callbacks (the executor: waiting, taking and
+  deserialising messages, dispatching), inside them (the nodes' own work,
+  thread CPU timed around every callback), and its other threads (the
+  middleware's, a worker's) -- from the ``hems_vibration cpu`` line each
+  process prints on SIGUSR1 with ``HEMS_VIBRATION_CPU_REPORT=1``.
 
 Part 2 — fast replay: the graph replays the shipped strut bag as fast as the
 graph consumes (1 s blocks, flow control), timed from start-up to the final VI;
@@ -49,6 +55,9 @@ BIN = Path(sys.executable).parent
 NODE_SCRIPTS = ("vehicle_node", "subject_node", "rater_node", "layout_advisor_node")
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 RATING_TOPIC = re.compile(r"^/hems/subjects/([^/]+)/rating$")
+#: what a graph process prints on SIGUSR1 with HEMS_VIBRATION_CPU_REPORT=1 (hems_vibration.nodes.common)
+CPU_LINE = re.compile(r"^hems_vibration cpu nodes=\S+ spin_s=(?P<spin>\S+) callbacks_s=(?P<callbacks>\S+) "
+                      r"executor_s=(?P<executor>\S+) other_threads_s=(?P<other>\S+) callbacks=(?P<calls>\d+)$", re.M)
 WORKDIR = Path(tempfile.gettempdir())  # set to the run's work directory in main()
 
 
@@ -121,6 +130,22 @@ class Graph:
 
     def cpu_used_s(self) -> float:
         return sum((p.cpu_at_end or 0.0) - p.cpu_at_start for p in self.procs)
+
+    def ask_cpu_reports(self) -> None:
+        """SIGUSR1 to every live process: each prints its ``hems_vibration cpu`` line (CPU_REPORT_ENV on)."""
+        for p in self.procs:
+            if p.popen.poll() is None:
+                os.kill(p.popen.pid, signal.SIGUSR1)
+
+    def cpu_reports(self, n: int, timeout: float = 5.0) -> dict[str, list[dict[str, float]]]:
+        """The first ``n`` cpu lines of every process (fewer if it has not printed them within ``timeout``)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            got = {p.name: [{k: float(v) for k, v in m.groupdict().items()}
+                            for m in CPU_LINE.finditer(p.log.read_text(errors="replace"))][:n] for p in self.procs}
+            if all(len(v) >= n for v in got.values()) or time.monotonic() > deadline:
+                return got
+            time.sleep(0.1)
 
     def failed(self) -> list[Proc]:
         return [p for p in self.procs if p.popen.poll() not in (None, 0)]
@@ -357,7 +382,8 @@ def main() -> int:
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["PYTHONUNBUFFERED"] = "1"
     os.environ["HEMS_VIBRATION_EXECUTOR"] = args.executor
-    env = dict(os.environ)
+    # every graph process reports where its CPU went, on SIGUSR1 (hems_vibration.nodes.common.CPU_REPORT_ENV)
+    env = {**os.environ, "HEMS_VIBRATION_CPU_REPORT": "1"}
     print(f"graph_realtime: ROS_DOMAIN_ID={domain}, DDS on loopback ({os.environ['FASTRTPS_DEFAULT_PROFILES_FILE']}), "
           f"{args.executor} executor, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f} (a shared machine makes every number here noisy)", flush=True)
@@ -521,6 +547,7 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
         time.sleep(1.0)
         probe.reset()
         graph.mark_start()
+        graph.ask_cpu_reports()
         idle.mark_start()
         t0 = time.monotonic()
         print(f"graph_realtime: real time, {len(graph.procs)} processes, measuring {args.duration:g} s",
@@ -530,9 +557,11 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
                 raise RuntimeError(f"a graph process failed:\n{graph.tail()}")
             time.sleep(0.2)
         graph.mark_end()
+        graph.ask_cpu_reports()
         idle.mark_end()
         wall = time.monotonic() - t0
         d = probe.snapshot()
+        reports = graph.cpu_reports(2)
     finally:
         graph.stop()
         idle.stop()
@@ -546,6 +575,7 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
     floor = idle.cpu_used_s() / wall
     print(f"  floor: an idle rclpy process (one node, spinning) {floor:.4f} cores; x {len(graph.procs)} processes "
           f"= {floor * len(graph.procs):.3f} of the {cpu:.3f}")
+    split = cpu_split(reports, wall)
     print(f"  data published {data_s:.2f} s in {wall:.2f} s wall (real time ratio {data_s / wall:.3f}); "
           f"floor blocks {len(d.floor)}, lost samples {d.floor_lost_samples}")
     if data_s / wall < 0.95:
@@ -555,7 +585,31 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
           f"{lat['blocks_checked']} blocks x {lat['subjects_seen']} subjects; unrated blocks {lat['unrated_blocks']}")
     return {"cpu_fraction": cpu, "idle_rclpy_cores": floor, "latency_p50_ms": lat["latency_p50_ms"],
             "latency_p99_ms": lat["latency_p99_ms"], "dropped_blocks": dropped,
-            "realtime_ratio": data_s / wall}
+            "realtime_ratio": data_s / wall, **split}
+
+
+def cpu_split(reports: dict[str, list[dict[str, float]]], wall: float) -> dict[str, float]:
+    """Print where each process's CPU went over the window (two cpu lines each); the totals in cores."""
+    keys = ("executor", "callbacks", "other")
+    total = dict.fromkeys(keys, 0.0)
+    rows = []
+    for name, lines in reports.items():
+        if len(lines) < 2:
+            rows.append(f"{name} (no report)")
+            continue
+        d = {k: (lines[1][k] - lines[0][k]) / wall for k in keys}
+        calls = (lines[1]["calls"] - lines[0]["calls"]) / wall
+        for k in keys:
+            total[k] += d[k]
+        us = 1e6 * d["callbacks"] / calls if calls else float("nan")
+        rows.append(f"{name} {d['executor']:.3f}/{d['callbacks']:.3f}/{d['other']:.3f} "
+                    f"({calls:.0f} callbacks/s, {us:.0f} us each)")
+    print("  where it went, cores as executor/callbacks/other threads (the spinning thread outside and inside "
+          "the nodes' callbacks; the middleware's and workers' threads): " + ", ".join(rows))
+    print(f"  all processes: executor {total['executor']:.3f}, callbacks {total['callbacks']:.3f}, "
+          f"other threads {total['other']:.3f} cores")
+    return {"executor_cores": total["executor"], "callback_cores": total["callbacks"],
+            "other_thread_cores": total["other"]}
 
 
 def shipped_bag() -> Path | None:

@@ -9,9 +9,12 @@ same block by every node -- and whose end a stream's end is, are
 
 from __future__ import annotations
 
+import functools
+import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
@@ -142,6 +145,45 @@ def ready_line(name: str) -> None:
 NEW_STREAM_AFTER_S = 5.0
 
 
+#: the environment variable that makes every graph process print, as it stops spinning, where the
+#: CPU of its spin loop went (:class:`CallbackClock`, :func:`_spin`): ``1`` on, unset or ``0`` off
+CPU_REPORT_ENV = "HEMS_VIBRATION_CPU_REPORT"
+
+
+def cpu_report_on() -> bool:
+    """Whether :data:`CPU_REPORT_ENV` asks for the CPU report (``1``; unset or ``0``: no; else InputError)."""
+    value = os.environ.get(CPU_REPORT_ENV, "0")
+    if value not in ("0", "1"):
+        raise InputError(f"environment variable {CPU_REPORT_ENV} = {value!r}: must be '0' or '1'")
+    return value == "1"
+
+
+class CallbackClock:
+    """Thread CPU time (s) spent inside the callbacks it wrapped: the node's own work.
+
+    Of the spinning thread's CPU, the rest is the executor's (waiting, taking and
+    deserialising messages, dispatching). Wrapping costs two ``time.thread_time``
+    calls per callback (about 1 us); it is done only while :data:`CPU_REPORT_ENV` is on.
+    """
+
+    def __init__(self) -> None:
+        self.cpu_s = 0.0
+        self.calls = 0
+
+    def wrap(self, callback: Callable[..., Any]) -> Callable[..., Any]:
+        """``callback`` timed; its signature kept (rclpy passes MessageInfo by the callback's arity)."""
+        @functools.wraps(callback)
+        def timed(*args: Any, **kw: Any) -> Any:
+            t0 = time.thread_time()
+            try:
+                return callback(*args, **kw)
+            finally:
+                self.cpu_s += time.thread_time() - t0
+                self.calls += 1
+
+        return timed
+
+
 class GraphNodeMixin:
     """``finished``: the node's work is done (finite stream); ``exit_code``: 0 or the error's code.
 
@@ -163,6 +205,23 @@ class GraphNodeMixin:
     _faults: FaultLog | None = None
     _fault_timer: Any = None
     _data_ns: int = 0  # data time of the latest admitted block (stamp of the fault reports)
+    callback_clock: CallbackClock | None = None  # the CPU of this node's callbacks, with CPU_REPORT_ENV on
+
+    # ------------------------------------------------------------- callbacks, timed on demand
+    def metered(self, callback: Callable[..., Any]) -> Callable[..., Any]:
+        """``callback`` timed by the node's :class:`CallbackClock` while :data:`CPU_REPORT_ENV` is on, else itself."""
+        if not cpu_report_on():
+            return callback
+        if self.callback_clock is None:
+            self.callback_clock = CallbackClock()
+        return self.callback_clock.wrap(callback)
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., Any],
+                            *args: Any, **kw: Any) -> Any:
+        return super().create_subscription(msg_type, topic, self.metered(callback), *args, **kw)  # type: ignore[misc]
+
+    def create_timer(self, timer_period_sec: float, callback: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        return super().create_timer(timer_period_sec, self.metered(callback), *args, **kw)  # type: ignore[misc]
 
     def fail(self, exc: BaseException, code: int = 2) -> None:
         """Report a fatal input error once and stop the node's work."""
@@ -186,8 +245,6 @@ class GraphNodeMixin:
     def admit_block(self, msg: Any, topic: str | None = None, subject: str = "",
                     new_stream_after_s: float = NEW_STREAM_AFTER_S) -> Admitted | None:
         """As :meth:`block_or_fail`, with whether the block starts a new stream (the node reports it)."""
-        import time
-
         if self.finished:
             return None
         # reported by its resolved name (``/heli1/hems/floor_accel``): which aircraft's data it was
@@ -355,13 +412,18 @@ def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, mu
 def _spin(ex: Any, nodes: Sequence[Any], until_finished: Callable[[Sequence[Any]], bool] | None,
           stop: threading.Event) -> int:
     """Spin ``nodes`` on ``ex`` until a signal, the end of the context or ``until_finished``; the worst exit code."""
-    import time
-
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
     for n in nodes:
         ex.add_node(n)
+    report = cpu_report_on()
+    since = (time.thread_time(), time.process_time())
+    asked = threading.Event()
+    if report and threading.current_thread() is threading.main_thread():
+        # a report on demand, for a measurement window of the caller's (bench/graph_realtime.py);
+        # before the ready line, so a caller that waited for it may signal at once
+        signal.signal(signal.SIGUSR1, lambda _sig, _frame: asked.set())
     for n in nodes:
         if hasattr(n, "announce"):
             n.announce()
@@ -369,6 +431,11 @@ def _spin(ex: Any, nodes: Sequence[Any], until_finished: Callable[[Sequence[Any]
     try:
         while not stop.is_set() and rclpy.ok() and not done(nodes):
             ex.spin_once(timeout_sec=0.1)
+            if asked.is_set():
+                asked.clear()
+                print_cpu_report(nodes, since)
+        if report:
+            print_cpu_report(nodes, since)
         if not stop.is_set():
             # finished: messages already acknowledged to a reader of this process (e.g. the
             # latched ranking to the MCAP logger) may still wait in its queue -- take them
@@ -380,6 +447,24 @@ def _spin(ex: Any, nodes: Sequence[Any], until_finished: Callable[[Sequence[Any]
     return max((int(getattr(n, "exit_code", 0)) for n in nodes), default=0)
 
 
+def print_cpu_report(nodes: Sequence[Any], since: tuple[float, float]) -> None:
+    """The ``hems_vibration cpu`` line: where the CPU of a process's spin loop went, s since it began.
+
+    ``since``: ``(time.thread_time(), time.process_time())`` as the loop began. ``spin_s``: CPU
+    of the spinning thread; ``callbacks_s``: of that, inside the nodes' callbacks;
+    ``executor_s``: the rest; ``other_threads_s``: every other thread of the process (the
+    middleware's, a node's worker). Printed when the loop ends and on SIGUSR1; cumulative, so
+    two lines give a window.
+    """
+    spin_s, process_s = time.thread_time() - since[0], time.process_time() - since[1]
+    clocks = [c for c in (getattr(n, "callback_clock", None) for n in nodes) if c is not None]
+    cb_s = sum(c.cpu_s for c in clocks)
+    names = ",".join(n.get_name() for n in nodes)
+    print(f"hems_vibration cpu nodes={names} spin_s={spin_s:.4f} callbacks_s={cb_s:.4f} "
+          f"executor_s={spin_s - cb_s:.4f} other_threads_s={process_s - spin_s:.4f} "
+          f"callbacks={sum(c.calls for c in clocks)}", flush=True)
+
+
 def make_executor(multithreaded: bool = False) -> Any:
     """The executor of the graph's nodes: rclpy's EventsExecutor (``multithreaded``: its MultiThreadedExecutor).
 
@@ -389,7 +474,8 @@ def make_executor(multithreaded: bool = False) -> Any:
     layout advisor's samples in ``wait_for_ready_callbacks``). The EventsExecutor (rclpy's
     ``experimental``, C++) is called back per event instead (bench/graph_realtime.py: the
     vehicle 0.110 -> 0.062 cores, each subject 0.031 -> 0.020, the rater 0.21 -> 0.16).
-    It supports no guard conditions: none of the nodes uses one.
+    It supports no guard conditions and passes no MessageInfo (a callback taking one fails
+    with a SystemError): none of the nodes uses either.
 
     The environment variable :data:`EXECUTOR_ENV` = ``single`` gives rclpy's
     SingleThreadedExecutor instead (``events``, the default): for comparing the two (the

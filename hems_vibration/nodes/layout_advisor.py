@@ -329,7 +329,7 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if self._closing or ex is None:
             return
         try:
-            ex.create_task(self._apply_results)
+            ex.create_task(self.metered(self._apply_results))
         except Exception:  # noqa: BLE001 - shut down between the check and the call: nothing to apply
             pass
 
