@@ -45,6 +45,7 @@ from fractions import Fraction
 import numpy as np
 
 from hems_vibration.errors import InputError
+from hems_vibration.weighting import sosfilt_rows
 
 #: order and pass-band ripple (dB) of the anti-aliasing low-pass (those of scipy.signal.decimate)
 ORDER = 8
@@ -130,7 +131,6 @@ class Decimator:
         from scipy import signal
 
         self.sos = antialias_sos(self.q)
-        self._sosfilt = signal.sosfilt
         self._zi_unit = signal.sosfilt_zi(self.sos)  # steady state of a unit input, (sections, 2)
         self._zi: np.ndarray | None = None
         self.next_index: int | None = None
@@ -147,15 +147,18 @@ class Decimator:
             return np.zeros(0, dtype=np.int64), np.zeros((0, self.n_channels))
         if self.next_index is None or first_index != self.next_index:
             # first block, or lost samples before this one: never filter across the hole
-            self._zi = self._zi_unit[:, :, None] * x[0][None, None, :]
+            self._zi = self._zi_unit[None, :, :] * x[0][:, None, None]  # (channels, sections, 2)
             self.restarts += 1
-        if self.q == 1:
-            y = x
-        else:
-            y, self._zi = self._sosfilt(self.sos, x, axis=0, zi=self._zi)
         self.next_index = int(first_index) + m
         idx = instants(first_index, m, self.q)
-        return idx, y[idx - int(first_index)]
+        if self.q == 1:
+            return idx, x[idx - int(first_index)]
+        # the compiled cascade without sosfilt's per-call checks and axis moves (more than the
+        # filtering of a 50-sample block); the same arithmetic. A copy always: filtered in place, and
+        # the transpose of a one-sample block is already contiguous (a view of the caller's data)
+        yt = np.array(x.T, order="C")
+        sosfilt_rows(self.sos, yt, self._zi)
+        return idx, yt[:, idx - int(first_index)].T
 
 
 @dataclass(frozen=True)

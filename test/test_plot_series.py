@@ -82,6 +82,17 @@ def test_partition_invariant() -> None:
         np.testing.assert_array_equal(y, runs[0][1])  # bit for bit: the same sosfilt sample by sample
 
 
+@pytest.mark.parametrize("m", [1, 2, 50])
+def test_the_input_block_is_never_written(m: int) -> None:
+    # the filter runs in place on a copy: a one-sample block's transpose is contiguous already, a view
+    x = np.arange(2.0 * m).reshape(m, 2) + 1.0
+    kept = x.copy()
+    dec = Decimator(10, 2)
+    for first in (0, m, 2 * m):
+        dec.feed(first, x)
+    np.testing.assert_array_equal(x, kept)
+
+
 @pytest.mark.parametrize("q", [5, 10, 20])
 def test_alias_rejection(q: int) -> None:
     """A tone folding into the pass band is attenuated by the stated dB; a pass-band tone is not."""

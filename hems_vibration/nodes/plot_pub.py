@@ -93,12 +93,18 @@ def expand(msg: Any) -> list[tuple[str, np.ndarray, list[bytes]]]:
                          f"summing to {sum(counts)}, {len(stamps)} stamps_ns and {xyz.size} xyz values "
                          "do not fit together")
     xyz = xyz.reshape(-1, 3)
-    out: list[tuple[str, np.ndarray, list[bytes]]] = []
-    at = 0
-    for topic, frame_id, n in zip(msg.topics, msg.frame_ids, counts):
-        out.append((topic, stamps[at:at + n], points_cdr(stamps[at:at + n], xyz[at:at + n], frame_id)))
-        at += n
-    return out
+    starts = np.cumsum([0, *counts])
+    frames = list(msg.frame_ids)
+    # one record array per frame, not per series: a real-time block has a few points per series,
+    # and building the array cost 20 us whatever its length (365 -> 120 us for a batch of 18 series in 3 frames)
+    raws: list[list[bytes]] = [[] for _ in counts]
+    for frame_id in dict.fromkeys(frames):
+        series = [i for i, f in enumerate(frames) if f == frame_id]
+        take = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in series])
+        cut, at = points_cdr(stamps[take], xyz[take], frame_id), 0
+        for i in series:
+            raws[i], at = cut[at:at + counts[i]], at + counts[i]
+    return [(topic, stamps[starts[i]:starts[i + 1]], raws[i]) for i, topic in enumerate(msg.topics)]
 
 
 def points_cdr(stamps_ns: Sequence[int] | np.ndarray, xyz: np.ndarray, frame_id: str) -> list[bytes]:
