@@ -90,6 +90,10 @@ def test_a_bad_report_setting_is_refused_naming_the_variable(monkeypatch) -> Non
         cpu_report_on()
     monkeypatch.setenv(CPU_REPORT_ENV, "0")
     assert cpu_report_on() is False
+    res = subprocess.run([str(BIN / "rater_node")], capture_output=True, text=True, timeout=120,
+                         env=dict(os.environ, **{CPU_REPORT_ENV: "yes"}))
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "HEMS_VIBRATION_CPU_REPORT = 'yes'" in res.stderr and "Traceback" not in res.stderr
 
 
 def test_a_node_process_reports_on_sigusr1_and_at_its_end_in_the_benchs_format(tmp_path: Path) -> None:
