@@ -32,7 +32,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from hems_vibration.errors import InputError
 from hems_vibration.statespace import StateSpace
@@ -99,6 +98,8 @@ def _discrete(model: StateSpace, fs: float, Ad: np.ndarray, Bd: np.ndarray, D: n
 
 def discretize_zoh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpace:
     """Exact zero-order-hold discretisation (matrix exponential of the augmented matrix)."""
+    import scipy.linalg  # on use (see statespace._balance)
+
     fs = _check_rate(sample_rate_hz)
     n, m = model.n_states, model.n_inputs
     aug = np.zeros((n + m, n + m))
@@ -111,6 +112,8 @@ def discretize_zoh(model: StateSpace, sample_rate_hz: float) -> DiscreteStateSpa
 def _foh_parts(model: StateSpace, fs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``Ad = e^(A dt)``, ``G1`` and ``G2 = sum_k A^k dt^(k+1)/(k+2)! B`` of the FOH: one matrix
     exponential of the augmented matrix (the causal state is ``x - G2 u``)."""
+    import scipy.linalg
+
     n, m = model.n_states, model.n_inputs
     aug = np.zeros((n + 2 * m, n + 2 * m))
     aug[:n, :n] = model.A / fs

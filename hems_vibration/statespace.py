@@ -19,8 +19,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
-from scipy.linalg import lapack
 
 from hems_vibration.errors import InputError
 
@@ -283,11 +281,17 @@ class StateSpace:
     @property
     def modal_form(self) -> _ModalForm:
         """Eigen-analysis of the balanced A (:class:`_ModalForm`), computed once."""
-        mf = self._cache.get("modal")
-        if mf is None:
-            mf = _decompose(self.A)
-            self._cache["modal"] = mf
-        return mf
+        slot = self._modal_slot()
+        if slot[0] is None:
+            slot[0] = _decompose(self.A)
+        return slot[0]
+
+    def _modal_slot(self) -> list:
+        """The one-element holder of the modal form, shared with every selection (same A)."""
+        slot = self._cache.get("modal")
+        if slot is None:
+            slot = self._cache["modal"] = [None]
+        return slot
 
     def poles(self) -> np.ndarray:
         """Eigenvalues of A (rad/s), complex, shape (n,): those of the balanced A, on every path."""
@@ -393,10 +397,10 @@ class StateSpace:
 
 
 def _share_decompositions(src: StateSpace, dst: StateSpace) -> None:
-    """Give ``dst`` (same A as ``src``) the decomposition ``src`` has already made,
-    with the factorisations it will make later (``_ModalForm.lazy``)."""
-    if "modal" in src._cache:
-        dst._cache["modal"] = src._cache["modal"]
+    """Give ``dst`` (same A as ``src``) the decomposition of ``src``: the one made already or the
+    one either of them makes first (a shared holder), with the factorisations it makes later
+    (``_ModalForm.lazy``). Lazily: a model whose simulator comes from the disk cache never needs it."""
+    dst._cache["modal"] = src._modal_slot()
 
 
 def _balance(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -406,6 +410,8 @@ def _balance(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     stiff modes, massless-node states) otherwise make the eigenvectors and
     the solves look far worse conditioned than they are.
     """
+    import scipy.linalg  # on use: a subject node whose simulator comes from the disk cache never loads it
+
     Ab, (sc, _perm) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
     return Ab, sc
 
@@ -495,6 +501,8 @@ class _SchurSolver:
     """
 
     def __init__(self, A: np.ndarray) -> None:
+        import scipy.linalg
+
         Ab, self.scale = _balance(A)
         T, Z = scipy.linalg.schur(Ab.astype(complex), output="complex")
         self.Z = Z
@@ -519,6 +527,8 @@ class _SchurSolver:
 
 
 def _ztrtrs(M: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, int]:
+    from scipy.linalg import lapack
+
     Y, info = lapack.ztrtrs(M, np.asarray(R, dtype=complex), lower=0)
     return Y, int(info)
 
@@ -537,6 +547,8 @@ def freqresp_dense(model: "StateSpace", freqs_hz: np.ndarray, refine: int = _REF
     frequency: the reference for :meth:`StateSpace.freqresp`'s Schur path,
     and the cheaper choice for a few frequencies of a model used once.
     """
+    import scipy.linalg
+
     f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
     n = model.n_states
     out = np.broadcast_to(model.D, (f.size,) + model.D.shape).astype(complex)

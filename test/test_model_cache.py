@@ -8,6 +8,7 @@ code and the library versions. Reference: the model built with the cache off.
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 from dataclasses import replace
 
 import numpy as np
@@ -103,3 +104,84 @@ def test_replay_numbers_equal_with_and_without_cache(cache, monkeypatch) -> None
     assert list(cache.glob("*.pickle"))
     monkeypatch.setattr(dh, "load_demo_helicopter", lambda *a, **k: pytest.fail("rebuilt despite the cache"))
     assert run() == off  # from the file
+
+
+# --- the graph's block simulators (graph_core.vehicle_stream.streaming), kept on disk -----------
+
+def _demo_subject_filter_run(seed: int):
+    """Every subject of the demo's initial layout through SubjectFilter: outputs of 3 blocks."""
+    from hems_vibration.graph_core.config import config_from_params_file, default_params_file
+    from hems_vibration.signal_block import Block
+
+    cfg = config_from_params_file(default_params_file())
+    models = gm.load_models(cfg.models, vehicle=False)
+    rng = np.random.default_rng(seed)
+    out = {}
+    for p in cfg.initial_layout(models).placements:
+        f = pl.SubjectFilter(models.element(p))
+        ys = []
+        for k, n in enumerate((50, 1, 333)):
+            first = sum((50, 1, 333)[:k])
+            b = Block(data=rng.standard_normal((n, len(f.inputs))), channels=f.inputs,
+                      units=("m/s^2",) * len(f.inputs), sample_rate_hz=1000.0, first_sample_index=first,
+                      sequence=k, stream_start_ns=0)
+            ys.append(f.step(b)[0].data)
+        out[p.subject_id] = np.concatenate(ys)
+    return out
+
+
+def test_a_cached_block_simulator_gives_the_same_numbers_as_a_fresh_one(cache, monkeypatch):
+    from hems_vibration.graph_core.vehicle_stream import streaming
+    from hems_vibration.simulate import StreamingSimulator
+
+    monkeypatch.setenv(disk_cache.CACHE_ENV, "off")
+    ref = _demo_subject_filter_run(1)
+    monkeypatch.setenv(disk_cache.CACHE_ENV, str(cache))
+    first = _demo_subject_filter_run(1)          # builds and writes the entries
+    # one entry per distinct model: the two pilots (and the two crew) share theirs
+    assert 0 < len(list(cache.glob("streaming-*.pickle"))) < len(ref)
+    again = _demo_subject_filter_run(1)          # reads them
+    for sid in ref:
+        np.testing.assert_array_equal(first[sid], ref[sid])
+        np.testing.assert_array_equal(again[sid], ref[sid])
+    # a cached simulator is given the caller's model and state, as a fresh one is
+    G = pl.load_models("demo", vehicle=False)
+    e = next(iter(G.element(p) for p in pl.GraphConfig().initial_layout(G).placements))
+    ss = e.rating.select(outputs=[e.rating.outputs[0]])
+    x0 = np.linspace(-1.0, 1.0, ss.n_states)
+    u = np.random.default_rng(2).standard_normal((200, ss.n_inputs))
+    for _ in range(2):
+        sim = streaming(ss, 1000.0, x0)
+        assert sim.model is ss
+        np.testing.assert_array_equal(sim.step(u), StreamingSimulator(ss, 1000.0, x0=x0, hold="foh").step(u))
+
+
+def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "import sys\nimport numpy as np\n"
+        "sys.path.insert(0, %r)\n" % str(Path(__file__).parent)
+        + "import test_model_cache as t\n"
+        "out = t._demo_subject_filter_run(3)\n"
+        "np.savez(sys.argv[1], **out)\n"
+        "print('linalg' if 'scipy.linalg' in sys.modules else 'no linalg')\n")
+    env = dict(os.environ, **{disk_cache.CACHE_ENV: str(cache)})
+    runs = [subprocess.run([sys.executable, str(probe), str(tmp_path / f"run{i}.npz")], capture_output=True,
+                           text=True, timeout=300, env=env) for i in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stdout + r.stderr
+    assert runs[0].stdout.strip() == "linalg"      # cold: the modal forms and holds were computed
+    cold, warm = np.load(tmp_path / "run0.npz"), np.load(tmp_path / "run1.npz")
+    for sid in cold.files:
+        np.testing.assert_array_equal(warm[sid], cold[sid])
+    # warm: the seated subjects' simulators came from the disk; the stretcher's beam is built
+    # with scipy.linalg (its FE reduction), so a layout with a patient still loads it
+    from hems_vibration.graph_core.config import config_from_params_file, default_params_file
+
+    roles = {p.role for p in config_from_params_file(default_params_file()).initial_layout(
+        pl.load_models("demo", vehicle=False)).placements}
+    assert runs[1].stdout.strip() == ("linalg" if "patient" in roles else "no linalg")

@@ -109,6 +109,18 @@ def test_poles_are_the_balanced_eigenvalues_on_every_path():
     assert G.is_stable()
 
 
+def test_a_selection_made_before_the_decomposition_shares_it(monkeypatch):
+    import hems_vibration.statespace as st
+
+    G = _random_stable(8, 3, 2)
+    sub = G.select(outputs=["y1"], inputs=["u0", "u2"])   # nothing decomposed yet
+    calls = []
+    real = st._decompose
+    monkeypatch.setattr(st, "_decompose", lambda A: calls.append(1) or real(A))
+    assert sub.modal_form is G.modal_form and G.select(outputs=["y0"]).modal_form is G.modal_form
+    assert len(calls) == 1
+
+
 def test_selections_share_the_decompositions():
     G = _random_stable(8, 3, 2)
     G.modal_form

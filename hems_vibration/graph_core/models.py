@@ -73,8 +73,8 @@ class Models:
             e = self.make_element(p)
             if e.element_id != p.subject_id:
                 raise InputError(f"element factory returned id {e.element_id!r} for subject {p.subject_id!r}")
-            if e.rating is not None:
-                e.rating.modal_form  # shared by every selection of the rating model
+            # the rating model's decomposition is made on first use and shared by all its selections
+            # (statespace._share_decompositions): a subject node whose simulator is on disk never makes it
             self._elements[key] = e
         return e
 

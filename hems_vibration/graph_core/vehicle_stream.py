@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from hems_vibration import disk_cache
 from hems_vibration.errors import InputError
 from hems_vibration.graph_core.layout_spec import LayoutSpec
 from hems_vibration.graph_core.models import Models, layout_elements, used_dofs
@@ -26,13 +27,35 @@ from hems_vibration.vehicle.sources import HUB_FORCES
 HOLD = "foh"
 
 
+#: what a simulator's set-up is a function of besides the model's matrices and the rate
+_STREAMING_MODULES = ("hems_vibration.statespace", "hems_vibration.simulate", "hems_vibration.graph_core.vehicle_stream")
+
+
 def streaming(ss: StateSpace, sample_rate_hz: float, x0: np.ndarray | None = None) -> StreamingSimulator:
     """The graph's block simulator of ``ss`` (first-order hold, modal; :mod:`hems_vibration.simulate`).
 
     Results do not depend on how a record is cut into blocks; the state carried is
     the causal FOH state (``scipy.signal.cont2discrete(method="foh")``'s).
+
+    Set up once per model and rate and kept on disk (:mod:`hems_vibration.disk_cache`,
+    keyed by the matrices, the rate and the simulator's source): the modal form and the
+    hold of a layout's models are the same every run, and computing them needs
+    scipy.linalg, whose import alone was a quarter of a subject node's start-up. A
+    cached simulator is the pickle of a fresh one (bit-identical), given ``ss`` itself
+    as its model and then the state ``x0``.
     """
-    return StreamingSimulator(ss, sample_rate_hz, x0=x0, hold=HOLD)
+    fs = float(sample_rate_hz)
+    where = disk_cache.cache_dir()
+    if where is None or not (fs > 0 and np.isfinite(fs)):
+        return StreamingSimulator(ss, fs, x0=x0, hold=HOLD)  # (a bad rate: the simulator's own error)
+    mats = [np.ascontiguousarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D)]
+    key = disk_cache.content_key(_STREAMING_MODULES, repr([m.shape for m in mats]).encode(),
+                                 *(m.tobytes() for m in mats), fs.hex().encode(), HOLD.encode())
+    sim = disk_cache.cached("streaming", key, where, lambda: StreamingSimulator(ss, fs, hold=HOLD),
+                            lambda got: isinstance(got, StreamingSimulator) and got.samples_done == 0)
+    sim.model = ss
+    sim.reset(x0)
+    return sim
 
 
 class VehicleStream:

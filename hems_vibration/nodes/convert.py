@@ -9,9 +9,13 @@ from which data time (stamp) the layout is in effect; any other CabinLayout on
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from hems_vibration.pipeline import LayoutSpec, RankingValue, RatingValue, VIValue
+from hems_vibration.graph_core.layout_spec import LayoutSpec
+
+if TYPE_CHECKING:  # annotations only: a subject node never loads the rater's or the advisor's stages
+    from hems_vibration.graph_core.advisor import RankingValue
+    from hems_vibration.graph_core.rater_bank import RatingValue, VIValue
 
 NS = 1_000_000_000
 

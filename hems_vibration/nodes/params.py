@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from hems_vibration.errors import InputError
-from hems_vibration.pipeline import COSTS, SCALAR_FIELDS, SOURCES, GraphConfig, config_from_mapping
+from hems_vibration.graph_core.config import COSTS, SCALAR_FIELDS, SOURCES, GraphConfig, config_from_mapping
 
 
 @dataclass(frozen=True)

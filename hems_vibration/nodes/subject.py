@@ -24,8 +24,10 @@ from typing import Any
 
 from rclpy.node import Node
 
-from hems_vibration import pipeline as pl
 from hems_vibration.errors import InputError
+from hems_vibration.graph_core.layout_spec import Placement
+from hems_vibration.graph_core.models import load_models
+from hems_vibration.graph_core.subject_filter import SubjectFilter
 from hems_vibration.nodes import common, convert, flow, params
 from hems_vibration.signal_block import to_msg
 
@@ -40,7 +42,7 @@ class SubjectNode(common.GraphNodeMixin, Node):
         self.subject_id = subject_id or self.p["subject_id"]
         if not self.subject_id:
             raise InputError(f"node {self.get_name()}: parameter subject_id is empty")
-        self.models = pl.load_models(self.cfg.models, vehicle=False)
+        self.models = load_models(self.cfg.models, vehicle=False)
         from hems_vibration_msgs.msg import CabinLayout, SignalBlock
         from std_msgs.msg import String
 
@@ -48,8 +50,8 @@ class SubjectNode(common.GraphNodeMixin, Node):
         self.pub_ack = self.create_publisher(String, common.ACK, common.block_qos())
         self.create_subscription(CabinLayout, common.LAYOUT, self._on_layout, common.latched_qos())
         self.create_subscription(SignalBlock, common.FLOOR, self._on_floor, common.block_qos())
-        self.filter: pl.SubjectFilter | None = None
-        self.placement: pl.Placement | None = None
+        self.filter: SubjectFilter | None = None
+        self.placement: Placement | None = None
         self.layout_id = ""
         self.lost_samples = 0
         # the layout ack: once our output is matched with the rater (and the logger), see nodes.flow
@@ -65,7 +67,7 @@ class SubjectNode(common.GraphNodeMixin, Node):
             lay = convert.layout_from_msg(msg)
             p = lay.placement(self.subject_id)
             if p != self.placement:
-                self.filter = pl.SubjectFilter(self.models.element(p)) if p is not None else None
+                self.filter = SubjectFilter(self.models.element(p)) if p is not None else None
                 self.get_logger().info(f"layout {lay.layout_id}: {self.subject_id} "
                                        + (f"at {p.location}" if p else "not in the layout (idle)"))
             else:
@@ -89,7 +91,7 @@ class SubjectNode(common.GraphNodeMixin, Node):
         b = a.block
         try:
             if a.new_stream:  # reported by admit_block; the old stream's state means nothing here
-                self.filter = pl.SubjectFilter(self.filter.element)
+                self.filter = SubjectFilter(self.filter.element)
             out, gap = self.filter.step(b)
         except InputError as exc:
             self.fail(exc)
