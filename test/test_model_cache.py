@@ -151,9 +151,13 @@ def test_a_cached_block_simulator_gives_the_same_numbers_as_a_fresh_one(cache, m
     x0 = np.linspace(-1.0, 1.0, ss.n_states)
     u = np.random.default_rng(2).standard_normal((200, ss.n_inputs))
     for _ in range(2):
-        sim = streaming(ss, 1000.0, x0)
+        sim = streaming(ss, 1000.0, x0, cached=True)
         assert sim.model is ss
         np.testing.assert_array_equal(sim.step(u), StreamingSimulator(ss, 1000.0, x0=x0, hold="foh").step(u))
+    # only on request: the vehicle's coupled models (MB each, one per layout and flight condition) never
+    before = set(cache.glob("*"))
+    streaming(ss, 500.0, None)
+    assert set(cache.glob("*")) == before
 
 
 def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):

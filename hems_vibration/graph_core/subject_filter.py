@@ -62,6 +62,7 @@ class SubjectFilter:
         if self._sim is None or self._sim.sample_rate_hz != floor.sample_rate_hz:
             # a new rate: the state carries over (same continuous model, same coordinates)
             x = None if self._sim is None else self._sim.state
-            self._sim = streaming(self.element.rating.select(outputs=list(self.channels)), floor.sample_rate_hz, x)
+            self._sim = streaming(self.element.rating.select(outputs=list(self.channels)), floor.sample_rate_hz, x,
+                                  cached=True)
         y = self._sim.step(floor.select(self.inputs))
         return replace(floor, data=y, channels=self.channels, units=("m/s^2",) * len(self.channels)), gap

@@ -31,21 +31,24 @@ HOLD = "foh"
 _STREAMING_MODULES = ("hems_vibration.statespace", "hems_vibration.simulate", "hems_vibration.graph_core.vehicle_stream")
 
 
-def streaming(ss: StateSpace, sample_rate_hz: float, x0: np.ndarray | None = None) -> StreamingSimulator:
+def streaming(ss: StateSpace, sample_rate_hz: float, x0: np.ndarray | None = None,
+              cached: bool = False) -> StreamingSimulator:
     """The graph's block simulator of ``ss`` (first-order hold, modal; :mod:`hems_vibration.simulate`).
 
     Results do not depend on how a record is cut into blocks; the state carried is
     the causal FOH state (``scipy.signal.cont2discrete(method="foh")``'s).
 
-    Set up once per model and rate and kept on disk (:mod:`hems_vibration.disk_cache`,
-    keyed by the matrices, the rate and the simulator's source): the modal form and the
-    hold of a layout's models are the same every run, and computing them needs
-    scipy.linalg, whose import alone was a quarter of a subject node's start-up. A
-    cached simulator is the pickle of a fresh one (bit-identical), given ``ss`` itself
-    as its model and then the state ``x0``.
+    ``cached``: set up once per model and rate and kept on disk
+    (:mod:`hems_vibration.disk_cache`, keyed by the matrices, the rate and the simulator's
+    source). For a subject's model, which is the same every run: computing its modal form
+    and hold needs scipy.linalg, whose import alone was a quarter of a subject node's
+    start-up. Not for the vehicle: a coupled model is a few MB of pickle, one per layout
+    and, for a scheduled vehicle, per flight-condition update. A cached simulator is the
+    pickle of a fresh one (bit-identical), given ``ss`` itself as its model and then the
+    state ``x0``.
     """
     fs = float(sample_rate_hz)
-    where = disk_cache.cache_dir()
+    where = disk_cache.cache_dir() if cached else None
     if where is None or not (fs > 0 and np.isfinite(fs)):
         return StreamingSimulator(ss, fs, x0=x0, hold=HOLD)  # (a bad rate: the simulator's own error)
     mats = [np.ascontiguousarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D)]
