@@ -187,6 +187,7 @@ class ProbeData:
     vi: list = field(default_factory=list)
     vi_last_wall: float | None = None
     end_of_stream_wall: float | None = None
+    rating_first_wall: float | None = None  # the first SubjectRating of any subject
 
 
 class Probe:
@@ -268,6 +269,8 @@ class Probe:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         with self.lock:
             self.data.ratings.setdefault(sid, {})[stamp] = info["source_timestamp"]
+            if self.data.rating_first_wall is None:
+                self.data.rating_first_wall = time.monotonic()
 
     def _on_vi(self, msg, info) -> None:
         with self.lock:
@@ -283,7 +286,7 @@ class Probe:
             d = self.data
             return ProbeData(dict(d.floor), d.floor_first_wall, d.floor_last_index, d.floor_lost_samples,
                              d.floor_samples, d.floor_gap_blocks, {k: dict(v) for k, v in d.ratings.items()},
-                             list(d.vi), d.vi_last_wall, d.end_of_stream_wall)
+                             list(d.vi), d.vi_last_wall, d.end_of_stream_wall, d.rating_first_wall)
 
     def close(self) -> None:
         self._stop.set()
@@ -652,14 +655,16 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
         d = probe.snapshot()
     finally:
         graph.stop()
-    startup_wall = float("nan")
+    startup_wall = rated_wall = float("nan")
     if timing == "probe":
         data_s = d.floor_samples / float(probe_rate(d, args.rate))
         graph_wall = d.vi_last_wall - d.floor_first_wall
         total_wall = d.vi_last_wall - t_start
-        # launch of the graph's processes -> the first floor block here (issue 17 item 2: launch ->
-        # first rated block; a subject rates a block within milliseconds of its arrival)
+        # launch of the graph's processes -> the first floor block, and the first rating of a block
+        # (issue 17 item 2: launch -> first rated block)
         startup_wall = d.floor_first_wall - t_start
+        if d.rating_first_wall is not None:
+            rated_wall = d.rating_first_wall - t_start
     else:
         from hems_vibration import pipeline as pl
 
@@ -706,8 +711,9 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
     print(f"  hems-vibration replay subprocess (no DDS, incl. start-up): {offline_wall:.2f} s "
           f"({off_cold:.1f}x real time)")
     print(f"  start-up of the graph ({'composed' if args.composed else 'one process per node'}): launch to the "
-          f"first floor block {startup_wall:.2f} s wall (target: first rated block <= 3 s)")
-    return {"graph_startup_s": startup_wall, "replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
+          f"first floor block {startup_wall:.2f} s, to the first rated block {rated_wall:.2f} s wall "
+          "(target: first rated block <= 3 s)")
+    return {"graph_startup_s": startup_wall, "graph_first_rating_s": rated_wall, "replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
             "offline_replay_cold_realtime_factor": off_cold, "graph_replay_with_startup_realtime_factor":
             data_s / total_wall, "replay_data_s": data_s}
 
