@@ -54,6 +54,16 @@
         <initialPeersList>
           <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
         </initialPeersList>
+        <!-- a participant announces itself 20 times at 10 Hz (Fast DDS's default: 5), then every
+             3 s: a graph's processes start over a second or two, and one that came up after another's
+             five announcements waited for its next one, up to 3 s (bench/graph_realtime.py, composed
+             graph, launch to the first floor block: 3.65 s in 3 of 5 runs, 1.8-2.3 s in 5 of 5 with 20) -->
+        <discovery_config>
+          <initialAnnouncements>
+            <count>20</count>
+            <period><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
         <!-- no multicast group is joined, none is sent to -->
         <avoid_builtin_multicast>true</avoid_builtin_multicast>
       </builtin>
