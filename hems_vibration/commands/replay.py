@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag", type=Path, help="rosbag2 bag: a directory (MCAP or sqlite3 storage) or a single .mcap file")
     add_config_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--processes", type=int, choices=(1, 2), default=2,
+                        help="2 (default): the bag is read and converted in a second process, beside the rest of "
+                             "the chain (the same numbers, about 1.5x faster on two cores); 1: all in one process")
 
 
 def default_config() -> Path:
@@ -112,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args, args.bag)
     check_run_paths(args, cfg, args.bag)
-    res = pl.replay(args.bag, cfg, progress=not args.no_progress)
+    res = pl.replay(args.bag, cfg, progress=not args.no_progress, processes=args.processes)
     d = res.as_dict()
     ratings = [r.as_dict() for r in res.ratings]
     vi = {"layout_id": res.final_vi.layout_id, "cost_id": res.final_vi.cost_id, "vi": res.final_vi.vi,

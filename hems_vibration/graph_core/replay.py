@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import pickle
+import signal
 import sys
+import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -142,6 +146,124 @@ def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:
         yield emit(joined(), start, True)
 
 
+class Settling(Protocol):
+    """What a replay reports of a strut -> hub converter: :class:`StrutToHub` or :class:`HubSettling`."""
+
+    sample_rate_hz: float
+    tracker_next: int
+
+    @property
+    def unsettled(self) -> list[tuple[int, int]] | tuple[tuple[int, int], ...]: ...
+
+
+@dataclass(frozen=True)
+class HubSettling:
+    """A :class:`StrutToHub`'s settling as a replay reports it, sent back by the reader process.
+
+    ``sample_rate_hz`` (0: no sample converted), ``unsettled``: the ``[first, end)`` sample spans
+    estimated from a partial window, ``tracker_next``: the sample index after the last converted.
+    """
+
+    sample_rate_hz: float
+    unsettled: tuple[tuple[int, int], ...]
+    tracker_next: int
+
+    @classmethod
+    def of(cls, conv: StrutToHub) -> HubSettling:
+        return cls(conv.sample_rate_hz, tuple(conv.unsettled), conv.tracker_next)
+
+
+#: source samples the reader process sends per message: pickling and a pipe write per
+#: block would cost more than converting a 50 ms block
+READ_AHEAD_SAMPLES = 4096
+
+
+def _read_ahead(reader: Any, writer: Any, cfg: GraphConfig, models: Models, layout: LayoutSpec) -> None:
+    """The reader process: :func:`hub_blocks` sent in batches, then the converter's settling or the error."""
+    reader.close()   # the parent's end: with it closed here, a parent gone makes a write fail (EPIPE)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the whole process group: the parent ends us
+    batch: list[Block] = []
+    try:
+        try:
+            blocks, state = hub_blocks(cfg, models, layout)
+            n = 0
+            for b in blocks:
+                batch.append(b)
+                n += b.samples
+                if n >= READ_AHEAD_SAMPLES:
+                    writer.send(("blocks", batch))
+                    batch, n = [], 0
+            writer.send(("blocks", batch))
+            conv = state.get("conv") if state else None
+            writer.send(("end", None if conv is None else HubSettling.of(conv)))
+        except (BrokenPipeError, KeyboardInterrupt):
+            return
+        except BaseException as exc:  # noqa: BLE001 - raised again in the parent, after the blocks before it
+            writer.send(("blocks", batch))
+            try:
+                pickle.dumps(exc)
+            except Exception:  # noqa: BLE001 - an exception that does not pickle: its text
+                exc = RuntimeError("".join(traceback.format_exception(exc)))
+            writer.send(("error", exc))
+    except BrokenPipeError:
+        return
+    finally:
+        writer.close()
+
+
+class ReadAhead:
+    """:func:`hub_blocks` in a forked process, pipelined with the rest of the chain.
+
+    The bag's decoding and the strut -> hub conversion are about half a strut-bag replay's
+    work; in a second process they run beside the vehicle, subjects, raters and advisor.
+    The blocks are the very ones :func:`hub_blocks` makes in-process (same code, same data),
+    so every number is the same; an error reading or converting is raised at the same
+    place in the stream. Forked, not spawned: the models (closures among them) need not be
+    pickled and the reader starts at once. :attr:`state` holds ``{"conv": HubSettling}``
+    once the stream has ended.
+    """
+
+    def __init__(self, cfg: GraphConfig, models: Models, layout: LayoutSpec) -> None:
+        ctx = multiprocessing.get_context("fork")
+        self._conn, writer = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_read_ahead, args=(self._conn, writer, cfg, models, layout), daemon=True,
+                                 name="hems-vibration replay reader")
+        self._proc.start()
+        writer.close()
+        self.state: dict[str, HubSettling] = {}
+
+    @staticmethod
+    def available() -> bool:
+        """True where processes can be forked (Linux, macOS)."""
+        return "fork" in multiprocessing.get_all_start_methods()
+
+    def blocks(self) -> Iterator[Block]:
+        while True:
+            try:
+                kind, payload = self._conn.recv()
+            except EOFError:
+                self._proc.join(5.0)
+                raise RuntimeError(f"replay: the bag reader process ended without a result "
+                                   f"(exit code {self._proc.exitcode})") from None
+            if kind == "blocks":
+                yield from payload
+            elif kind == "end":
+                if payload is not None:
+                    self.state["conv"] = payload
+                return
+            else:
+                raise payload
+
+    def close(self) -> None:
+        """End the reader (at once if the stream was not read to its end) and reap it."""
+        self._conn.close()
+        if self._proc.is_alive():
+            self._proc.join(1.0)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join()
+
+
 @dataclass(frozen=True)
 class ReplayResult:
     """Final ratings, VI history and ranking of an offline run.
@@ -223,11 +345,11 @@ class Pipeline:
 
     def run(self, blocks: Iterable[Block], layout_changes: Mapping[int, LayoutSpec] | None = None,
             keep_floor: bool = False, progress: Callable[[Block], None] | None = None,
-            converter: StrutToHub | dict[str, StrutToHub] | None = None) -> ReplayResult:
+            converter: Settling | Mapping[str, Settling] | None = None) -> ReplayResult:
         """Run source blocks through; ``layout_changes``: block sequence -> layout applied before it.
 
         ``converter``: the :class:`StrutToHub` that made hub-force blocks from struts (or the state
-        of :func:`strut_hub_blocks`), whose settling the result reports.
+        of :func:`strut_hub_blocks` or :class:`ReadAhead`), whose settling the result reports.
         """
         vis: list[VIValue] = []
         floors: list[Block] = []
@@ -245,7 +367,7 @@ class Pipeline:
             vis.extend(self.bank.pop_vi())
             if progress is not None:
                 progress(src)
-        conv = converter.get("conv") if isinstance(converter, dict) else converter
+        conv = converter.get("conv") if isinstance(converter, Mapping) else converter
         hub_settled: float | None = 0.0 if self.cfg.source == "model" else None
         spans: tuple[tuple[float, float], ...] = ()
         if conv is not None and conv.sample_rate_hz:
@@ -300,22 +422,40 @@ def bag_duration_s(path: str | Path, topic: str) -> float | None:
 
 def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None = None,
            progress: bool = True, keep_floor: bool = False,
-           layout_changes: Mapping[int, LayoutSpec] | None = None) -> ReplayResult:
-    """The offline twin: ratings, VI and ranking from a bag (or the model source) without DDS."""
+           layout_changes: Mapping[int, LayoutSpec] | None = None, processes: int = 1) -> ReplayResult:
+    """The offline twin: ratings, VI and ranking from a bag (or the model source) without DDS.
+
+    ``processes``: 2 reads and converts a bag in a second process (:class:`ReadAhead`),
+    pipelined with the rest: the same numbers, in about half the time on two cores.
+    1 (or the model source, or no ``fork``): all in this process.
+    """
+    if processes not in (1, 2):
+        raise InputError(f"replay: processes = {processes!r}: 1 or 2")
     if bag_path is not None:
         cfg = replace(cfg, bag_path=str(bag_path),
                       source=cfg.source if cfg.source != "model" else "strut_bag")
     check_source(cfg)
     models = models if models is not None else load_models(cfg.models)
-    pipe = Pipeline(cfg, models)
-    blocks, state = hub_blocks(cfg, models, pipe.layout)
-    bar = None
-    if progress:
-        total = cfg.duration_s if cfg.source == "model" else bag_duration_s(cfg.bag_path, cfg.topic)
-        bar = Progress(total)
+    ahead = None
+    if processes == 2 and cfg.source != "model" and ReadAhead.available():
+        # started first: the reader decodes while this process builds the vehicle, raters and advisor
+        ahead = ReadAhead(cfg, models, cfg.initial_layout(models))
     try:
-        return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar,
-                        converter=state)
+        pipe = Pipeline(cfg, models)
+        if ahead is not None:
+            blocks, state = ahead.blocks(), ahead.state
+        else:
+            blocks, state = hub_blocks(cfg, models, pipe.layout)
+        bar = None
+        if progress:
+            total = cfg.duration_s if cfg.source == "model" else bag_duration_s(cfg.bag_path, cfg.topic)
+            bar = Progress(total)
+        try:
+            return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar,
+                            converter=state)
+        finally:
+            if bar is not None:
+                bar.close()
     finally:
-        if bar is not None:
-            bar.close()
+        if ahead is not None:
+            ahead.close()

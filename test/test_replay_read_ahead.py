@@ -1,0 +1,158 @@
+"""``replay`` with the bag read in a second process (``processes=2``, the command's default).
+
+The reader process (:class:`~hems_vibration.graph_core.replay.ReadAhead`) runs the same
+:func:`hub_blocks` as the one-process replay, so every number must be the same, compared
+with ``==``; an error reading or converting must reach the caller as it would in one
+process; a reader that dies or is abandoned must never hang the replay or outlive it.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hems_vibration import pipeline as pl
+from hems_vibration.errors import InputError
+from hems_vibration.graph_core import replay as rp
+from hems_vibration.graph_core.config import config_from_params_file, default_params_file
+from hems_vibration.graph_core.sources import StrutToHub
+
+BAGS = Path(__file__).parent.parent / "bags"
+STRUTS = BAGS / "synthetic_flight_struts.mcap"
+FLOOR = BAGS / "synthetic_flight_floor_accel.mcap"
+EXE = Path(sys.executable).with_name("hems-vibration")
+
+pytestmark = pytest.mark.skipif(not rp.ReadAhead.available(), reason="no fork on this platform")
+
+
+@pytest.fixture(scope="module")
+def models() -> pl.Models:
+    return pl.load_models("demo")
+
+
+def cfg_for(bag: Path, block_s: float, source: str = "strut_bag") -> pl.GraphConfig:
+    if not bag.exists():
+        pytest.skip(f"{bag.name} not in this checkout")
+    return replace(config_from_params_file(default_params_file()), block_s=block_s, source=source,
+                   bag_path=str(bag))
+
+
+def assert_same_result(a: rp.ReplayResult, b: rp.ReplayResult) -> None:
+    assert a.as_dict() == b.as_dict()
+    assert a.ratings == b.ratings and a.vi == b.vi and a.rankings == b.rankings
+    assert len(a.floor) == len(b.floor) > 0
+    for x, y in zip(a.floor, b.floor):
+        assert (x.first_sample_index, x.sequence, x.channels) == (y.first_sample_index, y.sequence, y.channels)
+        np.testing.assert_array_equal(x.data, y.data)
+    np.testing.assert_array_equal(a.hub_phasors, b.hub_phasors)
+
+
+@pytest.mark.parametrize("bag,source,block_s", [(STRUTS, "strut_bag", 0.05), (STRUTS, "strut_bag", 1.0),
+                                                (FLOOR, "floor_bag", 0.3)])
+def test_two_processes_give_the_very_numbers_of_one(models: pl.Models, bag: Path, source: str,
+                                                    block_s: float) -> None:
+    cfg = cfg_for(bag, block_s, source)
+    second = models.candidates[1] if len(models.candidates) > 1 else None
+    changes = {7: second} if second is not None else None
+    one = pl.replay(None, cfg, models, progress=False, keep_floor=True, layout_changes=changes, processes=1)
+    two = pl.replay(None, cfg, models, progress=False, keep_floor=True, layout_changes=changes, processes=2)
+    assert_same_result(two, one)
+    if source == "strut_bag":   # the converter's settling came back from the reader
+        assert two.hub_settled_s is not None and two.hub_unsettled_s == one.hub_unsettled_s != ()
+    assert not multiprocessing.active_children()
+
+
+def _fail_at_block(k: int, exc: BaseException):
+    call = StrutToHub.__call__
+
+    def patched(self: StrutToHub, block: pl.Block) -> pl.Block:
+        if block.sequence == k:
+            raise exc
+        return call(self, block)
+    return patched
+
+
+def test_an_error_in_the_reader_reaches_the_caller_after_the_blocks_before_it(
+        models: pl.Models, monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = cfg_for(STRUTS, 0.05)
+    # patched before the fork: the reader process inherits it
+    monkeypatch.setattr(StrutToHub, "__call__", _fail_at_block(150, InputError("bag.mcap: block 150: bad")))
+    seen: dict[int, list[int]] = {}
+    orig = rp.Pipeline.floor_block
+    for n in (1, 2):
+        got: list[int] = []
+
+        def floor_block(self: rp.Pipeline, src: pl.Block, got: list[int] = got) -> pl.Block:
+            got.append(src.sequence)
+            return orig(self, src)
+        monkeypatch.setattr(rp.Pipeline, "floor_block", floor_block)
+        with pytest.raises(InputError, match=r"^bag.mcap: block 150: bad$"):
+            pl.replay(None, cfg, models, progress=False, processes=n)
+        seen[n] = got
+    assert seen[2] == seen[1] == list(range(150))
+    assert not multiprocessing.active_children()
+
+
+def test_an_exception_that_does_not_pickle_arrives_as_its_text(models: pl.Models,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    class Local(Exception):   # a local class: pickle cannot find it by name
+        pass
+    monkeypatch.setattr(StrutToHub, "__call__", _fail_at_block(3, Local("the strut table is odd")))
+    with pytest.raises(RuntimeError, match="Local: the strut table is odd"):
+        pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=2)
+    assert not multiprocessing.active_children()
+
+
+def test_a_reader_that_dies_is_reported_with_its_exit_code(models: pl.Models,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    call = StrutToHub.__call__
+
+    def dies(self: StrutToHub, block: pl.Block) -> pl.Block:
+        if block.sequence == 200:
+            os._exit(7)
+        return call(self, block)
+    monkeypatch.setattr(StrutToHub, "__call__", dies)
+    with pytest.raises(RuntimeError, match=r"bag reader process ended without a result \(exit code 7\)"):
+        pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=2)
+    assert not multiprocessing.active_children()
+
+
+def test_a_replay_that_fails_downstream_ends_its_reader(models: pl.Models, monkeypatch: pytest.MonkeyPatch) -> None:
+    def boom(self: rp.Pipeline, src: pl.Block) -> pl.Block:
+        if src.sequence == 2:
+            raise InputError("downstream")
+        return orig(self, src)
+    orig = rp.Pipeline.floor_block
+    monkeypatch.setattr(rp.Pipeline, "floor_block", boom)
+    with pytest.raises(InputError, match="downstream"):
+        pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=2)
+    assert not multiprocessing.active_children()   # not left blocked on a full pipe
+
+
+def test_processes_must_be_one_or_two(models: pl.Models) -> None:
+    with pytest.raises(InputError, match=r"processes = 3: 1 or 2"):
+        pl.replay(None, cfg_for(STRUTS, 1.0), models, progress=False, processes=3)
+
+
+def test_the_command_gives_the_same_json_with_one_or_two_processes(tmp_path: Path) -> None:
+    if not STRUTS.exists():
+        pytest.skip("shipped strut bag not in this checkout")
+    docs = {}
+    for n in ("1", "2"):
+        out = tmp_path / f"p{n}.json"
+        r = subprocess.run([str(EXE), "replay", str(STRUTS), "--no-progress", "--processes", n, "--json", str(out)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        docs[n] = (json.loads(out.read_text()), r.stdout)
+    assert docs["1"] == docs["2"]
+    r = subprocess.run([str(EXE), "replay", str(STRUTS), "--processes", "3"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and "--processes" in r.stderr
