@@ -215,8 +215,9 @@ def test_rater_killed_and_restarted_fast_pacing_vehicle_times_out_and_resyncs(ro
 
 
 def test_rater_killed_and_restarted_realtime_pacing_rating_resumes(ros_procs, tmp_path: Path, bag: Path) -> None:
-    # real time at a quarter speed: the 10 s of data last 40 s of wall time, longer than the restart
-    params = write_params(tmp_path, bag, 0.05, pacing="realtime", rate_factor=0.25)
+    # real time at half speed: the 10 s of data last 20 s of wall time, several times a rater's
+    # restart (1-3 s to ready on a loaded 2-core machine; a quarter speed, 40 s, was the suite's slowest test)
+    params = write_params(tmp_path, bag, 0.05, pacing="realtime", rate_factor=0.5)
     procs = start_nodes(ros_procs, params, "r", None)
     procs["vehicle"].wait_for("streaming: source", 60)
     assert procs["rater"].stop(10, sig=signal.SIGKILL) != 0
