@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import pickle
 import signal
@@ -10,7 +11,7 @@ import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -146,16 +147,6 @@ def rechunk(blocks: Iterable[Block], block_s: float) -> Iterator[Block]:
         yield emit(joined(), start, True)
 
 
-class Settling(Protocol):
-    """What a replay reports of a strut -> hub converter: :class:`StrutToHub` or :class:`HubSettling`."""
-
-    sample_rate_hz: float
-    tracker_next: int
-
-    @property
-    def unsettled(self) -> list[tuple[int, int]] | tuple[tuple[int, int], ...]: ...
-
-
 @dataclass(frozen=True)
 class HubSettling:
     """A :class:`StrutToHub`'s settling as a replay reports it, sent back by the reader process.
@@ -184,29 +175,28 @@ def _read_ahead(reader: Any, writer: Any, cfg: GraphConfig, models: Models, layo
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the whole process group: the parent ends us
     batch: list[Block] = []
     try:
+        blocks, state = hub_blocks(cfg, models, layout)
+        n = 0
+        for b in blocks:
+            batch.append(b)
+            n += b.samples
+            if n >= READ_AHEAD_SAMPLES:
+                writer.send(("blocks", batch))
+                batch, n = [], 0
+        writer.send(("blocks", batch))
+        batch = []
+        conv = state.get("conv") if state else None
+        writer.send(("end", None if conv is None else HubSettling.of(conv)))
+    except (BrokenPipeError, KeyboardInterrupt):
+        pass
+    except BaseException as exc:  # noqa: BLE001 - raised again in the parent, after the blocks before it
         try:
-            blocks, state = hub_blocks(cfg, models, layout)
-            n = 0
-            for b in blocks:
-                batch.append(b)
-                n += b.samples
-                if n >= READ_AHEAD_SAMPLES:
-                    writer.send(("blocks", batch))
-                    batch, n = [], 0
+            pickle.dumps(exc)
+        except Exception:  # noqa: BLE001 - an exception that does not pickle: its text
+            exc = RuntimeError("".join(traceback.format_exception(exc)))
+        with contextlib.suppress(BrokenPipeError):
             writer.send(("blocks", batch))
-            conv = state.get("conv") if state else None
-            writer.send(("end", None if conv is None else HubSettling.of(conv)))
-        except (BrokenPipeError, KeyboardInterrupt):
-            return
-        except BaseException as exc:  # noqa: BLE001 - raised again in the parent, after the blocks before it
-            writer.send(("blocks", batch))
-            try:
-                pickle.dumps(exc)
-            except Exception:  # noqa: BLE001 - an exception that does not pickle: its text
-                exc = RuntimeError("".join(traceback.format_exception(exc)))
             writer.send(("error", exc))
-    except BrokenPipeError:
-        return
     finally:
         writer.close()
 
@@ -345,7 +335,8 @@ class Pipeline:
 
     def run(self, blocks: Iterable[Block], layout_changes: Mapping[int, LayoutSpec] | None = None,
             keep_floor: bool = False, progress: Callable[[Block], None] | None = None,
-            converter: Settling | Mapping[str, Settling] | None = None) -> ReplayResult:
+            converter: StrutToHub | HubSettling | Mapping[str, StrutToHub | HubSettling] | None = None
+            ) -> ReplayResult:
         """Run source blocks through; ``layout_changes``: block sequence -> layout applied before it.
 
         ``converter``: the :class:`StrutToHub` that made hub-force blocks from struts (or the state
@@ -368,6 +359,8 @@ class Pipeline:
             if progress is not None:
                 progress(src)
         conv = converter.get("conv") if isinstance(converter, Mapping) else converter
+        if isinstance(conv, StrutToHub):
+            conv = HubSettling.of(conv)
         hub_settled: float | None = 0.0 if self.cfg.source == "model" else None
         spans: tuple[tuple[float, float], ...] = ()
         if conv is not None and conv.sample_rate_hz:
