@@ -179,9 +179,9 @@ class _Window:
             ph = 2 * np.pi * np.atleast_1d(f)[:, None] * n[None, :] / self.fs     # (trials, samples)
             c, s = np.cos(ph), np.sin(ph)
             P = phasors_from_sums(np.full(ph.shape[0], float(n.size)), c.sum(1), s.sum(1), (c * c).sum(1),
-                                  (c * s).sum(1), np.broadcast_to(x.sum(0), (ph.shape[0], x.shape[1])),
-                                  c @ x, s @ x)
-            return np.sum(np.abs(P) ** 2, axis=1)
+                                  (c * s).sum(1), np.broadcast_to(x.sum(0)[:, None], (x.shape[1], ph.shape[0])),
+                                  (c @ x).T, (s @ x).T)
+            return np.sum(np.abs(P) ** 2, axis=0)
 
         grid = f0 * (1 + np.linspace(-span, span, points))
         best = grid[int(np.argmax(power(grid)))]
@@ -199,20 +199,17 @@ def phasors_from_sums(n: np.ndarray, Sc: np.ndarray, Ss: np.ndarray, Scc: np.nda
                       Sx: np.ndarray, Sxc: np.ndarray, Sxs: np.ndarray) -> np.ndarray:
     """Least-squares phasors ``P`` of ``x ~ c + Re(P e^{j phi})`` from the sums over a window.
 
-    Batched over a leading axis ``b``: ``n`` samples, ``Sc = sum cos phi``, ``Ss = sum sin phi``,
+    Batched over a trailing axis ``b``: ``n`` samples, ``Sc = sum cos phi``, ``Ss = sum sin phi``,
     ``Scc = sum cos^2``, ``Scs = sum cos sin`` (all ``(b,)``), ``Sx = sum x``, ``Sxc = sum x cos``,
-    ``Sxs = sum x sin`` (``(b, channels)``): the 3 x 3 normal equations of
+    ``Sxs = sum x sin`` (``(channels, b)``): the 3 x 3 normal equations of
     :func:`hems_vibration.vehicle.sources.harmonic_phasors`, well conditioned over a window of at
-    least one period. Returns complex ``(b, channels)``.
+    least one period. Returns complex ``(channels, b)``.
     """
-    G = np.empty((n.shape[0], 3, 3))
-    G[:, 0, 0], G[:, 0, 1], G[:, 0, 2] = n, Sc, Ss
-    G[:, 1, 0], G[:, 1, 1], G[:, 1, 2] = Sc, Scc, Scs
-    G[:, 2, 0], G[:, 2, 1], G[:, 2, 2] = Ss, Scs, n - Scc
     # symmetric positive definite: Cholesky in closed form (np.linalg.solve made one LAPACK call
-    # per sample, 0.5 ms per 1000-sample block)
-    coef = _cholesky_solve_3x3(G, np.stack([Sx, Sxc, Sxs], axis=1))  # (b, 3, channels)
-    return coef[:, 1, :] - 1j * coef[:, 2, :]
+    # per sample, 0.5 ms per 1000-sample block); channels first, so that every entry is a
+    # contiguous row (strided (b, 3, 3) views cost twice the arithmetic)
+    _, c1, c2 = _cholesky_solve_3x3((n, Scc, n - Scc, Sc, Ss, Scs), (Sx, Sxc, Sxs))
+    return c1 - 1j * c2
 
 
 def window_samples(window_s: float, sample_rate_hz: float) -> int:
@@ -264,7 +261,7 @@ class PhasorTracker:
     def __init__(self, window_s: float, nb_rev_hz: float) -> None:
         self.window_s = float(window_s)
         self.nb_rev_hz = float(nb_rev_hz)
-        self._tail: np.ndarray | None = None   # last <= N-1 rows of the moving-sum columns
+        self._tail: np.ndarray | None = None   # last <= N-1 columns of the moving-sum rows
         self._ph = np.zeros(0)                 # their phases
         self._next: int | None = None
         self._fs = 0.0
@@ -290,49 +287,52 @@ class PhasorTracker:
         N = window_samples(self.window_s, sample_rate_hz)
         k_cols = 4 + 3 * nc
         if (self._tail is None or self._next != first_sample_index or self._fs != sample_rate_hz
-                or self._tail.shape[1] != k_cols):
-            self._tail, self._ph = np.zeros((0, k_cols)), np.zeros(0)
+                or self._tail.shape[0] != k_cols):
+            self._tail, self._ph = np.zeros((k_cols, 0)), np.zeros(0)
             self._start, self._fs = first_sample_index, float(sample_rate_hz)
         c, s = np.cos(ph), np.sin(ph)
-        m = self._tail.shape[0]
-        # [tail | this block's columns cos, sin, cos^2, cos sin, x, x cos, x sin] and their
-        # running sums, written in place (no stacking copies)
-        buf = np.empty((m + B, k_cols))
-        buf[:m] = self._tail
-        r = buf[m:]
-        r[:, 0], r[:, 1] = c, s
-        np.multiply(c, c, out=r[:, 2])
-        np.multiply(c, s, out=r[:, 3])
-        r[:, 4:4 + nc] = x
-        np.multiply(x, c[:, None], out=r[:, 4 + nc:4 + 2 * nc])
-        np.multiply(x, s[:, None], out=r[:, 4 + 2 * nc:])
+        m = self._tail.shape[1]
+        # [tail | this block's rows cos, sin, cos^2, cos sin, x, x cos, x sin] and their running
+        # sums, written in place (no stacking copies); one row per quantity, so that each sum
+        # runs along contiguous memory and every quantity below is a contiguous row
+        buf = np.empty((k_cols, m + B))
+        buf[:, :m] = self._tail
+        r = buf[:, m:]
+        xt = x.T
+        r[0], r[1] = c, s
+        np.multiply(c, c, out=r[2])
+        np.multiply(c, s, out=r[3])
+        r[4:4 + nc] = xt
+        np.multiply(xt, c, out=r[4 + nc:4 + 2 * nc])
+        np.multiply(xt, s, out=r[4 + 2 * nc:])
         pb = np.concatenate([self._ph, ph])
-        cs = np.empty((m + B + 1, k_cols))
-        cs[0] = 0.0
-        np.cumsum(buf, axis=0, out=cs[1:])
-        a0 = m + 1 - N                        # first row of the first sample's window, if full
+        cs = np.empty((k_cols, m + B + 1))
+        cs[:, 0] = 0.0
+        np.cumsum(buf, axis=1, out=cs[:, 1:])
+        a0 = m + 1 - N                        # first column of the first sample's window, if full
         if a0 >= 0:   # every window full (settled): contiguous slices, the same sums as the general case
             n = np.full(B, float(N))
-            S = cs[m + 1:m + B + 1] - cs[a0:a0 + B]
+            S = cs[:, m + 1:m + B + 1] - cs[:, a0:a0 + B]
             dph = pb[m:m + B] - pb[a0:a0 + B]
         else:
-            k = m + np.arange(B)              # rows of this block's samples in buf
-            lo = np.maximum(0, k + 1 - N)     # first row of each window (the tail holds only this run)
+            k = m + np.arange(B)              # columns of this block's samples in buf
+            lo = np.maximum(0, k + 1 - N)     # first column of each window (the tail holds only this run)
             n = (k + 1 - lo).astype(float)
-            S = cs[k + 1] - cs[lo]
+            S = cs[:, k + 1] - cs[:, lo]
             dph = pb[k] - pb[lo]
-        Sc, Ss, Scc, Scs = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
-        Sx, Sxc, Sxs = S[:, 4:4 + nc], S[:, 4 + nc:4 + 2 * nc], S[:, 4 + 2 * nc:]
+        Sc, Ss, Scc, Scs = S[0], S[1], S[2], S[3]
+        Sx, Sxc, Sxs = S[4:4 + nc], S[4 + nc:4 + 2 * nc], S[4 + 2 * nc:]
         ls = n >= sample_rate_hz / self.nb_rev_hz  # at least one nominal period: fit well posed
         if ls.all():
             P = phasors_from_sums(n, Sc, Ss, Scc, Scs, Sx, Sxc, Sxs)
         else:
-            P = np.empty((B, nc), dtype=complex)
+            P = np.empty((nc, B), dtype=complex)
             if np.any(ls):
-                P[ls] = phasors_from_sums(n[ls], Sc[ls], Ss[ls], Scc[ls], Scs[ls], Sx[ls], Sxc[ls], Sxs[ls])
+                P[:, ls] = phasors_from_sums(n[ls], Sc[ls], Ss[ls], Scc[ls], Scs[ls], Sx[:, ls], Sxc[:, ls],
+                                             Sxs[:, ls])
             d = ~ls
-            mean = Sx[d] / n[d, None]
-            P[d] = 2 * ((Sxc[d] - mean * Sc[d, None]) - 1j * (Sxs[d] - mean * Ss[d, None])) / n[d, None]
+            mean = Sx[:, d] / n[d]
+            P[:, d] = 2 * ((Sxc[:, d] - mean * Sc[d]) - 1j * (Sxs[:, d] - mean * Ss[d])) / n[d]
         with np.errstate(invalid="ignore", divide="ignore"):
             f = np.where(n > 1, dph / (n - 1) * sample_rate_hz / (2 * np.pi), self.nb_rev_hz)
         first_full = self._start + N - 1
@@ -342,9 +342,9 @@ class PhasorTracker:
                 self.unsettled[-1] = (self.unsettled[-1][0], end)
             else:
                 self.unsettled.append((first_sample_index, end))
-        self._tail, self._ph = buf[-(N - 1):], pb[-(N - 1):]
+        self._tail, self._ph = buf[:, -(N - 1):], pb[-(N - 1):]
         self._next = first_sample_index + B
-        return PhasorTrack(P, f, n.astype(int))
+        return PhasorTrack(P.T, f, n.astype(int))
 
 
 #: relative spacing of the frequency grid on which :class:`StrutToHub` evaluates the strut
@@ -420,56 +420,75 @@ class StrutToHub:
 
     def response(self, frequency_hz: np.ndarray) -> np.ndarray:
         """Strut response per hub force ``H(f)`` [samples x struts x 3] from the grid (see class doc)."""
-        f = np.asarray(frequency_hz, dtype=float)
+        return self._response_rows(np.asarray(frequency_hz, dtype=float)).transpose(2, 0, 1)
+
+    def _response_rows(self, f: np.ndarray) -> np.ndarray:
+        """:meth:`response` as complex ``(struts, 3, samples)``: one contiguous row per entry."""
         r = f / self.nb_rev_hz - 1.0
-        if not np.all(np.abs(r) <= MAX_SPEED_OFFSET):
+        r_lo, r_hi = r.min(), r.max()          # NaN in either: refused below
+        if not (-MAX_SPEED_OFFSET <= r_lo and r_hi <= MAX_SPEED_OFFSET):
             bad = f[int(np.argmax(~(np.abs(r) <= MAX_SPEED_OFFSET)))]
             raise InputError(f"rotor Nb/rev frequency {bad:.6g} Hz is more than {100 * MAX_SPEED_OFFSET:g} % off "
                              f"nb_rev_hz = {self.nb_rev_hz:g} Hz (wrong nb_rev_hz or rotor speed channel?)")
         u = r / H_GRID_STEP
         k = np.floor(u).astype(int)
         t = u - k
-        lo, hi = int(k.min()) - 1, int(k.max()) + 2
+        lo, hi = int(np.floor(r_lo / H_GRID_STEP)) - 1, int(np.floor(r_hi / H_GRID_STEP)) + 2
         missing = [j for j in range(lo, hi + 1) if j not in self._nodes]
         if missing:
             j = np.array(missing)
             for jj, Hj in zip(missing, self._sub.freqresp(self.nb_rev_hz * (1.0 + j * H_GRID_STEP))):
                 self._nodes[jj] = Hj
         nodes = np.stack([self._nodes[j] for j in range(lo, hi + 1)])   # (nodes, struts, 3)
-        i = k - 1 - lo                                                   # index of node k-1
-        w = np.stack([-t * (t - 1) * (t - 2) / 6, (t + 1) * (t - 1) * (t - 2) / 2,
-                      -(t + 1) * t * (t - 2) / 2, (t + 1) * t * (t - 1) / 6], axis=1)   # Lagrange, nodes k-1..k+2
-        # the weights as a sparse-in-effect [samples x nodes] matrix: one real product each for the
-        # real and imaginary parts of the few nodes a block spans (a gather of 4 nodes per sample
-        # and 1000 tiny products cost 3x more)
-        W = np.zeros((f.shape[0], nodes.shape[0]))
-        W[np.arange(f.shape[0])[:, None], i[:, None] + np.arange(4)[None, :]] = w
+        shape = nodes.shape[1:]
         flat = nodes.reshape(nodes.shape[0], -1)
-        out = (W @ flat.real) + 1j * (W @ flat.imag)
-        return out.reshape(f.shape[0], *nodes.shape[1:])
+        table = np.concatenate([flat.real, flat.imag], axis=1).T          # (2 struts 3, nodes)
+        i = k - 1 - lo                                                   # index of node k-1
+        # the Lagrange weights of nodes k-1..k+2 as a sparse-in-effect [nodes x samples] matrix:
+        # one real product for the real and imaginary parts of the few nodes a block spans (a
+        # gather of 4 nodes per sample and 1000 tiny products cost 3x more)
+        B = f.shape[0]
+        W = np.zeros(nodes.shape[0] * B)
+        at = i * B + np.arange(B)                                        # W[k-1, sample], flat
+        tm1, tm2, tp1 = t - 1, t - 2, t + 1
+        a, b = t * tm1, tp1 * tm2
+        W[at] = a * tm2 / -6
+        W[at + B] = b * tm1 / 2
+        W[at + 2 * B] = b * t / -2
+        W[at + 3 * B] = a * tp1 / 6
+        R = table @ W.reshape(nodes.shape[0], B)
+        H = np.empty((flat.shape[1], f.shape[0]), dtype=complex)
+        H.real, H.imag = R[:flat.shape[1]], R[flat.shape[1]:]
+        return H.reshape(*shape, f.shape[0])
 
     def hub_phasors(self, strut_phasors: np.ndarray, frequency_hz: np.ndarray, where: str = "") -> np.ndarray:
         """Least-squares hub-force phasors [samples x 3] for strut phasors [samples x struts] at per-sample frequencies."""
-        H = self.response(frequency_hz)                               # (B, struts, 3)
-        Hh = H.conj().transpose(0, 2, 1)
-        Gu = np.matmul(Hh, H)                                         # H^H H (B, 3, 3)
-        d = np.arange(3)
-        cn = np.sqrt(Gu[:, d, d].real)                                # column norms (B, 3)
+        f = np.asarray(frequency_hz, dtype=float)
+        H = self._response_rows(f)                                    # (struts, 3, B)
+        Hc = H.conj()
+        # H^H H per sample, entry by entry over contiguous rows (a batched (B, 3, 4) @ (B, 4, 3)
+        # product cost 3x more): the squared column norms, then the lower triangle
+        d = (H.real * H.real + H.imag * H.imag).sum(axis=0)          # (3, B)
+        cn = np.sqrt(d)                                               # column norms
         if not np.all(cn > 0):
             raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not respond to every hub force")
         # the Gram matrix of the column-scaled H (unit diagonal): scaled after the product, which
         # is A^H A for A = H / cn without forming A
-        G = Gu / (cn[:, :, None] * cn[:, None, :])
-        cond = np.sqrt(_condition_3x3(G))
+        gd = d / (cn * cn)
+        g = (gd[0], gd[1], gd[2], (Hc[:, 1] * H[:, 0]).sum(axis=0) / (cn[1] * cn[0]),
+             (Hc[:, 2] * H[:, 0]).sum(axis=0) / (cn[2] * cn[0]), (Hc[:, 2] * H[:, 1]).sum(axis=0) / (cn[2] * cn[1]))
+        cond = np.sqrt(_condition_3x3(g))
         if not np.all(cond <= self.COND_LIMIT):
             i = int(np.argmax(~(cond <= self.COND_LIMIT)))
             raise InputError(f"{where}the strut channels {', '.join(self.channels)} do not determine the three "
-                             f"hub forces at {frequency_hz[i]:.6g} Hz (scaled condition number {cond[i]:.3g} > "
+                             f"hub forces at {f[i]:.6g} Hz (scaled condition number {cond[i]:.3g} > "
                              f"{self.COND_LIMIT:g}); more or other struts are needed")
         # the normal equations, solved per sample in closed form: with the scaled condition number
         # at most 30 they lose at most 30^2 eps (1e-13) against the SVD, which on 1000 4x3 matrices
         # per block took 70 % of a strut-bag replay (one LAPACK call per sample)
-        return _cholesky_solve_3x3(G, np.matmul(Hh, strut_phasors[:, :, None])[:, :, 0] / cn) / cn
+        rhs = (Hc * np.asarray(strut_phasors).T[:, None, :]).sum(axis=0) / cn   # (H^H p) / cn, (3, B)
+        x = _cholesky_solve_3x3(g, (rhs[0], rhs[1], rhs[2]))
+        return np.stack(x, axis=1) / cn.T
 
     def _set_model(self, model: StateSpace) -> None:
         """Strut response of another model from here on (a scheduled update): the grid starts anew."""
@@ -512,18 +531,23 @@ class StrutToHub:
                        channels=chans, units=units)
 
 
-def _condition_3x3(G: np.ndarray) -> np.ndarray:
+#: the six entries ``(g11, g22, g33, g21, g31, g32)`` of Hermitian (or real symmetric) 3x3
+#: matrices, each an array over the same batch shape: the diagonal real, the lower triangle
+#: complex or real (the upper is its conjugate)
+Entries3x3 = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _condition_3x3(g: Entries3x3) -> np.ndarray:
     """Condition numbers ``lambda_max / lambda_min`` of Hermitian positive semi-definite 3x3
-    matrices ``G`` (B, 3, 3), closed form (the trigonometric solution of the characteristic
-    cubic); inf where ``G`` is singular."""
-    g11, g22, g33 = G[:, 0, 0].real, G[:, 1, 1].real, G[:, 2, 2].real
-    g12, g13, g23 = G[:, 0, 1], G[:, 0, 2], G[:, 1, 2]
+    matrices given by their entries ``g`` (:data:`Entries3x3`), closed form (the trigonometric
+    solution of the characteristic cubic); inf where a matrix is singular."""
+    g11, g22, g33, g21, g31, g32 = g
+    g11, g22, g33 = np.real(g11), np.real(g22), np.real(g33)
+    a21, a31, a32 = _abs2(g21), _abs2(g31), _abs2(g32)
     q = (g11 + g22 + g33) / 3.0
-    p1 = np.abs(g12) ** 2 + np.abs(g13) ** 2 + np.abs(g23) ** 2
-    p = np.sqrt(((g11 - q) ** 2 + (g22 - q) ** 2 + (g33 - q) ** 2 + 2.0 * p1) / 6.0)
     a, b, c = g11 - q, g22 - q, g33 - q
-    det = a * b * c + 2.0 * (g12 * g23 * g13.conj()).real - a * np.abs(g23) ** 2 - b * np.abs(g13) ** 2 \
-        - c * np.abs(g12) ** 2                                        # det(G - q I), real for Hermitian G
+    p = np.sqrt((a * a + b * b + c * c + 2.0 * (a21 + a31 + a32)) / 6.0)
+    det = a * b * c + 2.0 * np.real(g21 * g32 * _conj(g31)) - a * a32 - b * a31 - c * a21   # det(G - q I), real
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(p > 0, det / (2.0 * p ** 3), 0.0)
         phi = np.arccos(np.clip(r, -1.0, 1.0)) / 3.0
@@ -532,25 +556,41 @@ def _condition_3x3(G: np.ndarray) -> np.ndarray:
         return np.where(lo > 0, hi / lo, np.inf)
 
 
-def _cholesky_solve_3x3(G: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``G x = b`` for Hermitian (or real symmetric) positive definite 3x3 ``G`` (B, 3, 3) and
-    ``b`` (B, 3) or (B, 3, K), per row, by Cholesky ``G = L L^H`` in closed form (vectorised over
-    B; LAPACK per 3x3 costs more in calls than in arithmetic)."""
-    e = (slice(None),) + (None,) * (b.ndim - 2)                       # L's entries against b's columns
-    l11 = np.sqrt(G[:, 0, 0].real)
-    l21 = G[:, 1, 0] / l11
-    l31 = G[:, 2, 0] / l11
-    l22 = np.sqrt(G[:, 1, 1].real - np.abs(l21) ** 2)
-    l32 = (G[:, 2, 1] - l31 * l21.conj()) / l22
-    l33 = np.sqrt(G[:, 2, 2].real - np.abs(l31) ** 2 - np.abs(l32) ** 2)
-    l11, l21, l31, l22, l32, l33 = (v[e] for v in (l11, l21, l31, l22, l32, l33))
-    y1 = b[:, 0] / l11                                                # L y = b
-    y2 = (b[:, 1] - l21 * y1) / l22
-    y3 = (b[:, 2] - l31 * y1 - l32 * y2) / l33
+def _cholesky_solve_3x3(g: Entries3x3, b: tuple[np.ndarray, np.ndarray, np.ndarray]
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``G x = b`` for Hermitian (or real symmetric) positive definite 3x3 ``G`` given by its
+    entries ``g`` (:data:`Entries3x3`, batch shape ``(B,)``) and ``b = (b1, b2, b3)``, each
+    ``(B,)`` or ``(K, B)`` (K right-hand sides), per batch element, by Cholesky ``G = L L^H`` in
+    closed form (vectorised over B; LAPACK per 3x3 costs more in calls than in arithmetic).
+    Returns ``(x1, x2, x3)``, each shaped like ``b``'s entries."""
+    g11, g22, g33, g21, g31, g32 = g
+    l11 = np.sqrt(np.real(g11))
+    l21 = g21 / l11
+    l31 = g31 / l11
+    l22 = np.sqrt(np.real(g22) - _abs2(l21))
+    c21, c31 = _conj(l21), _conj(l31)
+    l32 = (g32 - l31 * c21) / l22
+    l33 = np.sqrt(np.real(g33) - _abs2(l31) - _abs2(l32))
+    b1, b2, b3 = b
+    y1 = b1 / l11                                                     # L y = b
+    y2 = (b2 - l21 * y1) / l22
+    y3 = (b3 - l31 * y1 - l32 * y2) / l33
     x3 = y3 / l33                                                     # L^H x = y
-    x2 = (y2 - l32.conj() * x3) / l22
-    x1 = (y1 - l21.conj() * x2 - l31.conj() * x3) / l11
-    return np.stack([x1, x2, x3], axis=1)
+    x2 = (y2 - _conj(l32) * x3) / l22
+    x1 = (y1 - c21 * x2 - c31 * x3) / l11
+    return x1, x2, x3
+
+
+def _abs2(z: np.ndarray) -> np.ndarray:
+    """``|z|^2`` without the square root of ``np.abs`` (z real or complex)."""
+    if np.iscomplexobj(z):
+        return z.real * z.real + z.imag * z.imag
+    return z * z
+
+
+def _conj(z: np.ndarray) -> np.ndarray:
+    """``conj(z)``; a real ``z`` itself (no copy)."""
+    return z.conj() if np.iscomplexobj(z) else z
 
 
 def strut_model(models: Models, layout: LayoutSpec, strut_channels: Sequence[str]) -> StateSpace:
