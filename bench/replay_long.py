@@ -9,11 +9,14 @@ each the best of ``--repeat`` runs:
   floor of a replay ("at disk speed");
 - ``replay``: :func:`hems_vibration.graph_core.replay.replay` with the shipped demo params at
   ``--block-s`` (1 s), warm (models built and cached by a first, untimed run), with the bag
-  read in a second process (``processes=2``, what the ``replay`` command does);
+  read in a second process and the advisor in a third (``processes=3``, what the ``replay``
+  command does);
+- ``replay_2p``: the same with only the bag read aside (``processes=2``);
 - ``replay_1p``: the same in one process (``processes=1``): the baseline of the same code.
 
-Prints the data seconds per wall second of each, the ratios replay / read and
-replay_1p / replay, and the target (replay >= 200x real time, start-up apart).
+Prints the data seconds per wall second of each, the ratios replay / read,
+replay_1p / replay and replay_2p / replay, and the target (replay >= 200x real time,
+start-up apart).
 
     .venv/bin/python bench/replay_long.py [--minutes 10] [--block-s 1] [--repeat 2]
 """
@@ -63,12 +66,12 @@ def main() -> int:
         print(f"bag: {args.minutes:g} min synthetic flight, 1 kHz, written in {time.perf_counter() - t0:.1f} s")
         cfg = replace(config_from_params_file(default_params_file()), block_s=args.block_s)
         replay(bag, cfg, progress=False)  # models built (and cached), code paths warm
-        best = {"read": float("inf"), "replay": float("inf"), "replay_1p": float("inf")}
+        best = {"read": float("inf"), "replay": float("inf"), "replay_2p": float("inf"), "replay_1p": float("inf")}
         for _ in range(max(1, args.repeat)):
             t = time.perf_counter()
             n = sum(b.samples for b in bagio.read_blocks(bag, "/hems/strut_elongation"))
             best["read"] = min(best["read"], time.perf_counter() - t)
-            for key, n_proc in (("replay", 2), ("replay_1p", 1)):
+            for key, n_proc in (("replay", 3), ("replay_2p", 2), ("replay_1p", 1)):
                 t = time.perf_counter()
                 res = replay(bag, cfg, progress=False, processes=n_proc)
                 best[key] = min(best[key], time.perf_counter() - t)
@@ -77,11 +80,13 @@ def main() -> int:
             print(f"{k:<10} {v:7.2f} s  {data_s / v:7.1f}x real time")
         ratio = best["replay"] / best["read"]
         rf = data_s / best["replay"]
-        print(f"replay / read: {ratio:.2f}; one process / two: {best['replay_1p'] / best['replay']:.2f}; "
+        print(f"replay / read: {ratio:.2f}; one process / three: {best['replay_1p'] / best['replay']:.2f}; "
+              f"two / three: {best['replay_2p'] / best['replay']:.2f}; "
               f"replay {rf:.0f}x real time at {args.block_s:g} s blocks "
               f"(target >= 200x: {'met' if rf >= 200 else 'NOT met'}); final VI {res.final_vi.vi:.6g}")
         print(f"replay_realtime_factor={rf:.4g} read_realtime_factor={data_s / best['read']:.4g} "
-              f"replay_over_read={ratio:.4g} one_over_two_processes={best['replay_1p'] / best['replay']:.4g} "
+              f"replay_over_read={ratio:.4g} one_over_three_processes={best['replay_1p'] / best['replay']:.4g} "
+              f"two_over_three_processes={best['replay_2p'] / best['replay']:.4g} "
               f"data_s={data_s:g}")
     return 0
 

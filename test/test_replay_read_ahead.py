@@ -1,9 +1,11 @@
-"""``replay`` with the bag read in a second process (``processes=2``, the command's default).
+"""``replay`` with the bag read in a second process (``processes=2``) and the advisor in a third (``3``).
 
 The reader process (:class:`~hems_vibration.graph_core.replay.ReadAhead`) runs the same
-:func:`hub_blocks` as the one-process replay, so every number must be the same, compared
-with ``==``; an error reading or converting must reach the caller as it would in one
-process; a reader that dies or is abandoned must never hang the replay or outlive it.
+:func:`hub_blocks` as the one-process replay, and the advisor process
+(:class:`~hems_vibration.graph_core.replay.AdvisorAside`) the same :class:`Advisor` on the same
+blocks, so every number must be the same, compared with ``==``; an error reading, converting or
+ranking must reach the caller as it would in one process (when two fail, the one that comes
+first in one process); a child that dies or is abandoned must never hang the replay or outlive it.
 """
 
 from __future__ import annotations
@@ -57,16 +59,30 @@ def assert_same_result(a: rp.ReplayResult, b: rp.ReplayResult) -> None:
 
 @pytest.mark.parametrize("bag,source,block_s", [(STRUTS, "strut_bag", 0.05), (STRUTS, "strut_bag", 1.0),
                                                 (FLOOR, "floor_bag", 0.3)])
-def test_two_processes_give_the_very_numbers_of_one(models: pl.Models, bag: Path, source: str,
-                                                    block_s: float) -> None:
+def test_more_processes_give_the_very_numbers_of_one(models: pl.Models, bag: Path, source: str,
+                                                     block_s: float) -> None:
     cfg = cfg_for(bag, block_s, source)
     second = models.candidates[1] if len(models.candidates) > 1 else None
     changes = {7: second} if second is not None else None
     one = pl.replay(None, cfg, models, progress=False, keep_floor=True, layout_changes=changes, processes=1)
-    two = pl.replay(None, cfg, models, progress=False, keep_floor=True, layout_changes=changes, processes=2)
-    assert_same_result(two, one)
-    if source == "strut_bag":   # the converter's settling came back from the reader
-        assert two.hub_settled_s is not None and two.hub_unsettled_s == one.hub_unsettled_s != ()
+    assert len(one.rankings) > 1   # the advisor's output is compared, not only its absence
+    for n in (2, 3):
+        more = pl.replay(None, cfg, models, progress=False, keep_floor=True, layout_changes=changes, processes=n)
+        assert_same_result(more, one)
+        assert more.advisor_settled_s == one.advisor_settled_s is not None
+        if source == "strut_bag":   # the converter's settling came back from the reader
+            assert more.hub_settled_s is not None and more.hub_unsettled_s == one.hub_unsettled_s != ()
+    assert not multiprocessing.active_children()
+
+
+def test_the_advisor_aside_on_the_model_source(models: pl.Models) -> None:
+    # no bag to read aside: only the advisor moves
+    cfg = replace(config_from_params_file(default_params_file()), block_s=0.2, duration_s=12.0, source="model",
+                  rpm_variation=0.01)
+    one = pl.replay(None, cfg, models, progress=False, keep_floor=True, processes=1)
+    three = pl.replay(None, cfg, models, progress=False, keep_floor=True, processes=3)
+    assert one.rankings
+    assert_same_result(three, one)
     assert not multiprocessing.active_children()
 
 
@@ -87,7 +103,7 @@ def test_an_error_in_the_reader_reaches_the_caller_after_the_blocks_before_it(
     monkeypatch.setattr(StrutToHub, "__call__", _fail_at_block(150, InputError("bag.mcap: block 150: bad")))
     seen: dict[int, list[int]] = {}
     orig = rp.Pipeline.floor_block
-    for n in (1, 2):
+    for n in (1, 2, 3):
         got: list[int] = []
 
         def floor_block(self: rp.Pipeline, src: pl.Block, got: list[int] = got) -> pl.Block:
@@ -97,7 +113,64 @@ def test_an_error_in_the_reader_reaches_the_caller_after_the_blocks_before_it(
         with pytest.raises(InputError, match=r"^bag.mcap: block 150: bad$"):
             pl.replay(None, cfg, models, progress=False, processes=n)
         seen[n] = got
-    assert seen[2] == seen[1] == list(range(150))
+    assert seen[3] == seen[2] == seen[1] == list(range(150))
+    assert not multiprocessing.active_children()
+
+
+def _advisor_fails_at_block(k: int, exc: BaseException):
+    add = rp.Advisor.add
+
+    def patched(self: rp.Advisor, block: pl.Block, layout: pl.LayoutSpec) -> list:
+        if block.sequence == k:
+            raise exc
+        return add(self, block, layout)
+    return patched
+
+
+def _floor_fails_at_block(k: int, exc: BaseException):
+    orig = rp.Pipeline.floor_block
+
+    def patched(self: rp.Pipeline, src: pl.Block) -> pl.Block:
+        if src.sequence == k:
+            raise exc
+        return orig(self, src)
+    return patched
+
+
+def test_an_error_in_the_advisor_process_reaches_the_caller(models: pl.Models,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    # patched before the fork: the advisor process inherits it
+    monkeypatch.setattr(rp.Advisor, "add", _advisor_fails_at_block(120, InputError("advisor: block 120: bad")))
+    for n in (1, 3):
+        with pytest.raises(InputError, match=r"^advisor: block 120: bad$"):
+            pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=n)
+        assert not multiprocessing.active_children()
+
+
+@pytest.mark.parametrize("advisor_at,chain_at,first", [(100, 150, "advisor"), (150, 100, "chain"),
+                                                       (100, 100, "chain")])
+def test_when_both_fail_the_error_of_one_process_is_raised(models: pl.Models, monkeypatch: pytest.MonkeyPatch,
+                                                           advisor_at: int, chain_at: int, first: str) -> None:
+    # in one process a block's floor comes before its ranking: at the same block the chain's error wins
+    monkeypatch.setattr(rp.Advisor, "add", _advisor_fails_at_block(advisor_at, InputError("advisor failed")))
+    monkeypatch.setattr(rp.Pipeline, "floor_block", _floor_fails_at_block(chain_at, InputError("chain failed")))
+    for n in (1, 3):
+        with pytest.raises(InputError, match=f"^{first} failed$"):
+            pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=n)
+        assert not multiprocessing.active_children()
+
+
+def test_an_advisor_process_that_dies_is_reported_with_its_exit_code(models: pl.Models,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    add = rp.Advisor.add
+
+    def dies(self: rp.Advisor, block: pl.Block, layout: pl.LayoutSpec) -> list:
+        if block.sequence == 200:
+            os._exit(9)
+        return add(self, block, layout)
+    monkeypatch.setattr(rp.Advisor, "add", dies)
+    with pytest.raises(RuntimeError, match=r"advisor process ended without a result \(exit code 9\)"):
+        pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=3)
     assert not multiprocessing.active_children()
 
 
@@ -132,27 +205,28 @@ def test_a_replay_that_fails_downstream_ends_its_reader(models: pl.Models, monke
         return orig(self, src)
     orig = rp.Pipeline.floor_block
     monkeypatch.setattr(rp.Pipeline, "floor_block", boom)
-    with pytest.raises(InputError, match="downstream"):
-        pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=2)
-    assert not multiprocessing.active_children()   # not left blocked on a full pipe
+    for n in (2, 3):
+        with pytest.raises(InputError, match="downstream"):
+            pl.replay(None, cfg_for(STRUTS, 0.05), models, progress=False, processes=n)
+        assert not multiprocessing.active_children()   # not left blocked on a full pipe
 
 
-def test_processes_must_be_one_or_two(models: pl.Models) -> None:
-    with pytest.raises(InputError, match=r"processes = 3: 1 or 2"):
-        pl.replay(None, cfg_for(STRUTS, 1.0), models, progress=False, processes=3)
+def test_processes_must_be_one_two_or_three(models: pl.Models) -> None:
+    with pytest.raises(InputError, match=r"processes = 4: 1, 2 or 3"):
+        pl.replay(None, cfg_for(STRUTS, 1.0), models, progress=False, processes=4)
 
 
-def test_the_command_gives_the_same_json_with_one_or_two_processes(tmp_path: Path) -> None:
+def test_the_command_gives_the_same_json_with_one_two_or_three_processes(tmp_path: Path) -> None:
     if not STRUTS.exists():
         pytest.skip("shipped strut bag not in this checkout")
     docs = {}
-    for n in ("1", "2"):
+    for n in ("1", "2", "3"):
         out = tmp_path / f"p{n}.json"
         r = subprocess.run([str(EXE), "replay", str(STRUTS), "--no-progress", "--processes", n, "--json", str(out)],
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 0, r.stderr
         docs[n] = (json.loads(out.read_text()), r.stdout)
-    assert docs["1"] == docs["2"]
-    r = subprocess.run([str(EXE), "replay", str(STRUTS), "--processes", "3"], capture_output=True, text=True,
+    assert docs["1"] == docs["2"] == docs["3"]
+    r = subprocess.run([str(EXE), "replay", str(STRUTS), "--processes", "4"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "--processes" in r.stderr

@@ -38,9 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag", type=Path, help="rosbag2 bag: a directory (MCAP or sqlite3 storage) or a single .mcap file")
     add_config_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--processes", type=int, choices=(1, 2), default=2,
-                        help="2 (default): the bag is read and converted in a second process, beside the rest of "
-                             "the chain (the same numbers, about 1.5x faster on two cores); 1: all in one process")
+    parser.add_argument("--processes", type=int, choices=(1, 2, 3), default=3,
+                        help="3 (default): the bag is read and converted in a second process and the layouts "
+                             "ranked in a third, beside the rest of the chain; 2: only the bag aside; 1: all in "
+                             "one process (the same numbers in every case)")
 
 
 def default_config() -> Path:

@@ -190,15 +190,20 @@ def _read_ahead(reader: Any, writer: Any, cfg: GraphConfig, models: Models, layo
     except (BrokenPipeError, KeyboardInterrupt):
         pass
     except BaseException as exc:  # noqa: BLE001 - raised again in the parent, after the blocks before it
-        try:
-            pickle.dumps(exc)
-        except Exception:  # noqa: BLE001 - an exception that does not pickle: its text
-            exc = RuntimeError("".join(traceback.format_exception(exc)))
         with contextlib.suppress(BrokenPipeError):
             writer.send(("blocks", batch))
-            writer.send(("error", exc))
+            writer.send(("error", _picklable(exc)))
     finally:
         writer.close()
+
+
+def _picklable(exc: BaseException) -> BaseException:
+    """``exc`` itself if it pickles (to be raised again in the parent), else a RuntimeError of its traceback."""
+    try:
+        pickle.dumps(exc)
+    except Exception:  # noqa: BLE001 - an exception that does not pickle: its text
+        return RuntimeError("".join(traceback.format_exception(exc)))
+    return exc
 
 
 class ReadAhead:
@@ -247,11 +252,152 @@ class ReadAhead:
     def close(self) -> None:
         """End the reader (at once if the stream was not read to its end) and reap it."""
         self._conn.close()
-        if self._proc.is_alive():
-            self._proc.join(1.0)
-        if self._proc.is_alive():
-            self._proc.terminate()
-            self._proc.join()
+        _reap(self._proc)
+
+    def forget(self) -> None:
+        """In a process forked after this one: close the inherited end of the pipe (the reader is not ours)."""
+        self._conn.close()
+
+
+def _reap(proc: Any) -> None:
+    """Join a child that was told to end (its pipe closed); terminate it if it does not within 1 s."""
+    if proc.is_alive():
+        proc.join(1.0)
+    if proc.is_alive():
+        proc.terminate()
+        proc.join()
+
+
+@dataclass(frozen=True)
+class AdvisorOutcome:
+    """What a replay reports of its advisor: every ranking (data order), the latest, the hub-force
+    phasors it was ranked for and the advisor's settling instant (s from the stream's first sample)."""
+
+    rankings: tuple[RankingValue, ...]
+    ranking: RankingValue | None
+    ranked_for: np.ndarray | None
+    settled_s: float | None
+
+    @classmethod
+    def of(cls, advisor: Advisor, rankings: Iterable[RankingValue]) -> AdvisorOutcome:
+        return cls(tuple(rankings), advisor.ranking, advisor.ranked_for, advisor.settled_s)
+
+
+def _advise(conn: Any, parent: Any, cfg: GraphConfig, models: Models, layout: LayoutSpec,
+            inherited: tuple[Any, ...]) -> None:
+    """The advisor process: batches of ``(block, layout or None: unchanged)`` in, then ``("end", None)``;
+    out ``("end", AdvisorOutcome)``, or ``("error", exc)`` as soon as a block fails."""
+    parent.close()   # the parent's end: with it closed here, a parent gone ends recv (EOF)
+    for other in inherited:
+        other.forget()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the whole process group: the parent ends us
+    try:
+        advisor = Advisor.from_config(cfg, models, layout)
+        rankings: list[RankingValue] = []
+        while True:
+            kind, batch = conn.recv()
+            if kind == "end":
+                break
+            for block, new in batch:
+                layout = new if new is not None else layout
+                rankings += advisor.add(block, layout)
+        conn.send(("end", AdvisorOutcome.of(advisor, rankings)))
+    except (EOFError, BrokenPipeError, KeyboardInterrupt):
+        pass
+    except BaseException as exc:  # noqa: BLE001 - raised again in the parent (see AdvisorAside)
+        with contextlib.suppress(BrokenPipeError):
+            conn.send(("error", _picklable(exc)))
+    finally:
+        conn.close()
+
+
+class AdvisorAside:
+    """The layout advisor (:meth:`Advisor.add`) in a forked process, fed the source blocks as they pass.
+
+    Ranking is about a third of a strut-bag replay's work once the bag is read aside
+    (:class:`ReadAhead`), and nothing else in the chain waits for it: its rankings are only
+    reported at the end. The blocks go over in batches of :data:`READ_AHEAD_SAMPLES`, each
+    with the layout flown when it passed (sent again only when it changed), to the same
+    :class:`Advisor` the one-process chain runs, so every ranking is the same.
+
+    Errors: the advisor is given only blocks the one-process chain would have ranked before
+    any failure of this process, so when both fail, the advisor's error is the one to raise
+    (:meth:`error`); alone it is raised at the next batch or at :meth:`outcome`, the chain
+    having possibly run further meanwhile (its output is never reported). ``inherited``:
+    other children's pipe ends (with a ``forget()``) this process holds, closed in the child.
+    """
+
+    def __init__(self, cfg: GraphConfig, models: Models, layout: LayoutSpec, inherited: Iterable[Any] = ()) -> None:
+        ctx = multiprocessing.get_context("fork")
+        self._conn, child = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(target=_advise, args=(child, self._conn, cfg, models, layout, tuple(inherited)),
+                                 daemon=True, name="hems-vibration replay advisor")
+        self._proc.start()
+        child.close()
+        self._batch: list[tuple[Block, LayoutSpec | None]] = []
+        self._samples = 0
+        self._layout = layout
+        self._failed: BaseException | None = None
+
+    def add(self, block: Block, layout: LayoutSpec) -> None:
+        """Queue ``block`` (with the layout flown) for the advisor; raise the advisor's error if it has one."""
+        self._batch.append((block, None if layout is self._layout else layout))
+        self._layout = layout
+        self._samples += block.samples
+        if self._samples >= READ_AHEAD_SAMPLES:
+            self._flush()
+            if self._conn.poll():      # nothing comes back before the end but an error
+                raise self._receive_error()
+
+    def _flush(self) -> None:
+        try:
+            self._conn.send(("blocks", self._batch))
+        except (BrokenPipeError, ConnectionResetError):
+            raise self._receive_error() from None
+        self._batch, self._samples = [], 0
+
+    def _receive_error(self) -> BaseException:
+        if self._failed is None:
+            try:
+                kind, payload = self._conn.recv()
+            except (EOFError, ConnectionResetError):
+                self._proc.join(5.0)
+                kind, payload = "error", RuntimeError(f"replay: the advisor process ended without a result "
+                                                      f"(exit code {self._proc.exitcode})")
+            self._failed = payload if kind == "error" else RuntimeError(f"replay: the advisor process sent "
+                                                                        f"{kind!r} before the end")
+        return self._failed
+
+    def outcome(self) -> AdvisorOutcome:
+        """Every block queued ranked: the advisor's outcome (its error raised, if it had one)."""
+        if self._failed is not None:
+            raise self._failed
+        self._flush()
+        try:
+            self._conn.send(("end", None))
+        except (BrokenPipeError, ConnectionResetError):
+            raise self._receive_error() from None
+        try:
+            kind, payload = self._conn.recv()
+        except (EOFError, ConnectionResetError):
+            raise self._receive_error() from None
+        if kind != "end":
+            self._failed = payload
+            raise payload
+        return payload
+
+    def error(self) -> BaseException | None:
+        """After a failure in this process: the advisor's error on the blocks it was given, if any."""
+        try:
+            self.outcome()
+        except Exception as exc:  # noqa: BLE001 - returned for the caller to raise in its place
+            return exc
+        return None
+
+    def close(self) -> None:
+        """End the advisor process (at once if it was not asked for its outcome) and reap it."""
+        self._conn.close()
+        _reap(self._proc)
 
 
 @dataclass(frozen=True)
@@ -335,29 +481,40 @@ class Pipeline:
 
     def run(self, blocks: Iterable[Block], layout_changes: Mapping[int, LayoutSpec] | None = None,
             keep_floor: bool = False, progress: Callable[[Block], None] | None = None,
-            converter: StrutToHub | HubSettling | Mapping[str, StrutToHub | HubSettling] | None = None
-            ) -> ReplayResult:
+            converter: StrutToHub | HubSettling | Mapping[str, StrutToHub | HubSettling] | None = None,
+            advisor: AdvisorAside | None = None) -> ReplayResult:
         """Run source blocks through; ``layout_changes``: block sequence -> layout applied before it.
 
         ``converter``: the :class:`StrutToHub` that made hub-force blocks from struts (or the state
         of :func:`strut_hub_blocks` or :class:`ReadAhead`), whose settling the result reports.
+        ``advisor``: rank in that process (:class:`AdvisorAside`) instead of with :attr:`advisor`.
         """
         vis: list[VIValue] = []
         floors: list[Block] = []
         rankings: list[RankingValue] = []
-        for src in blocks:
-            if layout_changes and src.sequence in layout_changes:
-                self.set_layout(layout_changes[src.sequence])
-            floor = self.floor_block(src)
-            if keep_floor:
-                floors.append(floor)
-            rankings += self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
-            for sid, f in self.filters.items():
-                acc, _gap = f.step(floor)
-                self.bank.advance(sid, acc)
-            vis.extend(self.bank.pop_vi())
-            if progress is not None:
-                progress(src)
+        try:
+            for src in blocks:
+                if layout_changes and src.sequence in layout_changes:
+                    self.set_layout(layout_changes[src.sequence])
+                floor = self.floor_block(src)
+                if keep_floor:
+                    floors.append(floor)
+                if advisor is not None:
+                    advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
+                else:
+                    rankings += self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
+                for sid, f in self.filters.items():
+                    acc, _gap = f.step(floor)
+                    self.bank.advance(sid, acc)
+                vis.extend(self.bank.pop_vi())
+                if progress is not None:
+                    progress(src)
+        except Exception:
+            first = advisor.error() if advisor is not None else None
+            if first is not None:   # it failed on a block before this failure: in one process, it came first
+                raise first from None
+            raise
+        adv = advisor.outcome() if advisor is not None else AdvisorOutcome.of(self.advisor, rankings)
         conv = converter.get("conv") if isinstance(converter, Mapping) else converter
         if isinstance(conv, StrutToHub):
             conv = HubSettling.of(conv)
@@ -368,13 +525,12 @@ class Pipeline:
             spans = tuple((a / f, b / f) for a, b in conv.unsettled)
             settled = conv.unsettled[0][1] if conv.unsettled else 0
             hub_settled = settled / f if settled < conv.tracker_next else None
-        adv = self.advisor.settled_s
         ups = ()
         if self.vehicle is not None and self.vehicle.schedule is not None:
             ups = tuple((i / self.vehicle.sample_rate_hz, c) for i, c in self.vehicle.updates)
         return ReplayResult(self.layout, tuple(self.bank.final_ratings()), tuple(vis), self.bank.final_vi(),
-                            self.advisor.ranking, self.advisor.ranked_for, tuple(floors), tuple(rankings),
-                            hub_settled, spans, adv, ups)
+                            adv.ranking, adv.ranked_for, tuple(floors), adv.rankings,
+                            hub_settled, spans, adv.settled_s, ups)
 
 
 class Progress:
@@ -419,21 +575,24 @@ def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None 
     """The offline twin: ratings, VI and ranking from a bag (or the model source) without DDS.
 
     ``processes``: 2 reads and converts a bag in a second process (:class:`ReadAhead`),
-    pipelined with the rest: the same numbers, in about half the time on two cores.
-    1 (or the model source, or no ``fork``): all in this process.
+    pipelined with the rest; 3 also ranks in a third (:class:`AdvisorAside`, whatever the
+    source): the same numbers, in less time on two cores. 1 (or no ``fork``): all in this
+    process; the model source is never read aside.
     """
-    if processes not in (1, 2):
-        raise InputError(f"replay: processes = {processes!r}: 1 or 2")
+    if processes not in (1, 2, 3):
+        raise InputError(f"replay: processes = {processes!r}: 1, 2 or 3")
     if bag_path is not None:
         cfg = replace(cfg, bag_path=str(bag_path),
                       source=cfg.source if cfg.source != "model" else "strut_bag")
     check_source(cfg)
     models = models if models is not None else load_models(cfg.models)
-    ahead = None
-    if processes == 2 and cfg.source != "model" and ReadAhead.available():
-        # started first: the reader decodes while this process builds the vehicle, raters and advisor
-        ahead = ReadAhead(cfg, models, cfg.initial_layout(models))
+    ahead = aside = None
     try:
+        if processes >= 2 and cfg.source != "model" and ReadAhead.available():
+            # started first: the reader decodes while this process builds the vehicle, raters and advisor
+            ahead = ReadAhead(cfg, models, cfg.initial_layout(models))
+        if processes == 3 and ReadAhead.available():
+            aside = AdvisorAside(cfg, models, cfg.initial_layout(models), inherited=[ahead] if ahead else [])
         pipe = Pipeline(cfg, models)
         if ahead is not None:
             blocks, state = ahead.blocks(), ahead.state
@@ -445,10 +604,12 @@ def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None 
             bar = Progress(total)
         try:
             return pipe.run(blocks, layout_changes=layout_changes, keep_floor=keep_floor, progress=bar,
-                            converter=state)
+                            converter=state, advisor=aside)
         finally:
             if bar is not None:
                 bar.close()
     finally:
+        if aside is not None:
+            aside.close()
         if ahead is not None:
             ahead.close()
