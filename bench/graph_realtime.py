@@ -98,6 +98,7 @@ class Proc:
     log: Path
     cpu_at_start: float = 0.0
     cpu_at_end: float | None = None
+    cpu_seen: float = 0.0   # the latest CPU read while it ran (or as a zombie, before it was reaped)
 
     def cpu_now(self) -> float:
         return cpu_seconds(self.popen.pid)
@@ -127,6 +128,12 @@ class Graph:
     def mark_end(self) -> None:
         for p in self.procs:
             p.cpu_at_end = p.cpu_now()
+
+    def sample_cpu(self) -> None:
+        """Keep each process's latest CPU: one that exits is read as a zombie, before poll() reaps it."""
+        for p in self.procs:
+            if p.popen.returncode is None:
+                p.cpu_seen = max(p.cpu_seen, p.cpu_now())
 
     def cpu_used_s(self) -> float:
         return sum((p.cpu_at_end or 0.0) - p.cpu_at_start for p in self.procs)
@@ -514,6 +521,7 @@ def _wait(pred, timeout: float, graph: Graph, what: str) -> None:
     deadline = time.monotonic() + timeout
     exited_at = None
     while not pred():
+        graph.sample_cpu()
         if graph.failed():
             raise RuntimeError(f"a graph process failed while waiting for {what}:\n{graph.tail()}")
         if exited_at is None and graph.procs and graph.procs[0].popen.poll() is not None:
@@ -653,6 +661,10 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
                 raise
             timing = "vehicle_log"
         d = probe.snapshot()
+        # where the replay's time went: CPU of each process from its launch to the final VI
+        graph.sample_cpu()
+        cpu = {p.name: p.cpu_seen for p in graph.procs}
+        run_wall = time.monotonic() - t_start
     finally:
         graph.stop()
     startup_wall = rated_wall = float("nan")
@@ -710,6 +722,9 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
           f"{len(d.vi)} VI messages")
     print(f"  hems-vibration replay subprocess (no DDS, incl. start-up): {offline_wall:.2f} s "
           f"({off_cold:.1f}x real time)")
+    print(f"  CPU from launch to the final VI: {sum(cpu.values()):.2f} s over {run_wall:.2f} s wall "
+          f"(per process: {', '.join(f'{k} {v:.2f}' for k, v in cpu.items())}; a process that ended "
+          "early: as last read, within 0.1 s of its end)")
     print(f"  start-up of the graph ({'composed' if args.composed else 'one process per node'}): launch to the "
           f"first floor block {startup_wall:.2f} s, to the first rated block {rated_wall:.2f} s wall "
           "(target: first rated block <= 3 s)")

@@ -101,14 +101,21 @@ def sample_times_ns(stream_start_ns: int, indices: np.ndarray, sample_rate_hz: f
     """:func:`~hems_vibration.signal_block.sample_time_ns` of many sample indices (same values).
 
     A rate that divides 1e9 ns (1 kHz, 2 kHz, 500 Hz ...) is a whole number of ns per sample:
-    exact integer arithmetic, no Fraction per point (a point costs less than its publish).
+    exact integer arithmetic, one int64 product for every point while the times fit in it
+    (a point costs less than its publish).
     """
     from hems_vibration.signal_block import NS_PER_S, sample_time_ns
 
-    step = Fraction(NS_PER_S) / Fraction(sample_rate_hz)
-    if step.denominator == 1:
-        return [int(stream_start_ns) + int(i) * int(step) for i in np.asarray(indices).tolist()]
-    return [sample_time_ns(stream_start_ns, int(i), sample_rate_hz) for i in np.asarray(indices).tolist()]
+    p, q = float(sample_rate_hz).as_integer_ratio()   # the rate's exact value (a Fraction costs ~10 us)
+    ns, rem = divmod(NS_PER_S * q, p) if p > 0 else (0, 1)
+    idx = np.asarray(indices, dtype=np.int64)
+    if rem == 0:
+        start = int(stream_start_ns)
+        top = int(idx.max()) * ns if idx.size else 0
+        if idx.size and 0 <= int(idx.min()) and max(abs(start), abs(start + top)) < 2 ** 62:
+            return (start + idx * ns).tolist()   # in int64, exactly: no element-wise Python products
+        return [start + int(i) * ns for i in idx.tolist()]
+    return [sample_time_ns(stream_start_ns, int(i), sample_rate_hz) for i in idx.tolist()]
 
 
 def instants(first_index: int, n: int, q: int) -> np.ndarray:

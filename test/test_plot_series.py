@@ -337,11 +337,15 @@ def test_vehicle_refuses_a_plot_rate_that_does_not_divide_the_sample_rate() -> N
 
 
 @pytest.mark.parametrize("fs", [1000.0, 2048.0, 999.0, 500.0])
-def test_sample_times_equal_sample_time_ns(fs: float) -> None:
+@pytest.mark.parametrize("start_ns", [17, 1_766_400_000_123_456_789, 2 ** 62 - 10**9])
+def test_sample_times_equal_sample_time_ns(fs: float, start_ns: int) -> None:
     from hems_vibration.plot_series import sample_times_ns
 
+    # epoch stamps, and one start so late that the int64 product would overflow (the slow path)
     idx = np.arange(0, 10**8, 7777777)
-    assert sample_times_ns(17, idx, fs) == [sample_time_ns(17, int(i), fs) for i in idx]
+    got = sample_times_ns(start_ns, idx, fs)
+    assert got == [sample_time_ns(start_ns, int(i), fs) for i in idx]
+    assert all(type(t) is int for t in got)
 
 
 def _spin_until(executor, cond, timeout_s: float = 20.0) -> None:
