@@ -44,8 +44,9 @@ from fractions import Fraction
 
 import numpy as np
 
+from hems_vibration import disk_cache
 from hems_vibration.errors import InputError
-from hems_vibration.weighting import sosfilt_rows
+from hems_vibration.weighting import sosfilt_rows, unit_steady_state_zi
 
 #: order and pass-band ripple (dB) of the anti-aliasing low-pass (those of scipy.signal.decimate)
 ORDER = 8
@@ -60,11 +61,16 @@ def antialias_sos(q: int) -> np.ndarray:
     """SOS of the anti-aliasing low-pass for decimation by ``q`` (as ``scipy.signal.decimate``'s IIR)."""
     if q < 1:
         raise ValueError(f"decimation factor must be >= 1, got {q}")
-    # imported on use: a subject node, which decimates nothing, then never loads scipy.signal
-    # (most of a second of its start-up)
-    from scipy import signal
 
-    return signal.cheby1(ORDER, RIPPLE_DB, CUTOFF / q, output="sos")
+    def design() -> np.ndarray:
+        # imported on use, and the design kept on disk (the pickle is bit-identical): importing
+        # scipy.signal takes more than a second, most of a node's time to its first plot point
+        from scipy import signal
+
+        return signal.cheby1(ORDER, RIPPLE_DB, CUTOFF / q, output="sos")
+    key = disk_cache.content_key((__name__,), f"{ORDER} {RIPPLE_DB!r} {CUTOFF!r} {int(q)}".encode())
+    return disk_cache.cached(f"antialias_q{int(q)}", key, disk_cache.cache_dir(), design,
+                             lambda sos: isinstance(sos, np.ndarray) and sos.ndim == 2 and sos.shape[1] == 6)
 
 
 def group_delay_s(q: int, sample_rate_hz: float) -> float:
@@ -135,10 +141,8 @@ class Decimator:
     def __init__(self, q: int, n_channels: int) -> None:
         self.q = int(q)
         self.n_channels = int(n_channels)
-        from scipy import signal
-
         self.sos = antialias_sos(self.q)
-        self._zi_unit = signal.sosfilt_zi(self.sos)  # steady state of a unit input, (sections, 2)
+        self._zi_unit = unit_steady_state_zi(self.sos)  # steady state of a unit input, (sections, 2)
         self._zi: np.ndarray | None = None
         self.next_index: int | None = None
         self.restarts = 0  # filter starts (1 + gaps bridged by a restart)

@@ -28,9 +28,11 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from types import MappingProxyType
+from pathlib import Path
+from types import MappingProxyType, ModuleType
 
 import numpy as np
 
@@ -40,7 +42,7 @@ from hems_vibration.errors import InputError
 __all__ = [
     "DEFAULT_MAX_ERROR", "DESIGNS", "WEIGHTINGS", "Weighting", "apply_weighting_fft", "check_sample_rate",
     "digital_error", "digital_sos", "filter_digital", "frequency_response", "get_weighting", "min_sample_rate",
-    "sosfilt_rows", "steady_state_zi",
+    "sosfilt_rows", "steady_state_zi", "unit_steady_state_zi",
 ]
 
 DEFAULT_MAX_ERROR = 0.05
@@ -308,13 +310,47 @@ def check_sample_rate(weighting: str | Weighting, sample_rate_hz: float,
 def _sosfilt_in_place() -> Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None:
     """The compiled cascade that signal.sosfilt runs after validating, copying and reshaping its
     inputs; None for a scipy that moved it (then the public function: same arithmetic, more
-    overhead). Looked up on first use: importing scipy.signal takes most of a second, which
-    ``rate`` spends while the file is being parsed."""
-    try:
-        from scipy.signal._sosfilt import _sosfilt
-    except ImportError:
-        return None
-    return _sosfilt
+    overhead).
+
+    Loaded on first use, and on its own when scipy.signal is not imported yet: importing the
+    package takes more than a second here (its functions' docstrings are processed at
+    import), most of a rater's or vehicle's time to its first block, where the one extension
+    module takes 5 ms. It is registered under its own name, so a later ``import scipy.signal``
+    uses this very module."""
+    name = "scipy.signal._sosfilt"
+    mod = sys.modules.get(name) or _extension_alone(name)
+    if mod is None:
+        try:
+            from scipy.signal import _sosfilt as mod
+        except ImportError:
+            return None
+    return getattr(mod, "_sosfilt", None)
+
+
+def _extension_alone(name: str) -> ModuleType | None:
+    """The compiled submodule ``name`` of scipy loaded without its package's ``__init__`` (None:
+    not found or not loadable so, e.g. a pure-Python module or another layout)."""
+    import importlib.machinery
+    import importlib.util
+
+    import scipy
+
+    parts = name.split(".")
+    base = Path(scipy.__file__).parent.joinpath(*parts[1:-1])
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = base / f"{parts[-1]}{suffix}"
+        if path.is_file():
+            try:
+                loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+                spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+                assert spec is not None
+                mod = importlib.util.module_from_spec(spec)
+                loader.exec_module(mod)
+            except Exception:  # noqa: BLE001 - the package import is the fallback
+                return None
+            sys.modules[name] = mod
+            return mod
+    return None
 
 
 def sosfilt_rows(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
@@ -339,9 +375,25 @@ def sosfilt_rows(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> None:
 
 def steady_state_zi(sos: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """Filter state ``(n_sections, 2, n_channels)`` as if input ``x0`` (n_channels,) had been constant forever."""
-    from scipy import signal
+    return unit_steady_state_zi(sos)[:, :, None] * np.asarray(x0, dtype=float)[None, None, :]
 
-    return signal.sosfilt_zi(sos)[:, :, None] * np.asarray(x0, dtype=float)[None, None, :]
+
+def unit_steady_state_zi(sos: np.ndarray) -> np.ndarray:
+    """``scipy.signal.sosfilt_zi(sos)``: the state ``(n_sections, 2)`` of a unit input held forever.
+
+    Kept on disk (:mod:`hems_vibration.disk_cache`, keyed by the sections' bytes), so a process
+    whose filters are designed already starts them without importing scipy.signal (see
+    :func:`_sosfilt_in_place`); the pickle round trip keeps the values bit-identical.
+    """
+    sos = np.ascontiguousarray(sos, dtype=float)
+
+    def build() -> np.ndarray:
+        from scipy import signal
+
+        return signal.sosfilt_zi(sos)
+    key = disk_cache.content_key((__name__,), sos.tobytes(), repr(sos.shape).encode())
+    return disk_cache.cached("sosfilt_zi", key, disk_cache.cache_dir(), build,
+                             lambda z: isinstance(z, np.ndarray) and z.shape == (sos.shape[0], 2))
 
 
 def filter_digital(x: np.ndarray, sample_rate_hz: float, weighting: str | Weighting,

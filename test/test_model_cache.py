@@ -189,3 +189,69 @@ def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):
     roles = {p.role for p in config_from_params_file(default_params_file()).initial_layout(
         pl.load_models("demo", vehicle=False)).placements}
     assert runs[1].stdout.strip() == ("linalg" if "patient" in roles else "no linalg")
+
+
+def _demo_rating_run(seed: int):
+    """Every subject of the demo's initial layout rated (RaterBank, ISO 2631 weightings started in
+    the steady state) over 3 blocks, and a plot decimator: the numbers a rater node starts with."""
+    from hems_vibration.graph_core.config import config_from_params_file, default_params_file
+    from hems_vibration.plot_series import Decimator
+    from hems_vibration.signal_block import Block
+
+    cfg = config_from_params_file(default_params_file())
+    models = gm.load_models(cfg.models, vehicle=False)
+    layout = cfg.initial_layout(models)
+    bank = pl.RaterBank(models, layout, cfg.cost, cfg.cost_id, cfg.daily_exposure_h * 3600.0)
+    rng = np.random.default_rng(seed)
+    for p in layout.placements:
+        f = pl.SubjectFilter(models.element(p))
+        for k, n in enumerate((50, 1, 333)):
+            b = Block(data=9.81 + rng.standard_normal((n, len(f.inputs))), channels=f.inputs,
+                      units=("m/s^2",) * len(f.inputs), sample_rate_hz=1000.0,
+                      first_sample_index=sum((50, 1, 333)[:k]), sequence=k, stream_start_ns=0)
+            bank.advance(p.subject_id, f.step(b)[0])
+    out = {r.subject_id: np.array([r.metrics.aw, r.metrics.vdv, r.metrics.mtvv, r.metrics.running_rms])
+           for r in bank.final_ratings()}
+    out["decimated"] = Decimator(10, 3).feed(0, 9.81 + rng.standard_normal((400, 3)))[1]
+    return out
+
+
+def test_a_warm_rater_never_loads_scipy_signal(cache, tmp_path):
+    # importing scipy.signal takes more than a second: with the filter designs and their
+    # steady states on disk, a rater's (or a decimator's) first block does without it
+    import os
+    import subprocess
+    import sys
+
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "import sys\nimport numpy as np\n"
+        "sys.path.insert(0, %r)\n" % str(Path(__file__).parent)
+        + "import test_model_cache as t\n"
+        "out = t._demo_rating_run(3)\n"
+        "np.savez(sys.argv[1], **out)\n"
+        "print('signal' if 'scipy.signal' in sys.modules else 'no signal')\n")
+    env = dict(os.environ, **{disk_cache.CACHE_ENV: str(cache)})
+    runs = [subprocess.run([sys.executable, str(probe), str(tmp_path / f"run{i}.npz")], capture_output=True,
+                           text=True, timeout=300, env=env) for i in range(2)]
+    for r in runs:
+        assert r.returncode == 0, r.stdout + r.stderr
+    assert [r.stdout.strip() for r in runs] == ["signal", "no signal"]   # cold: the designs were computed
+    cold, warm = np.load(tmp_path / "run0.npz"), np.load(tmp_path / "run1.npz")
+    assert len(cold.files) > 2 and np.all(np.isfinite(cold["decimated"]))
+    for k in cold.files:
+        np.testing.assert_array_equal(warm[k], cold[k])
+
+
+def test_the_compiled_cascade_alone_is_the_one_scipy_signal_uses():
+    # loaded without scipy.signal's package import and registered under its name: the
+    # package, imported later, finds that very module (no second initialisation)
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom hems_vibration import weighting as w\nf = w._sosfilt_in_place()\n"
+            "assert f is not None and 'scipy.signal' not in sys.modules\n"
+            "from scipy.signal._sosfilt import _sosfilt\nimport scipy.signal\n"
+            "assert _sosfilt is f\nprint('same')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == "same", r.stdout + r.stderr

@@ -203,9 +203,11 @@ ASIDE_MIN_BYTES = 8 << 20
 
 def _warm_up(args: argparse.Namespace) -> None:
     """Import, while the file is parsed elsewhere, what the rating and the figures will."""
+    from scipy import signal  # noqa: F401 - the whole-record filters (iso2631)
+
     from hems_vibration.weighting import _sosfilt_in_place
 
-    _sosfilt_in_place()  # scipy.signal
+    _sosfilt_in_place()
     if args.png or args.report:
         import matplotlib.backends.backend_agg  # noqa: F401
         import matplotlib.figure  # noqa: F401
