@@ -8,8 +8,9 @@ code and the library versions. Reference: the model built with the cache off.
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
 from dataclasses import replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -160,7 +161,9 @@ def test_a_cached_block_simulator_gives_the_same_numbers_as_a_fresh_one(cache, m
     assert set(cache.glob("*")) == before
 
 
-def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):
+def _cold_then_warm(cache, tmp_path, run: str, module: str) -> tuple[list[bool], Any, Any]:
+    """``run(3)`` of this file in two fresh processes sharing the disk cache ``cache``: whether
+    each imported ``module``, and the two runs' outputs (npz)."""
     import os
     import subprocess
     import sys
@@ -170,16 +173,21 @@ def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):
         "import sys\nimport numpy as np\n"
         "sys.path.insert(0, %r)\n" % str(Path(__file__).parent)
         + "import test_model_cache as t\n"
-        "out = t._demo_subject_filter_run(3)\n"
+        f"out = t.{run}(3)\n"
         "np.savez(sys.argv[1], **out)\n"
-        "print('linalg' if 'scipy.linalg' in sys.modules else 'no linalg')\n")
+        f"print({module!r} in sys.modules)\n")
     env = dict(os.environ, **{disk_cache.CACHE_ENV: str(cache)})
     runs = [subprocess.run([sys.executable, str(probe), str(tmp_path / f"run{i}.npz")], capture_output=True,
                            text=True, timeout=300, env=env) for i in range(2)]
     for r in runs:
         assert r.returncode == 0, r.stdout + r.stderr
-    assert runs[0].stdout.strip() == "linalg"      # cold: the modal forms and holds were computed
-    cold, warm = np.load(tmp_path / "run0.npz"), np.load(tmp_path / "run1.npz")
+    return ([r.stdout.strip() == "True" for r in runs], np.load(tmp_path / "run0.npz"),
+            np.load(tmp_path / "run1.npz"))
+
+
+def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):
+    loaded, cold, warm = _cold_then_warm(cache, tmp_path, "_demo_subject_filter_run", "scipy.linalg")
+    assert loaded[0]      # cold: the modal forms and holds were computed
     for sid in cold.files:
         np.testing.assert_array_equal(warm[sid], cold[sid])
     # warm: the seated subjects' simulators came from the disk; the stretcher's beam is built
@@ -188,7 +196,7 @@ def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):
 
     roles = {p.role for p in config_from_params_file(default_params_file()).initial_layout(
         pl.load_models("demo", vehicle=False)).placements}
-    assert runs[1].stdout.strip() == ("linalg" if "patient" in roles else "no linalg")
+    assert loaded[1] == ("patient" in roles)
 
 
 def _demo_rating_run(seed: int):
@@ -219,25 +227,8 @@ def _demo_rating_run(seed: int):
 def test_a_warm_rater_never_loads_scipy_signal(cache, tmp_path):
     # importing scipy.signal takes more than a second: with the filter designs and their
     # steady states on disk, a rater's (or a decimator's) first block does without it
-    import os
-    import subprocess
-    import sys
-
-    probe = tmp_path / "probe.py"
-    probe.write_text(
-        "import sys\nimport numpy as np\n"
-        "sys.path.insert(0, %r)\n" % str(Path(__file__).parent)
-        + "import test_model_cache as t\n"
-        "out = t._demo_rating_run(3)\n"
-        "np.savez(sys.argv[1], **out)\n"
-        "print('signal' if 'scipy.signal' in sys.modules else 'no signal')\n")
-    env = dict(os.environ, **{disk_cache.CACHE_ENV: str(cache)})
-    runs = [subprocess.run([sys.executable, str(probe), str(tmp_path / f"run{i}.npz")], capture_output=True,
-                           text=True, timeout=300, env=env) for i in range(2)]
-    for r in runs:
-        assert r.returncode == 0, r.stdout + r.stderr
-    assert [r.stdout.strip() for r in runs] == ["signal", "no signal"]   # cold: the designs were computed
-    cold, warm = np.load(tmp_path / "run0.npz"), np.load(tmp_path / "run1.npz")
+    loaded, cold, warm = _cold_then_warm(cache, tmp_path, "_demo_rating_run", "scipy.signal")
+    assert loaded == [True, False]   # cold: the designs were computed
     assert len(cold.files) > 2 and np.all(np.isfinite(cold["decimated"]))
     for k in cold.files:
         np.testing.assert_array_equal(warm[k], cold[k])
