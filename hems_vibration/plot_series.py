@@ -38,6 +38,7 @@ attenuates by at least :data:`ALIAS_REJECTION_DB` (40 dB; measured 41.6 dB at q 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -61,15 +62,20 @@ def antialias_sos(q: int) -> np.ndarray:
     """SOS of the anti-aliasing low-pass for decimation by ``q`` (as ``scipy.signal.decimate``'s IIR)."""
     if q < 1:
         raise ValueError(f"decimation factor must be >= 1, got {q}")
+    return _antialias_kept(int(q)).copy()
 
+
+@functools.lru_cache(maxsize=16)
+def _antialias_kept(q: int) -> np.ndarray:
+    """The design of :func:`antialias_sos`, kept on disk (the pickle is bit-identical) and in memory."""
     def design() -> np.ndarray:
-        # imported on use, and the design kept on disk (the pickle is bit-identical): importing
-        # scipy.signal takes more than a second, most of a node's time to its first plot point
+        # imported on use: importing scipy.signal takes more than a second, most of a node's
+        # time to its first plot point
         from scipy import signal
 
         return signal.cheby1(ORDER, RIPPLE_DB, CUTOFF / q, output="sos")
-    key = disk_cache.content_key((__name__,), f"{ORDER} {RIPPLE_DB!r} {CUTOFF!r} {int(q)}".encode())
-    return disk_cache.cached(f"antialias_q{int(q)}", key, disk_cache.cache_dir(), design,
+    key = disk_cache.content_key((__name__,), f"{ORDER} {RIPPLE_DB!r} {CUTOFF!r} {q}".encode())
+    return disk_cache.cached(f"antialias_q{q}", key, disk_cache.cache_dir(), design,
                              lambda sos: isinstance(sos, np.ndarray) and sos.ndim == 2 and sos.shape[1] == 6)
 
 

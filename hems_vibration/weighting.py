@@ -386,14 +386,23 @@ def unit_steady_state_zi(sos: np.ndarray) -> np.ndarray:
     :func:`_sosfilt_in_place`); the pickle round trip keeps the values bit-identical.
     """
     sos = np.ascontiguousarray(sos, dtype=float)
+    return _unit_zi_kept(sos.tobytes(), sos.shape).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _unit_zi_kept(sos_bytes: bytes, shape: tuple[int, ...]) -> np.ndarray:
+    """:func:`unit_steady_state_zi` of the sections ``sos_bytes``, also kept in memory (as
+    :func:`_design_kept`): a rater starts its filters again at every layout and gap, and the
+    disk entry's key hashes this module's source."""
+    sos = np.frombuffer(sos_bytes).reshape(shape)
 
     def build() -> np.ndarray:
         from scipy import signal
 
         return signal.sosfilt_zi(sos)
-    key = disk_cache.content_key((__name__,), sos.tobytes(), repr(sos.shape).encode())
+    key = disk_cache.content_key((__name__,), sos_bytes, repr(shape).encode())
     return disk_cache.cached("sosfilt_zi", key, disk_cache.cache_dir(), build,
-                             lambda z: isinstance(z, np.ndarray) and z.shape == (sos.shape[0], 2))
+                             lambda z: isinstance(z, np.ndarray) and z.shape == (shape[0], 2))
 
 
 def filter_digital(x: np.ndarray, sample_rate_hz: float, weighting: str | Weighting,

@@ -499,10 +499,11 @@ class Pipeline:
                 floor = self.floor_block(src)
                 if keep_floor:
                     floors.append(floor)
+                ranked = src if self.cfg.source != "floor_bag" else floor
                 if advisor is not None:
-                    advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
+                    advisor.add(ranked, self.layout)
                 else:
-                    rankings += self.advisor.add(src if self.cfg.source != "floor_bag" else floor, self.layout)
+                    rankings += self.advisor.add(ranked, self.layout)
                 for sid, f in self.filters.items():
                     acc, _gap = f.step(floor)
                     self.bank.advance(sid, acc)
@@ -587,12 +588,13 @@ def replay(bag_path: str | Path | None, cfg: GraphConfig, models: Models | None 
     check_source(cfg)
     models = models if models is not None else load_models(cfg.models)
     ahead = aside = None
+    layout = cfg.initial_layout(models)
     try:
         if processes >= 2 and cfg.source != "model" and ReadAhead.available():
             # started first: the reader decodes while this process builds the vehicle, raters and advisor
-            ahead = ReadAhead(cfg, models, cfg.initial_layout(models))
+            ahead = ReadAhead(cfg, models, layout)
         if processes == 3 and ReadAhead.available():
-            aside = AdvisorAside(cfg, models, cfg.initial_layout(models), inherited=[ahead] if ahead else [])
+            aside = AdvisorAside(cfg, models, layout, inherited=[ahead] if ahead else [])
         pipe = Pipeline(cfg, models)
         if ahead is not None:
             blocks, state = ahead.blocks(), ahead.state
