@@ -63,6 +63,8 @@ def layouts_aw(models: Models, layouts: Sequence[LayoutSpec], hub_phasors: np.nd
     path with extended-precision refinement, which agrees with a fresh dense solve to ~1e-13;
     a dense LU per ranking made replay 1.5x slower).
     """
+    if not layouts:
+        return []
     f = np.array([float(frequency_hz)])
     dofs = tuple(dict.fromkeys(d for lay in layouts for d in used_dofs(models, lay)))
     exc = Excitation("hub", f, HUB_FORCES, np.asarray(hub_phasors, dtype=complex).reshape(1, 1, -1))
@@ -77,14 +79,25 @@ def layouts_aw(models: Models, layouts: Sequence[LayoutSpec], hub_phasors: np.nd
             resp[id(e)] = (impedance(e, f), transmissibility(e, f)[0, row])
         return resp[id(e)]
 
-    out = []
+    # the rating-point amplitudes of every subject of every layout first, then one harmonic_aw per
+    # weighting over all of them: its weighting response at f is the same for every subject (computed
+    # once per subject, it was a third of a ranking); per amplitude the arithmetic is the same
+    amps: list[complex] = []
+    ks: list[float] = []
+    groups: dict[str, list[int]] = {}
+    sizes = []
     for lay in layouts:
         elems = [models.element(p) for p in lay.placements]
         acc = attached_floor_acc(comp, elems, [response(e)[0] for e in elems])[0, :, 0]
-        out.append(np.array([float(iso2631.harmonic_aw(f, np.array([response(e)[1] @ acc[[pos[d] for d in e.dofs]]]),
-                                                       e.rating_spec[0].weighting, e.rating_spec[0].k))
-                             for e in elems]))
-    return out
+        for e in elems:
+            groups.setdefault(e.rating_spec[0].weighting, []).append(len(amps))
+            amps.append(response(e)[1] @ acc[[pos[d] for d in e.dofs]])
+            ks.append(e.rating_spec[0].k)
+        sizes.append(len(elems))
+    aw = np.empty(len(amps))
+    for weighting, idx in groups.items():
+        aw[idx] = iso2631.harmonic_aw(f, np.array([[amps[i] for i in idx]]), weighting, np.array([ks[i] for i in idx]))
+    return np.split(aw, np.cumsum(sizes)[:-1])
 
 
 def layout_vi(layout: LayoutSpec, cost: Mapping[str, float], aw: Sequence[float] | np.ndarray) -> float:
