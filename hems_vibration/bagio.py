@@ -21,6 +21,7 @@ files; :class:`_Rosbag2Writer` adds what rosbags leaves out.
 from __future__ import annotations
 
 import shutil
+import struct
 import sys
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -350,6 +351,129 @@ def topics(path: str | Path) -> dict[str, str]:
         raise InputError(f"{path}: cannot read bag: {exc}") from exc
 
 
+class _SignalBlockCdr:
+    """Little-endian CDR ``SignalBlock`` -> the message rosbags' deserializer makes, 3x faster.
+
+    rosbags' generated deserializer was 40 % of reading a strut bag (55 us per 0.1 s block, most
+    of it checking and decoding the 15 strings of every message). This reads the same layout
+    (CDR alignment counted from the payload, after the 4-byte encapsulation header) with the
+    same checks into the same message classes, the samples a read-only view of the message
+    bytes as rosbags makes them. The strings of a stream repeat in every message: where a
+    message's string bytes equal the previous message's at the same offsets they are not
+    decoded again (equal bytes decode to equal strings). The alignment padding between them is
+    left out of that comparison: Fast CDR (what ``ros2 bag record`` stores) does not clear it.
+    It decodes only what it is sure of: a message it cannot read exactly (another byte order, a
+    bound, string terminator or UTF-8 broken, bytes left over) gives None and goes to rosbags,
+    which decodes it or names the fault. Used only where the bag defines the three types as
+    the project does (:meth:`usable`).
+    """
+
+    _STAMP = struct.Struct("<iI")         # header.stamp sec, nanosec
+    _SCALARS = struct.Struct("<QQd")      # sequence, first_sample_index, sample_rate
+    _U32 = struct.Struct("<I")
+    _TWO_U32 = struct.Struct("<II")       # samples; length of data
+    _BASE = 4                             # payload offset: alignment is counted from there
+    _FRAME_AT = 12                        # header.frame_id's length field
+
+    def __init__(self, store: Any) -> None:
+        types = store.types
+        self.time, self.header = types["builtin_interfaces/msg/Time"], types["std_msgs/msg/Header"]
+        self.msg = types[SIGNAL_BLOCK]
+        # the last decoded strings: frame_id (its bytes, the string, the offset after it) and the
+        # channels and units (their offset, the (offset, bytes) runs between padding, the lists, the end)
+        self._frame: tuple[bytes, str, int] | None = None
+        self._names: tuple[int, tuple[tuple[int, bytes], ...], tuple[list[str], list[str]], int] | None = None
+
+    @staticmethod
+    def usable(bag_store: Any, own: Any) -> bool:
+        """Whether a bag's typestore defines the three types as the project does (else rosbags alone)."""
+        names = ("builtin_interfaces/msg/Time", "std_msgs/msg/Header", SIGNAL_BLOCK)
+        return all(bag_store.fielddefs.get(n) == own.fielddefs.get(n) for n in names)
+
+    def __call__(self, raw: bytes | memoryview) -> Any:
+        """The message of ``raw`` (encapsulation header included), or None: leave it to rosbags."""
+        try:
+            return self._decode(raw if isinstance(raw, bytes) else bytes(raw))
+        except (struct.error, UnicodeDecodeError, IndexError, ValueError):
+            return None
+
+    @classmethod
+    def _align(cls, pos: int, size: int) -> int:
+        return ((pos - cls._BASE + size - 1) & -size) + cls._BASE
+
+    def _string(self, raw: bytes, pos: int) -> tuple[str, int]:
+        """The string whose (aligned) length field is at ``pos``, and the offset after it."""
+        (n,) = self._U32.unpack_from(raw, pos)
+        end = pos + 4 + n
+        if n < 1 or end > len(raw) or raw[end - 1] != 0:
+            raise ValueError("broken string")
+        return raw[pos + 4:end - 1].decode(), end
+
+    def _names_run(self, raw: bytes, pos: int) -> tuple[tuple[list[str], list[str]], int,
+                                                        tuple[tuple[int, bytes], ...]]:
+        """channels and units from ``pos``, the offset after them, and their bytes as ``(offset, bytes)``
+        runs without the padding in between."""
+        cuts = [pos]   # run start, end, start, ... : each padding ends one run and starts the next
+
+        def aligned(at: int) -> int:
+            to = self._align(at, 4)
+            if to != at:
+                cuts.extend((at, to))
+            return to
+
+        lists = []
+        for _ in range(2):
+            pos = aligned(pos)
+            (count,) = self._U32.unpack_from(raw, pos)
+            pos += 4
+            if count * 5 > len(raw) - pos:
+                raise ValueError("broken sequence length")
+            out = []
+            for _ in range(count):
+                text, pos = self._string(raw, aligned(pos))
+                out.append(text)
+            lists.append(out)
+        cuts.append(pos)
+        runs = tuple((a, raw[a:b]) for a, b in zip(cuts[::2], cuts[1::2]) if b > a)
+        return (lists[0], lists[1]), pos, runs
+
+    def _decode(self, raw: bytes) -> Any:
+        if raw[:2] != b"\x00\x01":   # CDR, little endian
+            return None
+        sec, nanosec = self._STAMP.unpack_from(raw, 4)
+        f = self._frame
+        if f is not None and raw.startswith(f[0], self._FRAME_AT):
+            frame_id, pos = f[1], f[2]
+        else:
+            frame_id, pos = self._string(raw, self._FRAME_AT)
+            self._frame = (raw[self._FRAME_AT:pos], frame_id, pos)
+        pos = self._align(pos, 8)
+        sequence, first, rate = self._SCALARS.unpack_from(raw, pos)
+        pos += 24
+        c = self._names
+        if c is not None and c[0] == pos and all(raw.startswith(run, at) for at, run in c[1]):
+            (channels, units), pos = c[2], c[3]
+        else:
+            start = pos
+            (channels, units), pos, runs = self._names_run(raw, pos)
+            self._names = (start, runs, (channels, units), pos)
+        pos = self._align(pos, 4)
+        samples, size = self._TWO_U32.unpack_from(raw, pos)
+        pos += 8
+        if size:
+            pos = self._align(pos, 8)
+        if pos + 8 * size + 1 > len(raw):
+            return None
+        data = np.frombuffer(raw, dtype=np.float64, count=size, offset=pos)
+        pos += 8 * size
+        eos = raw[pos] != 0
+        if pos + 1 + 3 < len(raw):   # rosbags' size check: at most the alignment padding left over
+            return None
+        return self.msg(header=self.header(stamp=self.time(sec=sec, nanosec=nanosec), frame_id=frame_id),
+                        sequence=sequence, first_sample_index=first, sample_rate=rate, channels=list(channels),
+                        units=list(units), samples=samples, data=data, end_of_stream=eos)
+
+
 def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
     """SignalBlocks of ``topic`` (default: the bag's only SignalBlock topic), in bag order.
 
@@ -363,12 +487,14 @@ def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
 
     path = Path(path)
     _check_bag(path)
+    own = typestore()
     try:
-        reader = AnyReader([path], default_typestore=typestore())
+        reader = AnyReader([path], default_typestore=own)
         reader.open()
     except Exception as exc:
         raise InputError(f"{path}: cannot read bag: {exc}") from exc
     try:
+        fast = _SignalBlockCdr(reader.typestore) if _SignalBlockCdr.usable(reader.typestore, own) else None
         conns = [c for c in reader.connections if topic is None or c.topic == topic]
         if topic is not None and not conns:
             have = ", ".join(sorted({c.topic for c in reader.connections})) or "none"
@@ -386,7 +512,9 @@ def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
         count = 0
         try:
             for conn, _t, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg = fast(raw) if fast is not None else None
+                if msg is None:
+                    msg = reader.deserialize(raw, conn.msgtype)
                 try:
                     block = from_msg(msg)
                 except MalformedBlockError as exc:

@@ -115,3 +115,118 @@ def test_read_blocks_errors(tmp_path):
         list(bagio.read_blocks(tmp_path / "b", "/other"))
     with pytest.raises(InputError, match="already exists"):
         bagio.write_blocks(tmp_path / "b", "/t", [])
+
+
+def _same_signal_block(a, b):
+    """Field by field (the data as bytes, dtype and writability), and of the same class."""
+    fields = ("sequence", "first_sample_index", "sample_rate", "channels", "units", "samples", "end_of_stream")
+    return (type(a) is type(b) and (a.header.stamp.sec, a.header.stamp.nanosec, a.header.frame_id)
+            == (b.header.stamp.sec, b.header.stamp.nanosec, b.header.frame_id)
+            and all(getattr(a, f) == getattr(b, f) for f in fields)
+            and a.data.dtype == b.data.dtype and a.data.tobytes() == b.data.tobytes()
+            and a.data.flags.writeable == b.data.flags.writeable)
+
+
+def _varied_blocks():
+    """Blocks whose strings move every alignment (names of 1-9 bytes, non-ASCII units, frame ids of
+    several lengths), with no samples, and repeating and changing channels (the decoder's string runs)."""
+    rng = np.random.default_rng(5)
+    out = []
+    for k in range(24):
+        n_ch = 1 + k % 4
+        chans = tuple(f"{'abcdefghi'[:1 + (k + j) % 9]}{j}" for j in range(n_ch))
+        units = tuple(("m", "m/s²", "N", "rad")[(k + j) % 4] for j in range(n_ch))
+        samples = 0 if k % 7 == 3 else 1 + k % 5
+        for rep in range(1 + k % 2):   # some twice in a row: the second decodes from the cached runs
+            out.append(Block(rng.normal(size=(samples, n_ch)), chans, units,
+                             1000.0 + k, first_sample_index=10 * k + rep, sequence=k, end_of_stream=k % 3 == 0,
+                             stream_start_ns=1_577_836_800 * 10**9 + k, frame_id=("base_link", "b", "cabin_fl")[k % 3]))
+    for chans in (("x.z", "y.z"), ("x.z", "q.z"), ("x.z", "y.z")):   # same lengths, other names
+        out.append(Block(rng.normal(size=(2, 2)), chans, ("m", "m"), 1000.0))
+    return out
+
+
+def test_fast_signal_block_decoder_equals_rosbags_and_reads_what_rclpy_writes():
+    from rclpy.serialization import serialize_message
+
+    from rosbags.serde import SerdeError
+
+    store = bagio.typestore()
+    fast = bagio._SignalBlockCdr(store)
+    for b in _varied_blocks():
+        for raw in (bytes(store.serialize_cdr(bagio.to_bag_msg(b, store), bagio.SIGNAL_BLOCK)),
+                    serialize_message(to_msg(b))):   # rosbags' encoder and rosidl's C one
+            got = fast(raw)
+            if got is None:
+                # Fast CDR aligns an empty float64[] to 8 bytes where rosbags does not, so rosbags
+                # finds bytes left over (when the offset there is not a multiple of 8): neither
+                # decodes such a message (a zero-sample block as ROS 2 serialises it)
+                assert b.samples == 0
+                with pytest.raises(SerdeError, match="size mismatch"):
+                    store.deserialize_cdr(raw, bagio.SIGNAL_BLOCK)
+                continue
+            assert _same_signal_block(got, store.deserialize_cdr(raw, bagio.SIGNAL_BLOCK))
+            assert got.channels == list(b.channels) and got.data.tobytes() == b.data.tobytes()
+            assert got.header.frame_id == b.frame_id and got.units == list(b.units)
+
+
+def test_fast_signal_block_decoder_reuses_strings_across_fast_cdr_padding():
+    """Fast CDR leaves the padding between strings uncleared: a stream's names are still decoded once."""
+    from rclpy.serialization import serialize_message
+
+    store = bagio.typestore()
+    fast = bagio._SignalBlockCdr(store)
+    chans = ("strut1:elongation", "rotor.speed", "a.z")
+    blocks = [Block(np.full((4, 3), float(k)), chans, ("m", "rad/s", "m/s^2"), 1000.0, first_sample_index=4 * k,
+                    sequence=k) for k in range(20)]
+    raws = [serialize_message(to_msg(b)) for b in blocks]
+    assert fast(raws[0]).channels == list(chans)
+    names = fast._names
+    for raw, b in zip(raws[1:], blocks[1:]):
+        got = fast(raw)
+        assert got.channels == list(chans) and got.sequence == b.sequence and got.data.tobytes() == b.data.tobytes()
+    assert fast._names is names   # every later message matched the first one's string runs
+
+
+def test_fast_signal_block_decoder_leaves_broken_messages_to_rosbags():
+    from rosbags.serde import SerdeError
+
+    store = bagio.typestore()
+    b = Block(np.arange(6.0).reshape(3, 2), ("3L.z", "3R.z"), ("m/s^2",) * 2, 1000.0, sequence=1)
+    good = bytes(store.serialize_cdr(bagio.to_bag_msg(b, store), bagio.SIGNAL_BLOCK))
+    name_at = good.index(b"3L.z")
+    broken = {
+        "big endian flag": b"\x00\x00" + good[2:],
+        "truncated": good[:-10],
+        "no string terminator": good[:name_at + 4] + b"X" + good[name_at + 5:],
+        "not UTF-8": good[:name_at] + b"\xff" + good[name_at + 1:],
+        "bytes left over": good + bytes(8),
+        "a string length past the end": good[:name_at - 4] + (10**6).to_bytes(4, "little") + good[name_at:],
+    }
+    for what, raw in broken.items():
+        fast = bagio._SignalBlockCdr(store)
+        assert fast(good) is not None          # the string runs of a good message are cached first
+        assert fast(raw) is None, what
+        if what != "big endian flag":          # rosbags reads big endian as such (and finds it broken here)
+            with pytest.raises(SerdeError):
+                store.deserialize_cdr(raw, bagio.SIGNAL_BLOCK)
+
+
+def test_read_blocks_decodes_every_block_of_the_shipped_bag_on_the_fast_path(monkeypatch):
+    bag = Path(__file__).resolve().parents[1] / "bags" / "synthetic_flight_struts.mcap"
+    decoded = []
+    call = bagio._SignalBlockCdr.__call__
+
+    def counting(self, raw):
+        msg = call(self, raw)
+        decoded.append(msg is not None)
+        return msg
+
+    monkeypatch.setattr(bagio._SignalBlockCdr, "__call__", counting)
+    fast = list(bagio.read_blocks(bag))
+    assert decoded and all(decoded) and len(decoded) == len(fast)
+    monkeypatch.setattr(bagio._SignalBlockCdr, "usable", staticmethod(lambda bag_store, own: False))
+    decoded.clear()
+    slow = list(bagio.read_blocks(bag))
+    assert not decoded and slow == fast
+    assert all(a.data.tobytes() == b.data.tobytes() for a, b in zip(fast, slow))
