@@ -230,3 +230,31 @@ def test_the_command_gives_the_same_json_with_one_two_or_three_processes(tmp_pat
     r = subprocess.run([str(EXE), "replay", str(STRUTS), "--processes", "4"], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and "--processes" in r.stderr
+
+
+@pytest.mark.parametrize("duplex", [False, True])   # the reader's pipe, the advisor's socket pair
+def test_a_child_sends_batches_without_waiting_for_the_receiver(models: pl.Models, duplex: bool) -> None:
+    """Four batches of the strut source's hub blocks (140 kB each) go into the pipe with nobody
+    reading (a default 64 kB pipe takes half of one, a default socket pair one: the sender then
+    stood still until the receiver had taken it)."""
+    if Path("/proc/sys/fs/pipe-max-size").is_file() and \
+            int(Path("/proc/sys/fs/pipe-max-size").read_text()) < rp.PIPE_BUFFER_BYTES:
+        pytest.skip("pipe-max-size below PIPE_BUFFER_BYTES here")
+    blocks, _state = rp.hub_blocks(cfg_for(STRUTS, 0.05), models, models.candidates[0])
+    batch, n = [], 0
+    for b in blocks:
+        batch.append(b)
+        n += b.samples
+        if n >= rp.READ_AHEAD_SAMPLES:
+            break
+    blocks.close()
+    receiver, sender = multiprocessing.get_context("fork").Pipe(duplex=duplex)
+    try:
+        rp._widen(sender)
+        rp._widen(receiver)
+        os.set_blocking(sender.fileno(), False)
+        for _ in range(4):
+            sender.send(("blocks", batch))   # BlockingIOError when the buffer is full
+    finally:
+        receiver.close()
+        sender.close()

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 import pickle
 import signal
+import socket
 import sys
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -206,6 +208,33 @@ def _picklable(exc: BaseException) -> BaseException:
     return exc
 
 
+#: kernel buffer of the pipes between the replay's processes: room for a few batches
+PIPE_BUFFER_BYTES = 1 << 20
+
+
+def _widen(conn: Any, size: int = PIPE_BUFFER_BYTES) -> None:
+    """Raise the kernel buffer of a :func:`multiprocessing.Pipe` end to ``size`` bytes, best effort.
+
+    A batch (:data:`READ_AHEAD_SAMPLES` samples of a few channels, ~200 kB) is larger than the
+    default pipe buffer (64 kB): each send waited until the receiver took all of it, so the bag
+    reader, the slowest of the three processes, stood still whenever the chain was busy, and the
+    chain whenever the advisor was ranking. Linux pipes (``F_SETPIPE_SZ``, up to
+    ``/proc/sys/fs/pipe-max-size``) and Unix sockets (``SO_SNDBUF`` / ``SO_RCVBUF``); elsewhere,
+    or refused, the default stays (only slower).
+    """
+    import fcntl
+
+    fd = conn.fileno()
+    if hasattr(fcntl, "F_SETPIPE_SZ"):
+        with contextlib.suppress(OSError):
+            fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, size)
+            return
+    with contextlib.suppress(OSError):
+        with socket.socket(fileno=os.dup(fd)) as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, size)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
+
+
 class ReadAhead:
     """:func:`hub_blocks` in a forked process, pipelined with the rest of the chain.
 
@@ -221,6 +250,7 @@ class ReadAhead:
     def __init__(self, cfg: GraphConfig, models: Models, layout: LayoutSpec) -> None:
         ctx = multiprocessing.get_context("fork")
         self._conn, writer = ctx.Pipe(duplex=False)
+        _widen(writer)
         self._proc = ctx.Process(target=_read_ahead, args=(self._conn, writer, cfg, models, layout), daemon=True,
                                  name="hems-vibration replay reader")
         self._proc.start()
@@ -330,6 +360,8 @@ class AdvisorAside:
     def __init__(self, cfg: GraphConfig, models: Models, layout: LayoutSpec, inherited: Iterable[Any] = ()) -> None:
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe(duplex=True)
+        _widen(self._conn)
+        _widen(child)
         self._proc = ctx.Process(target=_advise, args=(child, self._conn, cfg, models, layout, tuple(inherited)),
                                  daemon=True, name="hems-vibration replay advisor")
         self._proc.start()
