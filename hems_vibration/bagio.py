@@ -204,6 +204,12 @@ def _jazzy(serialized_metadata: str) -> str:
     return serialized_metadata.replace("ros_distro: rosbags", f"ros_distro: {ROS_DISTRO}")
 
 
+#: an MCAP Message record's opcode, length, channel id, sequence, log and publish time (the data follow)
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+#: rosbags closes an MCAP chunk once it holds more than this
+_MCAP_CHUNK_BYTES = 2**20
+
+
 @lru_cache(maxsize=1)
 def _writer_class() -> type:
     """rosbags' ``Writer`` with rosbag2 Jazzy's per-topic metadata and distribution name.
@@ -232,6 +238,32 @@ def _writer_class() -> type:
 
         def close(self, version: int, metadata: str) -> None:
             super().close(version, _jazzy(metadata))
+
+        def write_many(self, connection: Any, timestamps_ns: Sequence[int], raws: Sequence[bytes]) -> None:
+            """``write`` of each message in turn, in one loop: the same records, index and statistics.
+
+            rosbags' ``write`` builds each record from six small writes (~7 us); a plot series logs
+            ~1500 points per second of data, one message each.
+            """
+            cid, pack, n, i = connection.id, _MCAP_MESSAGE.pack, len(raws), 0
+            while i < n:
+                chunk = self.chunk
+                bio, index = chunk.bio, chunk.msgs[cid]
+                lo, hi, full = chunk.message_start_time, chunk.message_end_time, False
+                while i < n and not full:
+                    t, raw = int(timestamps_ns[i]), raws[i]
+                    index.append((t, bio.tell()))
+                    bio.write(pack(0x05, 22 + len(raw), cid, 0, t, t))
+                    bio.write(raw)
+                    lo, hi = min(t, lo), max(t, hi)
+                    i += 1
+                    full = bio.tell() > _MCAP_CHUNK_BYTES
+                chunk.message_start_time, chunk.message_end_time = lo, hi
+                self.message_start_time = min(lo, self.message_start_time)
+                self.message_end_time = max(hi, self.message_end_time)
+                if full:
+                    self.close_chunk()
+            self.channel_stats[cid] += n
 
     class Rosbag2Sqlite3(Sqlite3Writer):  # type: ignore[misc]
         SQLITE_SCHEMA = Sqlite3Writer.SQLITE_SCHEMA.replace("'rosbags'", f"'{ROS_DISTRO}'")
@@ -304,6 +336,27 @@ def add_connection(writer: Any, topic: str, msgtype: str, *offered: TopicQos) ->
     """Register ``topic`` of ``msgtype`` on an open writer, with its publishers' offered QoS and the type hash."""
     return writer.add_connection(topic, msgtype, typestore=typestore(),
                                  offered_qos_profiles=[q.to_rosbags() for q in offered])
+
+
+def write_many(writer: Any, connection: Any, timestamps_ns: Sequence[int], raws: Sequence[bytes]) -> None:
+    """``writer.write(connection, t, raw)`` for each pair in turn (log times in ns), giving the same bag
+    byte for byte; into MCAP without per-message compression in one loop (``Rosbag2Mcap.write_many``)."""
+    from rosbags.rosbag2.enums import CompressionMode
+
+    if len(timestamps_ns) != len(raws):
+        raise ValueError(f"write_many: {len(timestamps_ns)} timestamps for {len(raws)} messages")
+    storage = getattr(writer, "storage", None)
+    if (hasattr(storage, "write_many") and writer.compression_mode != CompressionMode.MESSAGE
+            and connection in writer.connections):
+        storage.write_many(connection, timestamps_ns, raws)
+        writer.counts[connection.id] += len(raws)
+        if raws:   # what rosbags' write keeps per message for metadata.yaml (tested: same bag)
+            times = [int(t) for t in timestamps_ns]
+            writer.min_timestamp = min(writer.min_timestamp, min(times))
+            writer.max_timestamp = max(writer.max_timestamp, max(times))
+        return
+    for t, raw in zip(timestamps_ns, raws):   # another storage, or rosbags' own errors
+        writer.write(connection, int(t), raw)
 
 
 def add_signal_connection(writer: Any, topic: str) -> Any:

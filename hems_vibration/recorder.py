@@ -130,6 +130,13 @@ class _Bag:
         if self.first_ns is None:
             self.first_ns = timestamp_ns
 
+    def write_many(self, topic: str, raws: Sequence[bytes], timestamps_ns: Sequence[int]) -> None:
+        """:meth:`write` of each message in turn (the caller checked that none starts a new part)."""
+        bagio.write_many(self.writer, self.connections[topic], timestamps_ns, raws)
+        self.payload_bytes += sum(map(len, raws))
+        if self.first_ns is None and raws:
+            self.first_ns = int(timestamps_ns[0])
+
     def close(self) -> None:
         """Finish the bag; ``finished`` only once that completed.
 
@@ -283,14 +290,34 @@ class Recorder:
             t = self._topics.get(topic)
             if self._absolute_time is not None and t is not None and t.stamped:
                 self._check_open()
-                for raw, st in zip(raws, stamps_ns):
-                    st = int(st)
+                stamps = [int(st) for st in stamps_ns]
+                if self._fits(raws, stamps):
+                    # every stamp a data time (> 0: its own log time) and no part boundary inside:
+                    # what the loop below does, written in one go
+                    assert self._bag is not None
+                    self._bag.write_many(topic, raws, stamps)
+                    self._counts[topic] += len(raws)
+                    self._latest_data_ns = max(self._latest_data_ns or 0, max(stamps))
+                    return
+                for raw, st in zip(raws, stamps):
                     self._counts[topic] += 1
                     # a negative stamp is no time, as cdr_leading_time_ns reads it
                     self._write(topic, raw, self._placed(st if st >= 0 else None))
                 return
         for raw in raws:  # the time base is not known yet (or no such topic): log() decides, or refuses
             self.log(topic, raw, received_ns)
+
+    def _fits(self, raws: Sequence[bytes], stamps_ns: Sequence[int]) -> bool:
+        """Whether messages with these data times (ns) all go into the open bag as they are: every stamp
+        > 0 (so it is the log time) and none that :meth:`_must_split` would start a new part before."""
+        if not raws or min(stamps_ns) <= 0:
+            return False
+        bag = self._bag
+        assert bag is not None
+        if self.split_bytes is not None and bag.payload_bytes + sum(map(len, raws)) > self.split_bytes:
+            return False
+        first = bag.first_ns if bag.first_ns is not None else stamps_ns[0]
+        return self.split_seconds is None or max(stamps_ns) - first < self.split_seconds * 1e9
 
     def _write(self, topic: str, raw: bytes | memoryview, timestamp_ns: int) -> None:
         """Write into the open bag, rolling over to the next part first when a split limit is reached."""

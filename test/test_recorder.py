@@ -158,6 +158,77 @@ def test_log_many_gives_the_log_times_of_log(tmp_path: Path, start_ns: int) -> N
             rec.log_many("/p", pts[:2], stamps[:1], 0)
 
 
+def _same_files(a: Path, b: Path) -> None:
+    """Two bag directories hold the same files, byte for byte."""
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir()) and names
+    for n in names:
+        assert (a / n).read_bytes() == (b / n).read_bytes(), n
+
+
+def _points(n: int, start_ns: int, seed: int) -> tuple[list[int], list[bytes]]:
+    from hems_vibration.nodes.plot_pub import points_cdr
+
+    stamps = (start_ns + np.arange(n) * 1_000_000).tolist()
+    return stamps, points_cdr(np.array(stamps), np.random.default_rng(seed).normal(size=(n, 3)), "base_link")
+
+
+def test_write_many_writes_what_write_would_byte_for_byte(tmp_path: Path) -> None:
+    """Batches on three channels, over several 1 MB chunks (boundaries inside batches), with times out
+    of order and an empty batch: the bag equals the one written message by message."""
+    batches = []
+    for k in range(60):
+        stamps, raws = _points(5 + 97 * (k % 5), bagio.DEFAULT_EPOCH_NS + k * 10**9, k)
+        if k == 7:
+            stamps = stamps[::-1]
+        if k == 11:
+            stamps, raws = [], []
+        batches.append((k % 3, stamps, raws if k % 4 else [_block_raw(k, 20)] * len(raws)))
+    for how in ("one_by_one", "many"):
+        with bagio.open_writer(tmp_path / how / "bag") as w:
+            conns = [bagio.add_connection(w, f"/p{i}", "geometry_msgs/msg/Vector3Stamped") for i in range(3)]
+            for c, stamps, raws in batches:
+                if how == "many":
+                    bagio.write_many(w, conns[c], stamps, raws)
+                else:
+                    for t, raw in zip(stamps, raws):
+                        w.write(conns[c], t, raw)
+    assert (tmp_path / "many" / "bag" / "bag.mcap").stat().st_size > 2 * 2**20   # three chunks
+    _same_files(tmp_path / "one_by_one" / "bag", tmp_path / "many" / "bag")
+    with pytest.raises(ValueError, match="2 timestamps for 1 messages"):
+        with bagio.open_writer(tmp_path / "bad") as w:
+            bagio.write_many(w, bagio.add_connection(w, "/p", VI), [1, 2], [b""])
+
+
+@pytest.mark.parametrize("split", [{}, {"split_bytes": 15_000}, {"split_seconds": 2.2}])
+def test_log_many_writes_the_bags_of_log(tmp_path: Path, split: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Batches of plot points through log_many, and the same points through log: the same parts, byte for
+    byte, whether a batch goes in whole or (a part boundary inside it) point by point."""
+    whole = []
+    fits = Recorder._fits
+    monkeypatch.setattr(Recorder, "_fits", lambda self, raws, stamps: whole.append(fits(self, raws, stamps))
+                        or whole[-1])
+    for how in ("log", "log_many"):
+        with Recorder(tmp_path / how / "rec", **split) as rec:
+            rec.add_topic("/p", "geometry_msgs/msg/Vector3Stamped")
+            rec.add_topic("/vi", VI)
+            for k in range(12):
+                stamps, raws = _points(40 + 30 * (k % 3), bagio.DEFAULT_EPOCH_NS + k * 10**9 // 2, k)
+                rec.log("/vi", _vi_raw(1_577_836_800 + k), 0)
+                if how == "log":
+                    for raw in raws:
+                        rec.log("/p", raw, 0)
+                else:
+                    rec.log_many("/p", raws, stamps, 0)
+        parts = [b.name for b in rec.bag_paths]
+    assert len(parts) == (4 if "split_seconds" in split else 3 if split else 1)
+    # batches written whole; with split_bytes two with a part boundary inside, point by point
+    assert whole.count(False) == (2 if "split_bytes" in split else 0) and any(whole)
+    assert sorted(p.name for p in (tmp_path / "log").iterdir()) == parts
+    for part in parts:
+        _same_files(tmp_path / "log" / part, tmp_path / "log_many" / part)
+
+
 def test_recorder_rejects_misuse(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "log")
     with pytest.raises(InputError, match="unknown"):
