@@ -22,7 +22,8 @@ real time, 1 kHz, 50 ms blocks, for ``--duration`` s (60). Measured:
   process prints on SIGUSR1 with ``HEMS_VIBRATION_CPU_REPORT=1``.
 
 Part 2 — fast replay: the graph replays the shipped strut bag as fast as the
-graph consumes (1 s blocks, flow control), timed from start-up to the final VI;
+graph consumes (1 s blocks, flow control), timed from start-up to the final VI,
+and from then (SIGINT) until every process has exited, the MCAP log closed;
 against ``hems-vibration replay`` (no DDS) on the same bag, in the same run.
 
 A probe node in this process (not counted in the CPU figure) subscribes to the
@@ -665,6 +666,11 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
         graph.sample_cpu()
         cpu = {p.name: p.cpu_seen for p in graph.procs}
         run_wall = time.monotonic() - t_start
+        # Ctrl-C after the final VI until every process has exited: the MCAP log taken to its end
+        # and closed (a logger behind the stream finishes its backlog here, not before the final VI)
+        t_stop = time.monotonic()
+        graph.stop()
+        stop_wall = time.monotonic() - t_stop
     finally:
         graph.stop()
     startup_wall = rated_wall = float("nan")
@@ -725,12 +731,14 @@ def run_replay(args: argparse.Namespace, env: dict[str, str], workdir: Path, pro
     print(f"  CPU from launch to the final VI: {sum(cpu.values()):.2f} s over {run_wall:.2f} s wall "
           f"(per process: {', '.join(f'{k} {v:.2f}' for k, v in cpu.items())}; a process that ended "
           "early: as last read, within 0.1 s of its end)")
+    print(f"  SIGINT after the final VI -> every process exited{'' if args.no_record else ', the MCAP log closed'}: "
+          f"{stop_wall:.2f} s")
     print(f"  start-up of the graph ({'composed' if args.composed else 'one process per node'}): launch to the "
           f"first floor block {startup_wall:.2f} s, to the first rated block {rated_wall:.2f} s wall "
           "(target: first rated block <= 3 s)")
     return {"graph_startup_s": startup_wall, "graph_first_rating_s": rated_wall, "replay_realtime_factor": rf, "offline_replay_realtime_factor": off, "graph_vs_offline": rf / off,
             "offline_replay_cold_realtime_factor": off_cold, "graph_replay_with_startup_realtime_factor":
-            data_s / total_wall, "replay_data_s": data_s}
+            data_s / total_wall, "replay_data_s": data_s, "graph_stop_s": stop_wall}
 
 
 def vehicle_log_span(log: Path) -> tuple[float, float] | None:
