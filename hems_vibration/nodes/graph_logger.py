@@ -235,15 +235,22 @@ class GraphLogger:
         self._lock = threading.Lock()
         self._closed = False
         self.ignored_after_close = 0
-        self._discover()
+        self._discovering = threading.Lock()
+        self.discover()
         # on the wall clock: with use_sim_time a ROS-time timer stands still until the first /clock,
         # which the source publishes only once the log subscribed everything
         from hems_vibration.nodes.common import wall_timer
 
-        self._timer = wall_timer(node, discovery_period_s, self._discover, callback_group=self.callback_group)
+        self._timer = wall_timer(node, discovery_period_s, self.discover, callback_group=self.callback_group)
         node.context.on_shutdown(self.close)
 
     # --- discovery -----------------------------------------------------------------
+    def discover(self) -> None:
+        """Subscribe the topics that appeared since the last look (every ``discovery_period_s``; a host
+        node waiting for the log to record its streams calls it sooner, see nodes.layout_advisor)."""
+        with self._discovering:   # the timer and a host's call: one subscription per topic
+            self._discover()
+
     def _discover(self) -> None:
         if self._closed:
             return

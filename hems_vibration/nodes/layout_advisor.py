@@ -177,8 +177,14 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
             self._ack_timer.cancel()  # the stream flows; until the next layout
             return
         now = time.monotonic()
-        if now - self._ack_sent >= flow.REPEAT_S and all(
-                self.logger.matched_publishers(t) > 0 for t in self.recorder_topics()):
+        if now - self._ack_sent < flow.REPEAT_S:
+            return
+        topics = self.recorder_topics()
+        if not all(self.logger.matched_publishers(t) > 0 for t in topics):
+            # the stream waits for the log: look for its topics at this timer's pace, not only at the
+            # log's discovery period (0.5 s: a composed graph's start-up waited 0.34 s for it)
+            self.logger.discover()
+        if all(self.logger.matched_publishers(t) > 0 for t in topics):
             from std_msgs.msg import String
 
             self.pub_ack.publish(String(data=f"layout {self._ack_layout} recorder"))
