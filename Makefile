@@ -30,7 +30,7 @@ PYTEST_ARGS ?=
 .PHONY: setup test-setup test demo bench clean distclean
 .DEFAULT_GOAL := test
 
-setup: $(STAMPS)/package $(STAMPS)/nastran
+setup: $(STAMPS)/package $(STAMPS)/nastran $(STAMPS)/bytecode
 
 $(STAMPS)/venv:
 	@tools/check_prereqs.sh $(PYTHON)
@@ -58,6 +58,16 @@ $(STAMPS)/msgs: $(STAMPS)/deps $(MSG_SRC)
 
 $(STAMPS)/package: $(STAMPS)/msgs setup.py setup.cfg package.xml
 	$(VPY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@touch $@
+
+# The package's bytecode, compiled once. PYTHONDONTWRITEBYTECODE (exported above, and often set
+# by the environment) keeps Python from caching it, so every process compiled the whole package
+# again: 0.2 s of a subject node's 0.6 s of imports, nine times over in a graph of one process per
+# node. compileall writes it whatever that variable says; Python still reads it, checked against
+# each source's mtime, so a module edited since is compiled from source until the next set-up.
+PY_SRC := $(shell find hems_vibration -name '*.py')
+$(STAMPS)/bytecode: $(STAMPS)/package $(PY_SRC)
+	$(VPY) -m compileall -q hems_vibration
 	@touch $@
 
 # The NASTRAN tool venv: pyNastran (OP2/BDF) needs numpy < 2, the project numpy 2,
