@@ -215,7 +215,7 @@ PIPE_BUFFER_BYTES = 1 << 20
 def _widen(conn: Any, size: int = PIPE_BUFFER_BYTES) -> None:
     """Raise the kernel buffer of a :func:`multiprocessing.Pipe` end to ``size`` bytes, best effort.
 
-    A batch (:data:`READ_AHEAD_SAMPLES` samples of a few channels, ~200 kB) is larger than the
+    A batch (:data:`READ_AHEAD_SAMPLES` samples of a few channels, ~140 kB) is larger than the
     default pipe buffer (64 kB): each send waited until the receiver took all of it, so the bag
     reader, the slowest of the three processes, stood still whenever the chain was busy, and the
     chain whenever the advisor was ranking. Linux pipes (``F_SETPIPE_SZ``, up to
