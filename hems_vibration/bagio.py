@@ -240,7 +240,8 @@ def _writer_class() -> type:
             super().close(version, _jazzy(metadata))
 
         def write_many(self, connection: Any, timestamps_ns: Sequence[int], raws: Sequence[bytes]) -> None:
-            """``write`` of each message in turn, in one loop: the same records, index and statistics.
+            """``write`` of each message in turn (``timestamps_ns`` Python ints), in one loop: the same
+            records, index and statistics.
 
             rosbags' ``write`` builds each record from six small writes (~7 us); a plot series logs
             ~1500 points per second of data, one message each.
@@ -251,7 +252,7 @@ def _writer_class() -> type:
                 bio, index = chunk.bio, chunk.msgs[cid]
                 lo, hi, full = chunk.message_start_time, chunk.message_end_time, False
                 while i < n and not full:
-                    t, raw = int(timestamps_ns[i]), raws[i]
+                    t, raw = timestamps_ns[i], raws[i]
                     index.append((t, bio.tell()))
                     bio.write(pack(0x05, 22 + len(raw), cid, 0, t, t))
                     bio.write(raw)
@@ -345,18 +346,18 @@ def write_many(writer: Any, connection: Any, timestamps_ns: Sequence[int], raws:
 
     if len(timestamps_ns) != len(raws):
         raise ValueError(f"write_many: {len(timestamps_ns)} timestamps for {len(raws)} messages")
+    times = [int(t) for t in timestamps_ns]
     storage = getattr(writer, "storage", None)
     if (hasattr(storage, "write_many") and writer.compression_mode != CompressionMode.MESSAGE
             and connection in writer.connections):
-        storage.write_many(connection, timestamps_ns, raws)
+        storage.write_many(connection, times, raws)
         writer.counts[connection.id] += len(raws)
         if raws:   # what rosbags' write keeps per message for metadata.yaml (tested: same bag)
-            times = [int(t) for t in timestamps_ns]
             writer.min_timestamp = min(writer.min_timestamp, min(times))
             writer.max_timestamp = max(writer.max_timestamp, max(times))
         return
-    for t, raw in zip(timestamps_ns, raws):   # another storage, or rosbags' own errors
-        writer.write(connection, int(t), raw)
+    for t, raw in zip(times, raws):   # another storage, or rosbags' own errors
+        writer.write(connection, t, raw)
 
 
 def add_signal_connection(writer: Any, topic: str) -> Any:

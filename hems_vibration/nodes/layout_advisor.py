@@ -180,11 +180,13 @@ class LayoutAdvisorNode(common.GraphNodeMixin, Node):
         if now - self._ack_sent < flow.REPEAT_S:
             return
         topics = self.recorder_topics()
-        if not all(self.logger.matched_publishers(t) > 0 for t in topics):
+        matched = all(self.logger.matched_publishers(t) > 0 for t in topics)
+        if not matched:
             # the stream waits for the log: look for its topics at this timer's pace, not only at the
             # log's discovery period (0.5 s: a composed graph's start-up waited 0.34 s for it)
             self.logger.discover()
-        if all(self.logger.matched_publishers(t) > 0 for t in topics):
+            matched = all(self.logger.matched_publishers(t) > 0 for t in topics)
+        if matched:
             from std_msgs.msg import String
 
             self.pub_ack.publish(String(data=f"layout {self._ack_layout} recorder"))
