@@ -191,6 +191,44 @@ def typestore() -> Any:
     return store
 
 
+class _TypestoreIfNeeded:
+    """:func:`typestore` for rosbags' ``AnyReader(default_typestore=...)``, built only if asked for.
+
+    The reader uses its default store only for a bag that carries no message definitions
+    (rosbag2 before Iron); every MCAP bag the project and ``ros2 bag record`` write carries
+    them, and then the reader builds its store from the bag. Building the Jazzy store
+    imports rosbags' stores of every ROS 2 release back to Dashing, about 0.16 s of CPU:
+    the vehicle node and ``replay`` paid it at every start for a store they never used.
+    """
+
+    def __bool__(self) -> bool:
+        return True
+
+    @property
+    def fielddefs(self) -> Any:
+        return typestore().fielddefs
+
+
+#: ``default_typestore`` of every bag reader here: :func:`typestore`, built only for a bag without definitions
+READER_DEFAULT_TYPESTORE = _TypestoreIfNeeded()
+
+#: the two standard types a SignalBlock holds, as ROS 2 defines them (test_messages checks
+#: these against rosbags' Jazzy store)
+_STD_MSG_DEFS = {"builtin_interfaces/msg/Time": "int32 sec\nuint32 nanosec\n",
+                 "std_msgs/msg/Header": "builtin_interfaces/Time stamp\nstring frame_id\n"}
+
+
+@lru_cache(maxsize=1)
+def signal_block_fielddefs() -> dict[str, Any]:
+    """rosbags field definitions of ``SignalBlock`` and the types it holds (Time, Header), as
+    :func:`typestore` has them, without building that store."""
+    types: dict[str, Any] = {}
+    for name, text in _STD_MSG_DEFS.items():
+        types.update(get_types_from_msg(text, name))
+    types.update(get_types_from_msg((msg_definitions_dir() / "SignalBlock.msg").read_text(), SIGNAL_BLOCK))
+    return {n: types[n] for n in (*_STD_MSG_DEFS, SIGNAL_BLOCK)}
+
+
 def _storage_plugin(storage: str) -> Any:
     from rosbags.rosbag2 import StoragePlugin
 
@@ -397,7 +435,7 @@ def topics(path: str | Path) -> dict[str, str]:
     path = Path(path)
     _check_bag(path)
     try:
-        with AnyReader([path], default_typestore=typestore()) as reader:
+        with AnyReader([path], default_typestore=READER_DEFAULT_TYPESTORE) as reader:
             return {c.topic: c.msgtype for c in reader.connections}
     except InputError:
         raise
@@ -439,10 +477,9 @@ class _SignalBlockCdr:
         self._names: tuple[int, tuple[tuple[int, bytes], ...], tuple[list[str], list[str]], int] | None = None
 
     @staticmethod
-    def usable(bag_store: Any, own: Any) -> bool:
+    def usable(bag_store: Any) -> bool:
         """Whether a bag's typestore defines the three types as the project does (else rosbags alone)."""
-        names = ("builtin_interfaces/msg/Time", "std_msgs/msg/Header", SIGNAL_BLOCK)
-        return all(bag_store.fielddefs.get(n) == own.fielddefs.get(n) for n in names)
+        return all(bag_store.fielddefs.get(n) == d for n, d in signal_block_fielddefs().items())
 
     def __call__(self, raw: bytes | memoryview) -> Any:
         """The message of ``raw`` (encapsulation header included), or None: leave it to rosbags."""
@@ -541,14 +578,13 @@ def read_blocks(path: str | Path, topic: str | None = None) -> Iterator[Block]:
 
     path = Path(path)
     _check_bag(path)
-    own = typestore()
     try:
-        reader = AnyReader([path], default_typestore=own)
+        reader = AnyReader([path], default_typestore=READER_DEFAULT_TYPESTORE)
         reader.open()
     except Exception as exc:
         raise InputError(f"{path}: cannot read bag: {exc}") from exc
     try:
-        fast = _SignalBlockCdr(reader.typestore) if _SignalBlockCdr.usable(reader.typestore, own) else None
+        fast = _SignalBlockCdr(reader.typestore) if _SignalBlockCdr.usable(reader.typestore) else None
         conns = [c for c in reader.connections if topic is None or c.topic == topic]
         if topic is not None and not conns:
             have = ", ".join(sorted({c.topic for c in reader.connections})) or "none"

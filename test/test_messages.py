@@ -225,8 +225,42 @@ def test_read_blocks_decodes_every_block_of_the_shipped_bag_on_the_fast_path(mon
     monkeypatch.setattr(bagio._SignalBlockCdr, "__call__", counting)
     fast = list(bagio.read_blocks(bag))
     assert decoded and all(decoded) and len(decoded) == len(fast)
-    monkeypatch.setattr(bagio._SignalBlockCdr, "usable", staticmethod(lambda bag_store, own: False))
+    monkeypatch.setattr(bagio._SignalBlockCdr, "usable", staticmethod(lambda bag_store: False))
     decoded.clear()
     slow = list(bagio.read_blocks(bag))
     assert not decoded and slow == fast
     assert all(a.data.tobytes() == b.data.tobytes() for a, b in zip(fast, slow))
+
+
+def test_signal_block_definitions_are_the_jazzy_stores():
+    """The decoder's check compares a bag's definitions with these; they must be rosbags' Jazzy ones."""
+    store = bagio.typestore()
+    defs = bagio.signal_block_fielddefs()
+    assert set(defs) == {"builtin_interfaces/msg/Time", "std_msgs/msg/Header", bagio.SIGNAL_BLOCK}
+    assert all(store.fielddefs[n] == d for n, d in defs.items())
+
+
+def test_bag_reading_builds_the_jazzy_store_only_for_a_bag_without_definitions(tmp_path, monkeypatch):
+    """An MCAP bag carries its definitions: reading one never builds the (slow) Jazzy store; a bag
+    whose connections carry none falls back to it, and reads the same."""
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+    from rosbags.rosbag2 import Reader
+
+    blocks = split_record(np.arange(20.0).reshape(10, 2), ["a.z", "b.z"], ["m", "m"], 10.0, 5)
+    bagio.write_blocks(tmp_path / "b", "/t", blocks)
+    built = []
+    real = bagio.typestore
+    monkeypatch.setattr(bagio, "typestore", lambda: built.append(1) or real())
+    assert bagio.topics(tmp_path / "b") == {"/t": bagio.SIGNAL_BLOCK}
+    with_defs = list(bagio.read_blocks(tmp_path / "b"))
+    assert not built and with_defs == blocks
+
+    connections = Reader.connections.fget
+
+    def without_definitions(self):
+        return [c._replace(msgdef=MessageDefinition(MessageDefinitionFormat.NONE, ""), digest="")
+                for c in connections(self)]
+
+    monkeypatch.setattr(Reader, "connections", property(without_definitions))
+    assert list(bagio.read_blocks(tmp_path / "b")) == blocks
+    assert built

@@ -190,13 +190,14 @@ def test_a_warm_subject_never_loads_scipy_linalg(cache, tmp_path):
     assert loaded[0]      # cold: the modal forms and holds were computed
     for sid in cold.files:
         np.testing.assert_array_equal(warm[sid], cold[sid])
-    # warm: the seated subjects' simulators came from the disk; the stretcher's beam is built
-    # with scipy.linalg (its FE reduction), so a layout with a patient still loads it
+    # warm: every subject's simulator came from the disk, and the stretcher beam's modal damping
+    # (a generalised eigenproblem) too, so a layout with a patient does not load it either
     from hems_vibration.graph_core.config import config_from_params_file, default_params_file
 
     roles = {p.role for p in config_from_params_file(default_params_file()).initial_layout(
         pl.load_models("demo", vehicle=False)).placements}
-    assert loaded[1] == ("patient" in roles)
+    assert "patient" in roles
+    assert not loaded[1]
 
 
 def _demo_rating_run(seed: int):

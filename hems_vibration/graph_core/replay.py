@@ -235,6 +235,16 @@ def _widen(conn: Any, size: int = PIPE_BUFFER_BYTES) -> None:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size)
 
 
+def _before_fork() -> None:
+    """Import what every replay process needs before forking one, so that they share it.
+
+    scipy.linalg is imported on use (a node whose models come from the disk cache never
+    loads it), but both children decompose models (the reader its strut model, the advisor
+    the candidates'): imported after the fork, each paid its 0.43 s of CPU again.
+    """
+    import scipy.linalg  # noqa: F401
+
+
 class ReadAhead:
     """:func:`hub_blocks` in a forked process, pipelined with the rest of the chain.
 
@@ -248,6 +258,7 @@ class ReadAhead:
     """
 
     def __init__(self, cfg: GraphConfig, models: Models, layout: LayoutSpec) -> None:
+        _before_fork()
         ctx = multiprocessing.get_context("fork")
         self._conn, writer = ctx.Pipe(duplex=False)
         _widen(writer)
@@ -358,6 +369,7 @@ class AdvisorAside:
     """
 
     def __init__(self, cfg: GraphConfig, models: Models, layout: LayoutSpec, inherited: Iterable[Any] = ()) -> None:
+        _before_fork()
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe(duplex=True)
         _widen(self._conn)
@@ -596,7 +608,7 @@ def bag_duration_s(path: str | Path, topic: str) -> float | None:
 
         from hems_vibration import bagio
 
-        with AnyReader([Path(path)], default_typestore=bagio.typestore()) as r:
+        with AnyReader([Path(path)], default_typestore=bagio.READER_DEFAULT_TYPESTORE) as r:
             return (r.end_time - r.start_time) / 1e9 or None
     except Exception:
         return None

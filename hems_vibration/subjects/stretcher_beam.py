@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hems_vibration import disk_cache
 from hems_vibration.errors import InputError
 
 __all__ = ["beam_matrices", "hermite_row", "beam_modal_damping"]
@@ -70,7 +71,23 @@ def beam_modal_damping(M: np.ndarray, K: np.ndarray, ratio: float) -> np.ndarray
     two rigid-body modes get none (the supports and the cushion carry them).
     The paper gives no litter damping; this keeps its bending modes
     asymptotically stable without Rayleigh damping's overdamped high modes.
+
+    Kept on disk (:mod:`hems_vibration.disk_cache`, keyed by ``M``, ``K``, ``ratio`` and
+    this module's source): the generalised eigenproblem needs scipy.linalg, whose import
+    (0.43 s of CPU) was most of what building the patient cost the rater node and the
+    patient's subject node at every start.
     """
+    M, K = np.ascontiguousarray(M, dtype=float), np.ascontiguousarray(K, dtype=float)
+    where = disk_cache.cache_dir()
+    if where is None:
+        return _modal_damping(M, K, ratio)
+    key = disk_cache.content_key(("hems_vibration.subjects.stretcher_beam",), repr((M.shape, K.shape)).encode(),
+                                 M.tobytes(), K.tobytes(), float(ratio).hex().encode())
+    return disk_cache.cached("beam_damping", key, where, lambda: _modal_damping(M, K, ratio),
+                             lambda got: isinstance(got, np.ndarray) and got.shape == M.shape)
+
+
+def _modal_damping(M: np.ndarray, K: np.ndarray, ratio: float) -> np.ndarray:
     import scipy.linalg
 
     w2, Phi = scipy.linalg.eigh(K, M)

@@ -37,7 +37,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from hems_vibration import yamlio
 from hems_vibration.errors import InputError
@@ -514,6 +513,7 @@ def build_fe(config: Mapping, src: str = "<config>") -> tuple[DemoFE, dict]:
     rd = rom.sub("rigid_body_damping_per_s")
     rigid_damp = np.array([rd.num(k, positive=True) for k in RIGID_LABELS])
 
+    import scipy.linalg  # on use: a model from the disk cache (models.cached_demo_helicopter) needs none
     lam, vec = scipy.linalg.eigh(frame.K, frame.M)
     lam_scale = float(np.abs(lam).max())
     n_zero = int(np.sum(lam < 1e-9 * lam_scale))
@@ -580,6 +580,7 @@ def _residual_vectors(dfe: DemoFE, kept: np.ndarray, F: np.ndarray, rank_tol: fl
     Mr = M @ Phr
     P = F - Mr @ (Phr.T @ F)                       # self-equilibrated loads
     Ks = K + Mr @ Mr.T                             # regular; same elastic flexibility
+    import scipy.linalg  # on use: a model from the disk cache (models.cached_demo_helicopter) needs none
     U = scipy.linalg.solve(Ks, P, assume_a="sym")
     for basis in (Phr, kept):
         U -= basis @ (basis.T @ (M @ U))
