@@ -205,6 +205,7 @@ class GraphNodeMixin:
     _faults: FaultLog | None = None
     _fault_timer: Any = None
     _data_ns: int = 0  # data time of the latest admitted block (stamp of the fault reports)
+    _resolved: dict[str, str] | None = None  # topic -> its resolved name (_resolved_topic)
     callback_clock: CallbackClock | None = None  # the CPU of this node's callbacks, with CPU_REPORT_ENV on
 
     # ------------------------------------------------------------- callbacks, timed on demand
@@ -248,7 +249,7 @@ class GraphNodeMixin:
         if self.finished:
             return None
         # reported by its resolved name (``/heli1/hems/floor_accel``): which aircraft's data it was
-        topic = self.resolve_topic_name(topic) if topic else self._block_topic()  # type: ignore[attr-defined]
+        topic = self._resolved_topic(topic) if topic else self._block_topic()
         if self._gates is None:
             self._gates = {}
         gate = self._gates.get((topic, subject))
@@ -265,6 +266,16 @@ class GraphNodeMixin:
                 f"{topic}{f' ({subject})' if subject else ''}: a new stream starts at block {res.block.sequence} "
                 f"(sample {res.block.first_sample_index}, stream start {res.block.stream_start_ns} ns)")
         return res
+
+    def _resolved_topic(self, topic: str) -> str:
+        """``topic`` resolved in the node's namespace and remappings, which never change once it exists
+        (asking rclpy for every block was 1.7 % of the composed graph's CPU)."""
+        if self._resolved is None:
+            self._resolved = {}
+        name = self._resolved.get(topic)
+        if name is None:
+            name = self._resolved[topic] = self.resolve_topic_name(topic)  # type: ignore[attr-defined]
+        return name
 
     def _block_topic(self) -> str:
         from hems_vibration_msgs.msg import SignalBlock
@@ -409,11 +420,16 @@ def _run_nodes(make: Callable[[], Sequence[Any]], args: Sequence[str] | None, mu
     return code
 
 
+#: how often a spinning process asks whether its context is still up and its nodes are done (s)
+SPIN_CHECK_S = 0.01
+
+
 def _spin(ex: Any, nodes: Sequence[Any], until_finished: Callable[[Sequence[Any]], bool] | None,
           stop: threading.Event) -> int:
     """Spin ``nodes`` on ``ex`` until a signal, the end of the context or ``until_finished``; the worst exit code."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
     for n in nodes:
         ex.add_node(n)
@@ -428,9 +444,24 @@ def _spin(ex: Any, nodes: Sequence[Any], until_finished: Callable[[Sequence[Any]
         if hasattr(n, "announce"):
             n.announce()
     done = until_finished or (lambda ns: all(getattr(x, "finished", False) for x in ns))
+    check_at = 0.0
     try:
-        while not stop.is_set() and rclpy.ok() and not done(nodes):
-            ex.spin_once(timeout_sec=0.1)
+        while not stop.is_set():
+            # the EventsExecutor returns after every event (some 800 a second in a graph at 50 ms
+            # blocks): asking the context and the nodes each time was 6 % of the composed graph's
+            # CPU (py-spy), so they are asked every SPIN_CHECK_S; the stop event, set by a signal or
+            # another thread, every time
+            now = time.monotonic()
+            if now >= check_at:
+                if not rclpy.ok() or done(nodes):
+                    break
+                check_at = now + SPIN_CHECK_S
+            try:
+                ex.spin_once(timeout_sec=0.1)
+            except _rclpy.RCLError:
+                if rclpy.ok():
+                    raise
+                break  # shut down since the last check (the wait-set executors fail on that context)
             if asked.is_set():
                 asked.clear()
                 print_cpu_report(nodes, since)
