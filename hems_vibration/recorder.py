@@ -222,6 +222,12 @@ class Recorder:
         """RIHS01 hash recorded for ``msgtype`` (``topic_type_hash``; equal to rosidl's, see test_messages)."""
         return bagio.typestore().hash_rihs01(msgtype)
 
+    @property
+    def time_base_known(self) -> bool:
+        """Whether :meth:`log` knows the data's time base; from then on it never uses ``received_ns``
+        (it is known once and for good: the first non-zero stamp decides it)."""
+        return self._absolute_time is not None
+
     def has_topic(self, name: str) -> bool:
         with self._lock:
             return name in self._topics

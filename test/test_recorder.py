@@ -158,6 +158,29 @@ def test_log_many_gives_the_log_times_of_log(tmp_path: Path, start_ns: int) -> N
             rec.log_many("/p", pts[:2], stamps[:1], 0)
 
 
+def test_received_time_is_used_only_before_the_time_base_is_known(tmp_path: Path) -> None:
+    # the graph logger reads the node clock only while time_base_known is False: log() must not
+    # use a message's received_ns after that (the logger passes 0 then)
+    from hems_vibration.nodes.plot_pub import points_cdr
+
+    ack = b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00"
+    with Recorder(tmp_path / "held") as rec:   # nothing stamped ever: written at the received times
+        rec.add_topic("/hems/ack", "std_msgs/msg/String")
+        rec.log("/hems/ack", ack, 1234)
+        assert not rec.time_base_known
+    with AnyReader([tmp_path / "held"]) as reader:
+        assert [t for _c, t, _raw in reader.messages()] == [1234]
+    start = 1_700_000_000 * 10**9
+    with Recorder(tmp_path / "known") as rec:
+        rec.add_topic("/hems/ack", "std_msgs/msg/String")
+        rec.add_topic("/p", "geometry_msgs/msg/Vector3Stamped")
+        rec.log("/p", points_cdr([start], np.zeros((1, 3)), "base_link")[0], 5)
+        assert rec.time_base_known
+        rec.log("/hems/ack", ack, 0)   # unstamped: the latest data time, whatever was received
+    with AnyReader([tmp_path / "known"]) as reader:
+        assert [t for _c, t, _raw in reader.messages()] == [start, start]
+
+
 def _same_files(a: Path, b: Path) -> None:
     """Two bag directories hold the same files, byte for byte."""
     names = sorted(p.name for p in a.iterdir())

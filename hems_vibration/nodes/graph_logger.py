@@ -349,8 +349,9 @@ class GraphLogger:
 
     def _on_message(self, topic: str, raw: bytes) -> None:
         # log time = the message's data time (Recorder.log); the node clock only for messages
-        # that never get one (nothing stamped arrived before the log closed)
-        received = self.node.get_clock().now().nanoseconds
+        # that never get one (nothing stamped arrived before the log closed), so it is read only
+        # while the time base is unknown (reading it for every message was 2 % of the composed graph)
+        received = 0 if self.recorder.time_base_known else self.node.get_clock().now().nanoseconds
         try:
             if topic in self._batches:
                 self._write_series(topic, raw, received)
