@@ -26,7 +26,8 @@ are the graph's. Measured, one process per node and all nodes in one process:
   first "rated" block), i.e. Python, numpy and rclpy imports, the DDS participants,
   discovery and matching, with nothing of the project imported.
 
-Compare with ``bench/graph_realtime.py`` in the same session (a shared machine drifts).
+``bench/graph_realtime.py`` runs it right after its real-time part and prints the graph's CPU as a
+multiple of this floor (a shared machine drifts: compare within one run).
 Usage: python bench/dds_floor.py [--duration 20] [--block-ms 50] [--rate 1000] [--mode both|processes|composed]
 Last line: ``floor_cores=… floor_composed_cores=… floor_first_block_s=… floor_composed_first_block_s=…``.
 """
@@ -223,7 +224,7 @@ def run(mode: str, args: argparse.Namespace, env: dict[str, str], workdir: Path)
     block_samples = round(args.rate * args.block_ms / 1000.0)
     roles = ["all"] if mode == "composed" else ["source", *(f"subject:{s}" for s in SUBJECTS), "rater", "logger"]
     graph = Graph(env, workdir / mode)
-    (workdir / mode).mkdir()
+    (workdir / mode).mkdir(exist_ok=True)
     t0 = time.monotonic()
     try:
         for r in roles:

@@ -19,7 +19,10 @@ real time, 1 kHz, 50 ms blocks, for ``--duration`` s (60). Measured:
   deserialising messages, dispatching), inside them (the nodes' own work,
   thread CPU timed around every callback), and its other threads (the
   middleware's, a worker's) -- from the ``hems_vibration cpu`` line each
-  process prints on SIGUSR1 with ``HEMS_VIBRATION_CPU_REPORT=1``.
+  process prints on SIGUSR1 with ``HEMS_VIBRATION_CPU_REPORT=1``;
+* the floor, right after: the same messages through nodes that do no work
+  (``bench/dds_floor.py``, same mode, same domain), and the graph's CPU as a
+  multiple of it (``--no-floor`` skips it).
 
 Part 2 — fast replay: the graph replays the shipped strut bag as fast as the
 graph consumes (1 s blocks, flow control), timed from start-up to the final VI,
@@ -379,6 +382,8 @@ def main() -> int:
     ap.add_argument("--skip-realtime", action="store_true")
     ap.add_argument("--no-record", action="store_true", help="without the MCAP log of the layout advisor")
     ap.add_argument("--keep", action="store_true", help="keep the work directory (logs, MCAP)")
+    ap.add_argument("--no-floor", action="store_true",
+                    help="real time without the no-work floor run after it (bench/dds_floor.py, up to 20 s more)")
     ap.add_argument("--executor", choices=("events", "single"), default="events",
                     help="the nodes' rclpy executor (HEMS_VIBRATION_EXECUTOR): events (default) or single-threaded")
     args = ap.parse_args()
@@ -587,6 +592,19 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
     floor = idle.cpu_used_s() / wall
     print(f"  floor: an idle rclpy process (one node, spinning) {floor:.4f} cores; x {len(graph.procs)} processes "
           f"= {floor * len(graph.procs):.3f} of the {cpu:.3f}")
+    out = {}
+    if not args.no_floor:
+        # the same messages through nodes that do no work, right after, in the same domain: the
+        # part of the graph's CPU its shape costs before it computes anything (issue 17, item 1)
+        import dds_floor
+
+        fl = dds_floor.run("composed" if args.composed else "processes",
+                           argparse.Namespace(rate=args.rate, block_ms=args.block_ms,
+                                              duration=min(args.duration, 20.0)), env, workdir)
+        print(f"  floor: the graph's messages through nodes that do no work (bench/dds_floor.py) "
+              f"{fl['cores']:.3f} cores; the graph {cpu:.3f} = {cpu / fl['cores']:.2f} x the floor, "
+              f"{cpu - fl['cores']:.3f} cores above it")
+        out = {"floor_cores": fl["cores"], "graph_over_floor": cpu / fl["cores"]}
     split = cpu_split(reports, wall)
     print(f"  data published {data_s:.2f} s in {wall:.2f} s wall (real time ratio {data_s / wall:.3f}); "
           f"floor blocks {len(d.floor)}, lost samples {d.floor_lost_samples}")
@@ -597,7 +615,7 @@ def run_realtime(args: argparse.Namespace, env: dict[str, str], workdir: Path, p
           f"{lat['blocks_checked']} blocks x {lat['subjects_seen']} subjects; unrated blocks {lat['unrated_blocks']}")
     return {"cpu_fraction": cpu, "idle_rclpy_cores": floor, "latency_p50_ms": lat["latency_p50_ms"],
             "latency_p99_ms": lat["latency_p99_ms"], "dropped_blocks": dropped,
-            "realtime_ratio": data_s / wall, **split}
+            "realtime_ratio": data_s / wall, **out, **split}
 
 
 def cpu_split(reports: dict[str, list[dict[str, float]]], wall: float) -> dict[str, float]:
