@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -45,7 +44,7 @@ from pathlib import Path
 
 BENCH = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH))
-from graph_realtime import REPO, Graph, claim_domain  # noqa: E402  (the same isolation and process handling)
+from graph_realtime import Graph, claim_domain, loopback_env  # noqa: E402  (the same isolation and processes)
 
 #: the demo graph's subjects and the channels each publishes (the patient: two rating points)
 SUBJECTS = {"pilot1": 1, "pilot2": 1, "crew1": 1, "crew2": 1, "patient": 2, "equipment": 1}
@@ -268,12 +267,7 @@ def main() -> int:
         return child(args.role, args.block_samples, args.rate)
 
     domain, _lock = claim_domain()
-    res = subprocess.run(["bash", str(REPO / "tools" / "ros_env.sh"), "--print"], capture_output=True, text=True,
-                         env=dict(os.environ, ROS_LOG_DIR=str(Path(tempfile.gettempdir()) / "hems_bench_ros_log")))
-    if res.returncode != 0:
-        sys.exit(f"dds_floor: {res.stderr.strip()}")
-    env = {**os.environ, **dict(line.split("=", 1) for line in res.stdout.splitlines()),
-           "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1", "OPENBLAS_NUM_THREADS": "1"}
+    env = {**loopback_env(domain, "dds_floor"), "OPENBLAS_NUM_THREADS": "1"}
     print(f"dds_floor: ROS_DOMAIN_ID={domain}, DDS on loopback, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f}; {args.rate:g} Hz in {args.block_ms:g} ms blocks, {len(SUBJECTS)} subjects, "
           f"nodes that only pass the graph's messages on", flush=True)

@@ -84,6 +84,18 @@ def claim_domain() -> tuple[int, object]:
 
 # --- CPU from /proc ---------------------------------------------------------------------------
 
+def loopback_env(domain: int, who: str) -> dict[str, str]:
+    """``os.environ`` plus the project's one ROS environment (``tools/ros_env.sh``: every DDS socket on
+    127.0.0.1), ROS domain ``domain`` and unbuffered output, ROS logs in a temporary directory;
+    exits naming ``who`` when the script refuses."""
+    res = subprocess.run(["bash", str(REPO / "tools" / "ros_env.sh"), "--print"], capture_output=True, text=True,
+                         env=dict(os.environ, ROS_LOG_DIR=str(Path(tempfile.gettempdir()) / "hems_bench_ros_log")))
+    if res.returncode != 0:
+        sys.exit(f"{who}: {res.stderr.strip()}")
+    return {**os.environ, **dict(line.split("=", 1) for line in res.stdout.splitlines()),
+            "ROS_DOMAIN_ID": str(domain), "PYTHONUNBUFFERED": "1"}
+
+
 def cpu_seconds(pid: int) -> float:
     """utime + stime (+ reaped children) of ``pid`` in s; 0 if the process is gone."""
     try:
@@ -389,14 +401,7 @@ def main() -> int:
     args = ap.parse_args()
 
     domain, _lock = claim_domain()
-    # every socket on loopback: the project's one environment (tools/ros_env.sh), logs in the work dir
-    res = subprocess.run(["bash", str(REPO / "tools" / "ros_env.sh"), "--print"], capture_output=True, text=True,
-                         env=dict(os.environ, ROS_LOG_DIR=str(Path(tempfile.gettempdir()) / "hems_bench_ros_log")))
-    if res.returncode != 0:
-        sys.exit(f"graph_realtime: {res.stderr.strip()}")
-    os.environ.update(dict(line.split("=", 1) for line in res.stdout.splitlines()))
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    os.environ["PYTHONUNBUFFERED"] = "1"
+    os.environ.update(loopback_env(domain, "graph_realtime"))  # the probe node in this process too
     os.environ["HEMS_VIBRATION_EXECUTOR"] = args.executor
     # every graph process reports where its CPU went, on SIGUSR1 (hems_vibration.nodes.common.CPU_REPORT_ENV)
     env = {**os.environ, "HEMS_VIBRATION_CPU_REPORT": "1"}

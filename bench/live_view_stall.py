@@ -30,7 +30,6 @@ import argparse
 import os
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
 import threading
@@ -94,13 +93,7 @@ def main() -> int:
     args = ap.parse_args()
 
     domain, _lock = gr.claim_domain()
-    res = subprocess.run(["bash", str(REPO / "tools" / "ros_env.sh"), "--print"], capture_output=True, text=True,
-                         env=dict(os.environ, ROS_LOG_DIR=str(Path(tempfile.gettempdir()) / "hems_bench_ros_log")))
-    if res.returncode != 0:
-        sys.exit(f"live_view_stall: {res.stderr.strip()}")
-    os.environ.update(dict(line.split("=", 1) for line in res.stdout.splitlines()))
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    os.environ["PYTHONUNBUFFERED"] = "1"
+    os.environ.update(gr.loopback_env(domain, "live_view_stall"))
     env = dict(os.environ)
     print(f"live_view_stall: ROS_DOMAIN_ID={domain}, DDS on loopback, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f} (a shared machine makes every number here noisy)", flush=True)

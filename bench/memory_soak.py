@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -59,14 +58,7 @@ def main() -> int:
     args = ap.parse_args()
 
     domain, _lock = gr.claim_domain()
-    res = subprocess.run(["bash", str(gr.REPO / "tools" / "ros_env.sh"), "--print"], capture_output=True, text=True,
-                         env=dict(os.environ, ROS_LOG_DIR=str(Path(tempfile.gettempdir()) / "hems_bench_ros_log")))
-    if res.returncode != 0:
-        sys.exit(f"memory_soak: {res.stderr.strip()}")
-    env = dict(os.environ)
-    env.update(dict(line.split("=", 1) for line in res.stdout.splitlines()))
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["PYTHONUNBUFFERED"] = "1"
+    env = gr.loopback_env(domain, "memory_soak")
     data_s = args.hours * 3600.0
     params_file = gr.default_params_file() if args.models == "demo" else None
     subjects = gr.demo_subjects(args.models)
